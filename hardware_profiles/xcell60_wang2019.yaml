@@ -1,0 +1,80 @@
+# X-Cell-60-class helicopter of seed 000: Wang, Yu, Li, Liu, "Composite block backstepping trajectory
+# tracking control for disturbed unmanned helicopters", Aerosp. Sci. Technol. (2019), Sec. 4
+# (model numbers from Fang et al., Nonlinear Dyn. 83 (2016)). A/B decoded as in ../shared/REFERENCE.md:
+# 1689.5/48.1757 = 894.5/25.5048 = 35.07 (Blat/tau_m = Alon/tau_m) fixes the entry placement.
+schema_version: 1
+name: xcell60_wang2019
+description: X-Cell-60-class airframe, linear thrust/flapping model of Wang et al. 2019 eq. (7)
+model: wang2019
+
+physics:
+  gravity_m_s2: 9.81                 # Sec. 4
+  mass_kg: 8.2                       # Sec. 4
+  inertia_kg_m2: [0.18, 0.34, 0.28]  # Jxx, Jyy, Jzz, Sec. 4
+  z_w_1_s: -0.7615                   # Zw, Sec. 4
+  z_col_m_rad_s2: -131.4125          # Zcol, Sec. 4
+  # A = [[-tau_m Lb, -tau_m La, 0], [-tau_m Mb, -tau_m Ma, 0], [0, 0, Nr]] (eq. 6), Sec. 4 values
+  a_matrix_1_s:
+    - [-48.1757, 0.0, 0.0]
+    - [0.0, -25.5048, 0.0]
+    - [0.0, 0.0, -0.9808]
+  # B = [[0, Llon, Llat, 0], [0, Mlon, Mlat, 0], [Ncol, 0, 0, Nped]] (eq. 6), Sec. 4 values;
+  # columns are U = [dcol, dlon, dlat, dped]: roll is driven by dlat, pitch by dlon.
+  b_matrix_1_s2:
+    - [0.0, 0.0, 1689.5, 0.0]
+    - [0.0, 894.5, 0.0, 0.0]
+    - [-0.3705, 0.0, 0.0, 135.8]
+
+# Input deviations from hover trim [dcol, dlon, dlat, dped]. The paper gives no limits; these are
+# typical X-Cell-60 travel about trim (collective -3..+12 deg around ~5 deg trim, cyclic +-8 deg,
+# tail +-20 deg) rounded: an estimate, not from the paper.
+limits:
+  input_min_rad: [-0.14, -0.14, -0.14, -0.35]
+  input_max_rad: [0.12, 0.14, 0.14, 0.35]
+
+envelope:
+  max_tilt_rad: 0.6
+  max_rate_rad_s: 3.0
+  max_speed_m_s: 8.0
+  geofence_north_m: [-60.0, 60.0]
+  geofence_east_m: [-60.0, 60.0]
+  altitude_m: [-1.0, 40.0]            # height above home (up positive)
+
+actuators:
+  swashplate: H3-120
+  collective_deg: {min: -3.0, max: 12.0, trim: 5.0}
+  cyclic_max_deg: 8.0
+  tail_deg: {min: -20.0, max: 20.0, trim: 4.0}
+  servo_pwm_us: {min: 1000, max: 2000, trim: 1500}
+  channels: {swash1: 1, swash2: 2, swash3: 3, tail: 4}
+  reversed: {swash1: false, swash2: false, swash3: false, tail: false}
+
+controllers:
+  # Sec. 4: gains of the proposed BBS+GPIO law (22), (27), (36) and GPIO (12)/(14) gains.
+  bbs-gpio:
+    k_z: 2.5
+    k_w: 3.0
+    k_psi: 2.0
+    k_r: 2.0
+    k_p1: [3.8, 3.9]
+    k_v1: [1.3, 1.2]
+    k_r1: [10.0, 9.5]
+    k_omega1: [13.0, 14.0]
+    gpio_gains:                       # beta_i,1..beta_i,n; order n = list length (6,6,6,6,3,3)
+      d1: [10, 49, 118, 159, 114, 34]
+      d2: [10, 48, 115, 154, 110, 32]
+      d3: [10, 47, 111, 145, 100, 28]
+      d4: [11, 53, 134, 188, 140, 43]
+      d5: [11, 40, 48]
+      d6: [10, 33, 36]
+  # Sec. 4: gains of the BBS+DOs baseline with the first-order nonlinear DOs (46)/(48).
+  bbs-do:
+    k_z: 2.6
+    k_w: 3.1
+    k_psi: 3.0
+    k_r: 3.0
+    k_p1: [3.9, 4.0]
+    k_v1: [1.4, 1.3]
+    k_r1: [10.1, 9.6]
+    k_omega1: [13.2, 14.2]
+    do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]   # lambda_1..6 for d1..d6

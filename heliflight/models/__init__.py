@@ -1,0 +1,1 @@
+"""Model knowledge shared by controllers (nominal parameters) and the SITL plants (truth)."""

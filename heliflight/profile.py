@@ -1,0 +1,404 @@
+"""Airframe profiles: one YAML file per airframe, validated against a declarative schema.
+
+Every error names the file, the dotted key and what was expected (``ProfileError``), never a
+traceback. Physics sections are model-specific (``PHYSICS_SCHEMAS``); everything else is shared.
+Units are in key names (``_kg``, ``_rad``, ``_1_s`` ...).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+PROFILE_DIR = Path(__file__).resolve().parent.parent / "hardware_profiles"
+
+
+class ProfileError(ValueError):
+    """A profile failed validation; the message names file, key and expectation."""
+
+
+# --- schema leaves -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Num:
+    lo: float = -math.inf
+    hi: float = math.inf
+    required: bool = True
+    default: float | None = None
+
+    def describe(self) -> str:
+        return f"a number in [{self.lo:g}, {self.hi:g}]"
+
+    def check(self, v: Any) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise TypeError(self.describe())
+        if not (math.isfinite(v) and self.lo <= v <= self.hi):
+            raise ValueError(self.describe())
+        return float(v)
+
+
+@dataclass(frozen=True)
+class Int:
+    lo: int = -(2**31)
+    hi: int = 2**31
+    required: bool = True
+    default: int | None = None
+
+    def describe(self) -> str:
+        return f"an integer in [{self.lo}, {self.hi}]"
+
+    def check(self, v: Any) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise TypeError(self.describe())
+        if not self.lo <= v <= self.hi:
+            raise ValueError(self.describe())
+        return v
+
+
+@dataclass(frozen=True)
+class Str:
+    choices: tuple[str, ...] = ()
+    required: bool = True
+    default: str | None = None
+
+    def describe(self) -> str:
+        return f"one of {list(self.choices)}" if self.choices else "a string"
+
+    def check(self, v: Any) -> str:
+        if not isinstance(v, str):
+            raise TypeError(self.describe())
+        if self.choices and v not in self.choices:
+            raise ValueError(self.describe())
+        return v
+
+
+@dataclass(frozen=True)
+class Bool:
+    required: bool = True
+    default: bool | None = None
+
+    def describe(self) -> str:
+        return "true or false"
+
+    def check(self, v: Any) -> bool:
+        if not isinstance(v, bool):
+            raise TypeError(self.describe())
+        return v
+
+
+@dataclass(frozen=True)
+class Arr:
+    """A numeric list of fixed shape (``shape`` = (n,) or (rows, cols)); ``lo``/``hi`` per entry."""
+
+    shape: tuple[int, ...]
+    lo: float = -math.inf
+    hi: float = math.inf
+    required: bool = True
+    default: Any = None
+
+    def describe(self) -> str:
+        dims = "x".join(str(s) for s in self.shape)
+        return f"a {dims} list of numbers in [{self.lo:g}, {self.hi:g}]"
+
+    def check(self, v: Any) -> np.ndarray:
+        try:
+            a = np.array(v, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(self.describe()) from None
+        if a.shape != self.shape or any(isinstance(x, bool) for x in np.ravel(np.array(v, dtype=object))):
+            raise TypeError(self.describe())
+        if not (np.all(np.isfinite(a)) and np.all(a >= self.lo) and np.all(a <= self.hi)):
+            raise ValueError(self.describe())
+        a.setflags(write=False)
+        return a
+
+
+@dataclass(frozen=True)
+class Vec:
+    """A numeric list of any length in [min_len, max_len]."""
+
+    lo: float = -math.inf
+    hi: float = math.inf
+    min_len: int = 1
+    max_len: int = 64
+    required: bool = True
+    default: Any = None
+
+    def describe(self) -> str:
+        return f"a list of {self.min_len}..{self.max_len} numbers in [{self.lo:g}, {self.hi:g}]"
+
+    def check(self, v: Any) -> np.ndarray:
+        if not isinstance(v, list) or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+            raise TypeError(self.describe())
+        a = np.array(v, dtype=float)
+        if not (self.min_len <= a.size <= self.max_len and np.all(np.isfinite(a))):
+            raise ValueError(self.describe())
+        if not (np.all(a >= self.lo) and np.all(a <= self.hi)):
+            raise ValueError(self.describe())
+        a.setflags(write=False)
+        return a
+
+
+@dataclass(frozen=True)
+class Map:
+    """A mapping with fixed keys (``fields``); unknown keys are errors."""
+
+    fields: Mapping[str, Any]
+    required: bool = True
+    default: Any = None
+
+    def describe(self) -> str:
+        return f"a mapping with keys {sorted(self.fields)}"
+
+
+@dataclass(frozen=True)
+class MapOf:
+    """A mapping with free keys (restricted to ``keys`` when given), each value of ``value`` schema."""
+
+    value: Any
+    keys: tuple[str, ...] = ()
+    required: bool = True
+    default: Any = None
+
+    def describe(self) -> str:
+        return "a mapping" + (f" with keys among {list(self.keys)}" if self.keys else "")
+
+
+class Section(Mapping[str, Any]):
+    """A validated, read-only mapping that also allows attribute access (``s.mass_kg``)."""
+
+    def __init__(self, data: Mapping[str, Any]):
+        self._d = MappingProxyType(dict(data))
+
+    def __getitem__(self, k: str) -> Any:
+        return self._d[k]
+
+    def __iter__(self):
+        return iter(self._d)
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def __getattr__(self, k: str) -> Any:
+        try:
+            return self._d[k]
+        except KeyError:
+            raise AttributeError(k) from None
+
+    def __repr__(self) -> str:
+        return f"Section({dict(self._d)!r})"
+
+
+def _validate(schema: Any, value: Any, key: str, fname: str) -> Any:
+    def fail(what: str, got: Any) -> ProfileError:
+        shown = repr(got)
+        if len(shown) > 80:
+            shown = shown[:77] + "..."
+        return ProfileError(f"{fname}: key '{key}': expected {what}, got {shown}")
+
+    if isinstance(schema, Map):
+        if not isinstance(value, dict):
+            raise fail(schema.describe(), value)
+        unknown = sorted(set(value) - set(schema.fields))
+        if unknown:
+            raise ProfileError(
+                f"{fname}: unknown key '{key + '.' if key else ''}{unknown[0]}'; allowed here: {sorted(schema.fields)}"
+            )
+        out = {}
+        for k, sub in schema.fields.items():
+            kk = f"{key}.{k}" if key else k
+            if k not in value:
+                if sub.required:
+                    raise ProfileError(f"{fname}: missing key '{kk}': expected {sub.describe()}")
+                out[k] = sub.default
+                continue
+            out[k] = _validate(sub, value[k], kk, fname)
+        return Section(out)
+    if isinstance(schema, MapOf):
+        if not isinstance(value, dict):
+            raise fail(schema.describe(), value)
+        out = {}
+        for k, v in value.items():
+            if schema.keys and k not in schema.keys:
+                raise ProfileError(f"{fname}: unknown key '{key}.{k}'; allowed here: {list(schema.keys)}")
+            out[str(k)] = _validate(schema.value, v, f"{key}.{k}", fname)
+        return Section(out)
+    try:
+        return schema.check(value)
+    except (TypeError, ValueError) as exc:
+        raise fail(str(exc), value) from None
+
+
+# --- the schema ----------------------------------------------------------------------------
+
+INPUTS = ("col", "lon", "lat", "ped")
+
+PHYSICS_SCHEMAS: dict[str, Map] = {
+    # Seed 000 (Wang et al. 2019) eq. (7); numbers of Sec. 4 (from Fang et al. 2016).
+    "wang2019": Map(
+        {
+            "gravity_m_s2": Num(9.7, 9.9),
+            "mass_kg": Num(0.1, 500.0),
+            "inertia_kg_m2": Arr((3,), 1e-4, 500.0),
+            "z_w_1_s": Num(-20.0, 0.0),
+            "z_col_m_rad_s2": Num(-5000.0, -1.0),
+            "a_matrix_1_s": Arr((3, 3), -1000.0, 1000.0),
+            "b_matrix_1_s2": Arr((3, 4), -1e5, 1e5),
+        }
+    ),
+}
+
+LIMITS_SCHEMA = Map(
+    {
+        "input_min_rad": Arr((4,), -1.0, 0.0),
+        "input_max_rad": Arr((4,), 0.0, 1.0),
+    }
+)
+
+ENVELOPE_SCHEMA = Map(
+    {
+        "max_tilt_rad": Num(0.05, 1.4),
+        "max_rate_rad_s": Num(0.1, 20.0),
+        "max_speed_m_s": Num(0.1, 100.0),
+        "geofence_north_m": Arr((2,), -1e4, 1e4),
+        "geofence_east_m": Arr((2,), -1e4, 1e4),
+        "altitude_m": Arr((2,), -10.0, 5000.0),
+    },
+    required=False,
+)
+
+ACTUATOR_SCHEMA = Map(
+    {
+        "swashplate": Str(("H1", "H3-120", "H3-140")),
+        "collective_deg": Map({"min": Num(-30, 0), "max": Num(0, 30), "trim": Num(-30, 30)}),
+        "cyclic_max_deg": Num(0.5, 30),
+        "tail_deg": Map({"min": Num(-60, 0), "max": Num(0, 60), "trim": Num(-60, 60)}),
+        "servo_pwm_us": Map({"min": Int(500, 1500), "max": Int(1500, 2500), "trim": Int(800, 2200)}),
+        "channels": Map({"swash1": Int(1, 16), "swash2": Int(1, 16), "swash3": Int(1, 16), "tail": Int(1, 16)}),
+        "reversed": Map({"swash1": Bool(), "swash2": Bool(), "swash3": Bool(), "tail": Bool()}),
+    },
+    required=False,
+)
+
+# Controller gain sections are validated per law; laws register their schema here.
+CONTROLLER_SCHEMAS: dict[str, Map] = {}
+
+SITL_SCHEMA = MapOf(Num(-1e6, 1e6), required=False, default=Section({}))
+
+
+def register_controller_schema(name: str, schema: Map) -> None:
+    CONTROLLER_SCHEMAS[name] = schema
+
+
+@dataclass(frozen=True)
+class AirframeProfile:
+    name: str
+    model: str
+    description: str
+    physics: Section
+    limits: Section
+    envelope: Section | None
+    actuators: Section | None
+    controllers: Mapping[str, Section]
+    sitl: Section
+    source_path: str
+
+    @property
+    def u_min_rad(self) -> np.ndarray:
+        return self.limits.input_min_rad
+
+    @property
+    def u_max_rad(self) -> np.ndarray:
+        return self.limits.input_max_rad
+
+    def gains(self, controller: str) -> Section:
+        try:
+            return self.controllers[controller]
+        except KeyError:
+            raise ProfileError(
+                f"{self.source_path}: no gains for controller '{controller}' under 'controllers'; "
+                f"available: {sorted(self.controllers)}"
+            ) from None
+
+
+def _top_schema(model: str) -> Map:
+    return Map(
+        {
+            "schema_version": Int(1, 1),
+            "name": Str(),
+            "description": Str(required=False, default=""),
+            "model": Str(tuple(PHYSICS_SCHEMAS)),
+            "physics": PHYSICS_SCHEMAS[model],
+            "limits": LIMITS_SCHEMA,
+            "envelope": ENVELOPE_SCHEMA,
+            "actuators": ACTUATOR_SCHEMA,
+            "controllers": MapOf(None, keys=tuple(CONTROLLER_SCHEMAS)),  # validated below
+            "sitl": SITL_SCHEMA,
+        }
+    )
+
+
+def resolve_profile_path(name_or_path: str | Path) -> Path:
+    """Accept a path, or a bare airframe name looked up in ``hardware_profiles/``."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p
+    return PROFILE_DIR / f"{name_or_path}.yaml"
+
+
+def load_profile(name_or_path: str | Path) -> AirframeProfile:
+    """Load and validate a profile; raises ``ProfileError`` with file, key and expectation."""
+    import heliflight.control  # noqa: F401  (registers the controller gain schemas)
+
+    path = resolve_profile_path(name_or_path)
+    fname = str(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ProfileError(f"{fname}: cannot read profile: {exc.strerror or exc}") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ProfileError(f"{fname}: not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(raw, dict):
+        raise ProfileError(f"{fname}: expected a YAML mapping at the top level, got {type(raw).__name__}")
+    model = raw.get("model")
+    if model not in PHYSICS_SCHEMAS:
+        raise ProfileError(f"{fname}: key 'model': expected one of {sorted(PHYSICS_SCHEMAS)}, got {model!r}")
+    schema = _top_schema(model)
+    ctrl_raw = raw.get("controllers")
+    raw_wo = {k: v for k, v in raw.items() if k != "controllers"}
+    schema_wo = Map({k: v for k, v in schema.fields.items() if k != "controllers"})
+    top = _validate(schema_wo, raw_wo, "", fname)
+    if not isinstance(ctrl_raw, dict) or not ctrl_raw:
+        raise ProfileError(f"{fname}: key 'controllers': expected a mapping of controller name to gains, got {ctrl_raw!r}")
+    controllers = {}
+    for cname, gains in ctrl_raw.items():
+        if cname not in CONTROLLER_SCHEMAS:
+            raise ProfileError(
+                f"{fname}: unknown key 'controllers.{cname}'; allowed here: {sorted(CONTROLLER_SCHEMAS)}"
+            )
+        controllers[cname] = _validate(CONTROLLER_SCHEMAS[cname], gains, f"controllers.{cname}", fname)
+    lim = top.limits
+    if np.any(lim.input_min_rad >= lim.input_max_rad):
+        raise ProfileError(f"{fname}: key 'limits': every input_min_rad must be below input_max_rad")
+    return AirframeProfile(
+        name=top.name,
+        model=top.model,
+        description=top.description,
+        physics=top.physics,
+        limits=lim,
+        envelope=top.envelope,
+        actuators=top.actuators,
+        controllers=MappingProxyType(controllers),
+        sitl=top.sitl,
+        source_path=fname,
+    )

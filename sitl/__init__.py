@@ -1,0 +1,1 @@
+"""Software-in-the-loop: plant models, integration, disturbances (and the MAVLink autopilot)."""
