@@ -1,16 +1,50 @@
-"""Command-line interface: ``heliflight <command>`` (also ``python -m heliflight``)."""
+"""Command-line interface: ``heliflight <command>`` (also ``python -m heliflight``).
+
+Each command lives in its own module exposing ``register(subparsers)``, which adds a parser whose
+``func(args) -> int`` runs it. Bad input gives a one-line error and exit code 2, never a traceback.
+"""
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
+
+# one module per command; each has register(subparsers)
+COMMAND_MODULES = [
+    "heliflight.commands.sim",
+]
+
+
+class UserError(Exception):
+    """An error caused by the user's input: printed as one line, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="heliflight", description="Offboard flight control for small traditional helicopters."
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="heliflight")
-    parser.add_subparsers(dest="command")
+    from heliflight.profile import ProfileError
+
+    parser = build_parser()
     args = parser.parse_args(argv)
-    parser.print_help()
-    return 0 if args.command is None else 2
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, ProfileError, FileNotFoundError) as exc:
+        print(f"heliflight {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"heliflight {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
