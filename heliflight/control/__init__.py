@@ -1,1 +1,3 @@
-"""Pure control laws and observers. Every law: reset(est), update(est, ref, dt_s) -> ControlCommand."""
+"""Pure control laws and observers. Every law: reset(), update(est, ref, dt_s) -> ControlCommand,
+feedback_applied(u_rad), observer_status()."""
+from heliflight.control import bbs as _bbs  # noqa: F401  (registers gain schemas)

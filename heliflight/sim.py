@@ -1,0 +1,145 @@
+"""Offline closed-loop simulation: a law (pure controller) on a SITL plant, no I/O.
+
+The plant is integrated with fixed-step RK4 (``plant_dt_s``, default 2 ms) and the input is held
+(zero-order hold) over each control period ``control_dt_s``, as a digital controller does.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heliflight.control.registry import make_controller
+from heliflight.models.wang2019 import Wang2019Params
+from heliflight.trajectory import ClimbingFigureEight, Hover, Trajectory
+from heliflight.types import StateEstimate
+from sitl.disturbances import NoDisturbance, Wang2019Disturbance
+from sitl.integrate import integrate_zoh
+from sitl.plants.wang2019 import Wang2019Plant
+
+DIVERGENCE_POS_ERR_M = 50.0
+DIVERGENCE_TILT_RAD = math.radians(80.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Initial state, reference, disturbances and model uncertainty of one simulated case."""
+
+    name: str
+    trajectory: Trajectory
+    x0: tuple[float, ...]
+    disturbance: object
+    perturb_fraction: float
+    duration_s: float
+
+
+def make_scenario(name: str) -> Scenario:
+    """Named scenarios. ``wang2019``: seed 000 Sec. 4 (figure eight, +-10 % parameters, six
+    disturbances from 20 s, psi(0) = pi/12); ``wang2019-nominal``: the same without uncertainty
+    and disturbances; ``hover``: hold 5 m with the paper's disturbances."""
+    x0 = (0.0,) * 8 + (math.pi / 12,) + (0.0,) * 3
+    if name == "wang2019":
+        return Scenario(name, ClimbingFigureEight(), x0, Wang2019Disturbance(), 0.1, 80.0)
+    if name == "wang2019-nominal":
+        return Scenario(name, ClimbingFigureEight(), x0, NoDisturbance(), 0.0, 80.0)
+    if name == "hover":
+        return Scenario(name, Hover((0.0, 0.0, -5.0)), (0.0, 0.0, -5.0) + (0.0,) * 9, Wang2019Disturbance(), 0.1, 60.0)
+    raise ValueError(f"unknown scenario '{name}'; available: {SCENARIOS}")
+
+
+SCENARIOS = ("wang2019", "wang2019-nominal", "hover")
+
+
+@dataclass
+class SimResult:
+    controller: str
+    scenario: str
+    t_s: np.ndarray
+    x: np.ndarray  # (N, 12) true plant state
+    ref_pos_ned_m: np.ndarray  # (N, 3)
+    ref_yaw_rad: np.ndarray  # (N,)
+    u_rad: np.ndarray  # (N, 4) applied
+    u_sat: np.ndarray  # (N, 4) bool
+    d_true: np.ndarray  # (N, 6) lumped disturbances as seen with the nominal model
+    d_hat: np.ndarray  # (N, 6)
+    diverged: bool
+    wall_time_s: float
+    u_min_rad: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    u_max_rad: np.ndarray = field(default_factory=lambda: np.zeros(4))
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1]) if self.t_s.size else 0.0
+
+
+def estimate_from_state(t_s: float, xs) -> StateEstimate:
+    xs = np.asarray(xs, dtype=float)
+    return StateEstimate(t_s, xs[0:3], xs[3:6], xs[6:9], xs[9:12])
+
+
+def simulate(
+    profile,
+    controller_name: str,
+    scenario: Scenario,
+    seed: int = 0,
+    duration_s: float | None = None,
+    control_dt_s: float = 0.02,
+    plant_dt_s: float = 0.002,
+) -> SimResult:
+    """Run ``controller_name`` (nominal parameters) on the scenario's (perturbed) plant."""
+    nominal = Wang2019Params.from_profile(profile)
+    rng = np.random.default_rng(seed)
+    truth = nominal.perturbed(rng, scenario.perturb_fraction) if scenario.perturb_fraction > 0 else nominal
+    plant = Wang2019Plant(truth, scenario.disturbance)
+    ctrl = make_controller(controller_name, profile)
+    ctrl.reset()
+    duration = scenario.duration_s if duration_s is None else duration_s
+    n = int(round(duration / control_dt_s)) + 1
+    xs = list(scenario.x0)
+    T = np.zeros(n)
+    X = np.zeros((n, 12))
+    RP = np.zeros((n, 3))
+    RY = np.zeros(n)
+    U = np.zeros((n, 4))
+    US = np.zeros((n, 4), dtype=bool)
+    DT = np.zeros((n, 6))
+    DH = np.zeros((n, 6))
+    diverged = False
+    wall0 = time.perf_counter()
+    k_end = n
+    for k in range(n):
+        t = k * control_dt_s
+        ref = scenario.trajectory(t)
+        cmd = ctrl.update(estimate_from_state(t, xs), ref, control_dt_s)
+        u = cmd.u_rad.tolist()
+        T[k], X[k], RP[k], RY[k], U[k], US[k] = t, xs, ref.pos_ned_m[0], ref.yaw_rad[0], u, cmd.saturated
+        DH[k] = ctrl.observer_status().d_hat
+        DT[k] = plant.true_disturbances(t, xs, u, nominal)
+        err = math.dist(xs[0:3], ref.pos_ned_m[0].tolist())
+        tilt = max(abs(xs[6]), abs(xs[7]))
+        if not (all(math.isfinite(v) for v in xs) and err < DIVERGENCE_POS_ERR_M and tilt < DIVERGENCE_TILT_RAD):
+            diverged = True
+            k_end = k + 1
+            break
+        if k < n - 1:
+            xs = integrate_zoh(plant, t, xs, u, control_dt_s, plant_dt_s)
+    wall = time.perf_counter() - wall0
+    s = slice(0, k_end)
+    return SimResult(
+        controller=controller_name,
+        scenario=scenario.name,
+        t_s=T[s],
+        x=X[s],
+        ref_pos_ned_m=RP[s],
+        ref_yaw_rad=RY[s],
+        u_rad=U[s],
+        u_sat=US[s],
+        d_true=DT[s],
+        d_hat=DH[s],
+        diverged=diverged,
+        wall_time_s=wall,
+        u_min_rad=np.asarray(profile.u_min_rad),
+        u_max_rad=np.asarray(profile.u_max_rad),
+    )
