@@ -302,6 +302,7 @@ class AirframeProfile:
     model: str
     description: str
     physics: Section
+    linear_model: Section | None
     limits: Section
     envelope: Section | None
     actuators: Section | None
@@ -335,6 +336,9 @@ def _top_schema(model: str) -> Map:
             "description": Str(required=False, default=""),
             "model": Str(tuple(PHYSICS_SCHEMAS)),
             "physics": PHYSICS_SCHEMAS[model],
+            # hover-linearised seed-000 model of any airframe: the model knowledge of laws built
+            # on eq. (7) (BBS); a wang2019 profile's physics is its own linear model
+            "linear_model": Map(PHYSICS_SCHEMAS["wang2019"].fields, required=False),
             "limits": LIMITS_SCHEMA,
             "envelope": ENVELOPE_SCHEMA,
             "actuators": ACTUATOR_SCHEMA,
@@ -395,6 +399,7 @@ def load_profile(name_or_path: str | Path) -> AirframeProfile:
         model=top.model,
         description=top.description,
         physics=top.physics,
+        linear_model=top.physics if model == "wang2019" else top.linear_model,
         limits=lim,
         envelope=top.envelope,
         actuators=top.actuators,

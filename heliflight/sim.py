@@ -12,44 +12,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from heliflight.control.registry import make_controller
-from heliflight.models.wang2019 import Wang2019Params
-from heliflight.trajectory import ClimbingFigureEight, Hover, Trajectory
-from heliflight.types import StateEstimate
-from sitl.disturbances import NoDisturbance, Wang2019Disturbance
+from heliflight.scenarios import Scenario, make_scenario  # noqa: F401  (re-export)
+from heliflight.types import DISTURBANCE_NAMES, StateEstimate
 from sitl.integrate import integrate_zoh
-from sitl.plants.wang2019 import Wang2019Plant
+from sitl.plants import make_plant
 
 DIVERGENCE_POS_ERR_M = 50.0
 DIVERGENCE_TILT_RAD = math.radians(80.0)
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """Initial state, reference, disturbances and model uncertainty of one simulated case."""
-
-    name: str
-    trajectory: Trajectory
-    x0: tuple[float, ...]
-    disturbance: object
-    perturb_fraction: float
-    duration_s: float
-
-
-def make_scenario(name: str) -> Scenario:
-    """Named scenarios. ``wang2019``: seed 000 Sec. 4 (figure eight, +-10 % parameters, six
-    disturbances from 20 s, psi(0) = pi/12); ``wang2019-nominal``: the same without uncertainty
-    and disturbances; ``hover``: hold 5 m with the paper's disturbances."""
-    x0 = (0.0,) * 8 + (math.pi / 12,) + (0.0,) * 3
-    if name == "wang2019":
-        return Scenario(name, ClimbingFigureEight(), x0, Wang2019Disturbance(), 0.1, 80.0)
-    if name == "wang2019-nominal":
-        return Scenario(name, ClimbingFigureEight(), x0, NoDisturbance(), 0.0, 80.0)
-    if name == "hover":
-        return Scenario(name, Hover((0.0, 0.0, -5.0)), (0.0, 0.0, -5.0) + (0.0,) * 9, Wang2019Disturbance(), 0.1, 60.0)
-    raise ValueError(f"unknown scenario '{name}'; available: {SCENARIOS}")
-
-
-SCENARIOS = ("wang2019", "wang2019-nominal", "hover")
 
 
 @dataclass
@@ -79,6 +48,14 @@ def estimate_from_state(t_s: float, xs) -> StateEstimate:
     return StateEstimate(t_s, xs[0:3], xs[3:6], xs[6:9], xs[9:12])
 
 
+def observer_d_hat(ctrl) -> np.ndarray:
+    """Seed-000 disturbance estimates d1..d6 of a law, NaN where the law has none by those names."""
+    st = ctrl.observer_status()
+    if st is None or tuple(st.names) != DISTURBANCE_NAMES:
+        return np.full(6, np.nan)
+    return st.d_hat
+
+
 def simulate(
     profile,
     controller_name: str,
@@ -89,15 +66,12 @@ def simulate(
     plant_dt_s: float = 0.002,
 ) -> SimResult:
     """Run ``controller_name`` (nominal parameters) on the scenario's (perturbed) plant."""
-    nominal = Wang2019Params.from_profile(profile)
-    rng = np.random.default_rng(seed)
-    truth = nominal.perturbed(rng, scenario.perturb_fraction) if scenario.perturb_fraction > 0 else nominal
-    plant = Wang2019Plant(truth, scenario.disturbance)
+    plant = make_plant(profile, np.random.default_rng(seed), scenario.perturb_fraction, scenario.disturbance)
     ctrl = make_controller(controller_name, profile)
     ctrl.reset()
     duration = scenario.duration_s if duration_s is None else duration_s
     n = int(round(duration / control_dt_s)) + 1
-    xs = list(scenario.x0)
+    xs = plant.initial_state(scenario.x0)
     T = np.zeros(n)
     X = np.zeros((n, 12))
     RP = np.zeros((n, 3))
@@ -112,13 +86,14 @@ def simulate(
     for k in range(n):
         t = k * control_dt_s
         ref = scenario.trajectory(t)
-        cmd = ctrl.update(estimate_from_state(t, xs), ref, control_dt_s)
+        rigid = plant.rigid_state(xs)
+        cmd = ctrl.update(estimate_from_state(t, rigid), ref, control_dt_s)
         u = cmd.u_rad.tolist()
-        T[k], X[k], RP[k], RY[k], U[k], US[k] = t, xs, ref.pos_ned_m[0], ref.yaw_rad[0], u, cmd.saturated
-        DH[k] = ctrl.observer_status().d_hat
-        DT[k] = plant.true_disturbances(t, xs, u, nominal)
-        err = math.dist(xs[0:3], ref.pos_ned_m[0].tolist())
-        tilt = max(abs(xs[6]), abs(xs[7]))
+        T[k], X[k], RP[k], RY[k], U[k], US[k] = t, rigid, ref.pos_ned_m[0], ref.yaw_rad[0], u, cmd.saturated
+        DH[k] = observer_d_hat(ctrl)
+        DT[k] = plant.true_disturbances(t, xs, u)
+        err = math.dist(rigid[0:3], ref.pos_ned_m[0].tolist())
+        tilt = max(abs(rigid[6]), abs(rigid[7]))
         if not (all(math.isfinite(v) for v in xs) and err < DIVERGENCE_POS_ERR_M and tilt < DIVERGENCE_TILT_RAD):
             diverged = True
             k_end = k + 1

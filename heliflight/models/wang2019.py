@@ -21,7 +21,15 @@ class Wang2019Params:
 
     @classmethod
     def from_profile(cls, profile) -> "Wang2019Params":
-        ph = profile.physics
+        """The profile's seed-000 model: its physics (model wang2019) or its ``linear_model``."""
+        ph = profile.linear_model
+        if ph is None:
+            from heliflight.profile import ProfileError
+
+            raise ProfileError(
+                f"{profile.source_path}: a law built on the seed-000 model needs a 'linear_model' "
+                f"section (hover-linearised wang2019 parameters) for model '{profile.model}'"
+            )
         return cls(
             g_m_s2=ph.gravity_m_s2,
             mass_kg=ph.mass_kg,

@@ -28,8 +28,13 @@ DisturbanceFn = Callable[[float], Sequence[float]]
 class Wang2019Plant:
     """x' = f(t, x, u) for eq. (7) with a disturbance function d(t) -> (Fd[3] N, tau_d[3] N m)."""
 
-    def __init__(self, params: Wang2019Params, disturbance: DisturbanceFn | None = None):
+    n_states = N_STATES
+    state_names = STATE_NAMES
+
+    def __init__(self, params: Wang2019Params, disturbance: DisturbanceFn | None = None,
+                 nominal: Wang2019Params | None = None):
         self.params = params
+        self.nominal = nominal or params
         self.disturbance = disturbance
         self._cache_t = math.nan
         self._cache_d = (0.0,) * 6
@@ -96,12 +101,27 @@ class Wang2019Plant:
             rd,
         ]
 
-    def true_disturbances(self, t: float, x: Sequence[float], u: Sequence[float], nominal: Wang2019Params) -> np.ndarray:
+    @staticmethod
+    def rigid_state(x: Sequence[float]) -> list:
+        return list(x[:12])
+
+    @staticmethod
+    def initial_state(rigid12: Sequence[float]) -> list:
+        return [float(v) for v in rigid12]
+
+    def true_disturbances(self, t: float, x: Sequence[float], u: Sequence[float]) -> np.ndarray:
         """Lumped disturbances d1..d6 (seed 000 names) as seen by a controller holding ``nominal``.
 
         d = (true derivative) - (nominal model term h), i.e. external disturbance plus the effect of
         parameter error, on the channels w', r', u', v', p', q' (what the observers estimate).
         """
         xd = self(t, x, u)
-        h = Wang2019Plant(nominal, None)(t, x, u)
+        h = Wang2019Plant(self.nominal, None)(t, x, u)
         return np.array([xd[5] - h[5], xd[11] - h[11], xd[3] - h[3], xd[4] - h[4], xd[9] - h[9], xd[10] - h[10]])
+
+
+def make_plant(profile, rng: np.random.Generator, perturb_fraction: float, disturbance) -> Wang2019Plant:
+    """Truth plant of a wang2019 profile: parameters perturbed by U(+-perturb_fraction) each."""
+    nominal = Wang2019Params.from_profile(profile)
+    truth = nominal.perturbed(rng, perturb_fraction) if perturb_fraction > 0 else nominal
+    return Wang2019Plant(truth, disturbance, nominal=nominal)
