@@ -1,3 +1,4 @@
 """Pure control laws and observers. Every law: reset(), update(est, ref, dt_s) -> ControlCommand,
 feedback_applied(u_rad), observer_status()."""
 from heliflight.control import bbs as _bbs  # noqa: F401  (registers gain schemas)
+from heliflight.control import ppc as _ppc  # noqa: F401

@@ -1,0 +1,407 @@
+"""Prescribed-performance adaptive RBF-neural backstepping with nonlinear DOs under input saturation.
+
+Seed 003 (T-REX 250, "prescribed performance-based adaptive neural network control ... subject to
+input saturations and output constraints"). The paper's equations did not survive extraction; what
+survived is the structure (5 steps, eqs. 17-66, see ../shared/REFERENCE.md). This module is a
+RECONSTRUCTION of that structure from the literature the paper cites:
+
+- Prescribed performance (Bechlioulis & Rovithakis, IEEE TAC 53(9) 2008 and Automatica 45(2)
+  2009; the paper's refs 46-47): rho_i(t) = (rho0_i - rho_inf_i) e^(-l t) + rho_inf_i (paper eq. 17),
+  e_i = rho_i S(w_i) with S = tanh, i.e. w_i = atanh(xi_i), xi_i = e_i / rho_i (eqs. 18-19). Then
+  w' = M (e' - rho' xi) with M = diag(1 / (rho_i (1 - xi_i^2))) (the paper's M_P; our N_P = -rho' xi).
+  Virtual velocity (paper eq. 21, low-complexity form of Bechlioulis-Rovithakis):
+      V_d = Pd' + rho' xi - K_P rho_inf w       so that  w' = M (-K_P rho_inf w + dV).
+  While w stays bounded, |e_i(t)| < rho_i(t): the envelope holds at all times.
+- Thrust vector (Step 2, eqs. 25-31; NED, specific thrust Tm < 0 along body z, V' = g e3 + gamma Tm
+  + DeltaF/m + d_f): desired specific force
+      a_d = V_d' - K_V dV - c_P M w - g e3 - W_V^T S(V) - d_V_hat,
+  magnitude from its vertical part with the current gamma_3 (the paper's delta_gamma_3 = 0):
+  Tm = a_d3 / gamma_3, direction gamma_d12 = a_d12 / Tm. V_d' is computed analytically.
+- RBF networks (paper eqs. 7-10, 26, 62; Gaussian basis s_j = exp(-|x - c_j|^2 / b^2) with
+  centres on the diagonal of [-span, span]^q, as in the Chen/Ge line of work) approximate the
+  force uncertainty DeltaF/m from V and the moment uncertainty DeltaM from Omega, with
+  sigma-modification updates (paper eqs. 32, 65): W' = Gamma (S(x) delta^T - sigma W).
+- Nonlinear disturbance observers (W.-H. Chen, IEEE/ASME TMech 9(4) 2004; Chen, Ge & Ren,
+  Automatica 47(3) 2011 for saturated inputs; paper eqs. 33, 66): d_hat = z + lambda x,
+  z' = -lambda z - lambda (lambda x + h(x, u)). The paper feeds the *unsaturated* command v to h, so
+  its estimate is vartheta = (saturation error) + (disturbance). Here the law saturates its own
+  inputs, so the saturation error Delta = B (U_sat - U_cmd) (and Zcol (dcol_sat - dcol_cmd)) is
+  known exactly and fed to the observers (h uses the applied input). They then estimate the
+  disturbance alone; the saturation error itself is not compensated, because compensating it makes
+  the command wind up (v - vartheta_hat chases the limit). Discretised as a first-order filter of the
+  model residual with pole exp(-lambda dt) (like heliflight.control.observers.NonlinearDO).
+- Attitude (Step 3, eqs. 41-47): zeta = [gamma_1, gamma_2] = [r13, r23], zeta' = Z(Theta) [p, q] with
+  Z = [[-r12, r11], [-r22, r21]] (det Z = r33 != 0 under Assumption 3);
+      [p_d, q_d] = Z^-1 (zeta_d' - K_zeta d_zeta - Tm dV_12 / c_zeta).
+- Yaw (Step 4, eqs. 50-56): prescribed performance on e_psi as in Step 1; r_d from
+  psi' = (sin phi q + cos phi r) / cos theta.
+- Rates (Step 5, eqs. 59-66): alpha = Omega_d' - K_Omega dOmega - [c_zeta Z^T d_zeta;
+  c_psi M_psi (cos phi / cos theta) w_psi] - W_O^T S(Omega) - d_O_hat.
+Lyapunov weights (our choice, for consistent units): V1 = sum c_P,i w_i^2 / 2 with
+c_P,i = rho_inf,i^2 (1/s^2), V3 = c_zeta |d_zeta|^2 / 2 with c_zeta = g, c_psi = rho_inf_psi^2.
+
+Not in the paper (named, stated):
+- Virtual-control derivatives zeta_d' and Omega_d' come from second-order critically damped command
+  filters (dynamic-surface / command-filtered backstepping, Farrell et al., IEEE TAC 54(6) 2009),
+  discretised exactly; errors are taken to the unfiltered virtual controls.
+- Sampled-data realisation: the angular-acceleration demand alpha is meant as the average over the
+  zero-order-hold period of the profile's linear rate model Omega' = A Omega + B U + ..., so the
+  request passed to the allocation is phi1(A dt)^-1 alpha (phi1(M) = sum M^k / (k+1)!; -> alpha as
+  dt -> 0). The rate observer uses the same exact discretisation.
+- Thrust and tilt are bounded (Tm <= -tm_min_g g; |zeta_d| <= sin(max_tilt_rad)), and if the initial
+  error is outside 0.9 rho0 the law widens rho0 for that axis (``envelope_m`` reports the envelope
+  actually prescribed; its time origin is the first update).
+Inputs are produced through heliflight.control.allocation (the profile's linear_model) and
+saturated at the profile limits.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.linalg import expm
+
+from heliflight.control.allocation import LinearAllocation
+from heliflight.models.wang2019 import Wang2019Params
+from heliflight.profile import Arr, Int, Map, Num, register_controller_schema
+from heliflight.types import DISTURBANCE_NAMES, ControlCommand, ObserverStatus, Reference, StateEstimate
+
+register_controller_schema(
+    "ppc",
+    Map(
+        {
+            "rho0_m": Arr((3,), 1e-3, 1e3),
+            "rho_inf_m": Arr((3,), 1e-3, 1e3),
+            "rho_decay_1_s": Num(0.0, 100.0),
+            "rho0_yaw_rad": Num(1e-3, 3.2),
+            "rho_inf_yaw_rad": Num(1e-3, 3.2),
+            "k_p_1_s": Arr((3,), 0.0, 1e3),
+            "k_v_1_s": Arr((3,), 0.0, 1e3),
+            "k_zeta_1_s": Arr((2,), 0.0, 1e3),
+            "k_psi_1_s": Num(0.0, 1e3),
+            "k_omega_1_s": Arr((3,), 0.0, 1e3),
+            "rbf_nodes": Int(1, 64),
+            "rbf_span": Num(1e-3, 1e3),
+            "rbf_width": Num(1e-3, 1e3),
+            "rbf_gamma_v": Num(0.0, 1e4),
+            "rbf_sigma_v": Num(0.0, 1e3),
+            "rbf_gamma_omega": Num(0.0, 1e4),
+            "rbf_sigma_omega": Num(0.0, 1e3),
+            "do_lambda_v_1_s": Arr((3,), 1e-3, 1e3),
+            "do_lambda_omega_1_s": Arr((3,), 1e-3, 1e3),
+            "filter_omega_rad_s": Num(1.0, 1e3),
+            "max_tilt_rad": Num(0.05, 1.4),
+            "tm_min_g": Num(0.0, 1.0, required=False, default=0.2),
+        }
+    ),
+)
+
+_XI_MAX = 0.995  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
+
+
+@dataclass(frozen=True)
+class PerformanceFunction:
+    """rho(t) = (rho0 - rho_inf) e^(-l t) + rho_inf per axis (seed 003 eq. 17; Bechlioulis-Rovithakis)."""
+
+    rho0: np.ndarray
+    rho_inf: np.ndarray
+    decay_1_s: float
+
+    def derivs(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rho, rho', rho'') at time ``t_s`` since the start of the manoeuvre."""
+        e = math.exp(-self.decay_1_s * max(t_s, 0.0))
+        a = (self.rho0 - self.rho_inf) * e
+        return a + self.rho_inf, -self.decay_1_s * a, self.decay_1_s**2 * a
+
+
+class RBFNetwork:
+    """Linearly parameterised Gaussian RBF approximator y = W^T S(x) with sigma-modification."""
+
+    def __init__(self, n_in: int, n_out: int, nodes: int, span: float, width: float, gamma: float, sigma: float):
+        self.centres = np.outer(np.linspace(-span, span, nodes), np.ones(n_in))
+        self.inv_b2 = 1.0 / width**2
+        self.gamma, self.sigma = gamma, sigma
+        self.w = np.zeros((nodes, n_out))
+
+    def basis(self, x: np.ndarray) -> np.ndarray:
+        d = self.centres - x
+        return np.exp(-np.einsum("ij,ij->i", d, d) * self.inv_b2)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.basis(x) @ self.w
+
+    def update(self, x: np.ndarray, err: np.ndarray, dt_s: float) -> None:
+        """W' = Gamma (S(x) err^T - sigma W) (seed 003 eqs. 32/65), explicit Euler over dt."""
+        self.w += dt_s * self.gamma * (np.outer(self.basis(x), err) - self.sigma * self.w)
+
+
+@lru_cache(maxsize=64)
+def _filter_design(omega: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation of y'' = w^2 (u - y) - 2 w y' (critically damped)."""
+    m = np.zeros((3, 3))
+    m[0, 1] = 1.0
+    m[1, 0], m[1, 1], m[1, 2] = -omega**2, -2.0 * omega, omega**2
+    e = expm(m * dt_s)
+    return e[:2, :2].copy(), e[:2, 2].copy()
+
+
+class CommandFilter:
+    """Second-order command filter giving a virtual control's derivative (Farrell et al. 2009)."""
+
+    def __init__(self, n: int, omega_rad_s: float):
+        self.omega = float(omega_rad_s)
+        self.y = np.zeros(n)
+        self.yd = np.zeros(n)
+
+    def reset(self, u: np.ndarray) -> None:
+        self.y = np.array(u, dtype=float)
+        self.yd = np.zeros_like(self.y)
+
+    def update(self, u: np.ndarray, dt_s: float) -> np.ndarray:
+        """Advance with input ``u`` over dt; returns the derivative estimate."""
+        phi, gam = _filter_design(self.omega, round(dt_s, 9))
+        y = phi[0, 0] * self.y + phi[0, 1] * self.yd + gam[0] * u
+        self.yd = phi[1, 0] * self.y + phi[1, 1] * self.yd + gam[1] * u
+        self.y = y
+        return self.yd
+
+
+@lru_cache(maxsize=64)
+def _zoh_rate_model(a_key: tuple, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi = e^(A dt), phi1(A dt)^-1) of the linear rate model; phi1 from the augmented exponential."""
+    a = np.array(a_key)
+    m = np.zeros((6, 6))
+    m[:3, :3] = a * dt_s
+    m[:3, 3:] = np.eye(3)
+    e = expm(m)
+    return e[:3, :3].copy(), np.linalg.inv(e[:3, 3:])
+
+
+@dataclass(frozen=True)
+class PPCGains:
+    rho_pos: PerformanceFunction
+    rho_yaw: PerformanceFunction
+    k_p: np.ndarray
+    k_v: np.ndarray
+    k_zeta: np.ndarray
+    k_psi: float
+    k_omega: np.ndarray
+    do_lambda_v: np.ndarray
+    do_lambda_omega: np.ndarray
+    filter_omega: float
+    max_tilt_rad: float
+    tm_min_g: float
+
+    @classmethod
+    def from_section(cls, s) -> "PPCGains":
+        f = lambda v: np.array(v, dtype=float)  # noqa: E731
+        return cls(
+            rho_pos=PerformanceFunction(f(s.rho0_m), f(s.rho_inf_m), s.rho_decay_1_s),
+            rho_yaw=PerformanceFunction(f([s.rho0_yaw_rad]), f([s.rho_inf_yaw_rad]), s.rho_decay_1_s),
+            k_p=f(s.k_p_1_s), k_v=f(s.k_v_1_s), k_zeta=f(s.k_zeta_1_s), k_psi=float(s.k_psi_1_s),
+            k_omega=f(s.k_omega_1_s), do_lambda_v=f(s.do_lambda_v_1_s),
+            do_lambda_omega=f(s.do_lambda_omega_1_s), filter_omega=float(s.filter_omega_rad_s),
+            max_tilt_rad=float(s.max_tilt_rad), tm_min_g=float(s.tm_min_g),
+        )
+
+
+def _ppc_error(e: np.ndarray, rho: np.ndarray):
+    """(xi, w, M) of the error transformation; xi clamped to +-_XI_MAX."""
+    xi = np.clip(e / rho, -_XI_MAX, _XI_MAX)
+    return xi, np.arctanh(xi), 1.0 / (rho * (1.0 - xi * xi))
+
+
+class PPCController:
+    """Seed-003 law on the profile's seed-000 linear model (thrust + angular acceleration allocation)."""
+
+    def __init__(self, params: Wang2019Params, gains: PPCGains, rbf: dict, u_min_rad, u_max_rad, name: str = "ppc"):
+        self.name = name
+        self.params = params
+        self.gains = gains
+        self.alloc = LinearAllocation(params, u_min_rad, u_max_rad)
+        self._a = np.array(params.a_1_s)
+        self._b = np.array(params.b_1_s2)
+        self._j = np.array(params.inertia_kg_m2)
+        self._a_key = tuple(tuple(r) for r in params.a_1_s)
+        self._rbf = rbf
+        self.reset()
+
+    @classmethod
+    def from_profile(cls, profile, name: str = "ppc") -> "PPCController":
+        s = profile.gains(name)
+        rbf = {k: s[f"rbf_{k}"] for k in ("nodes", "span", "width", "gamma_v", "sigma_v", "gamma_omega", "sigma_omega")}
+        return cls(Wang2019Params.from_profile(profile), PPCGains.from_section(s), rbf,
+                   profile.u_min_rad, profile.u_max_rad, name=name)
+
+    # -- controller interface --------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget all history; the next update starts the performance functions and observers."""
+        r = self._rbf
+        self.nn_v = RBFNetwork(3, 3, r["nodes"], r["span"], r["width"], r["gamma_v"], r["sigma_v"])
+        self.nn_omega = RBFNetwork(3, 3, r["nodes"], r["span"], r["width"], r["gamma_omega"], r["sigma_omega"])
+        self.filt_zeta = CommandFilter(2, self.gains.filter_omega)
+        self.filt_omega = CommandFilter(3, self.gains.filter_omega)
+        self.d_v_hat = np.zeros(3)
+        self.d_omega_hat = np.zeros(3)
+        self._lumped_v = np.zeros(3)
+        self._lumped_o = np.zeros(3)
+        self.t0_s: float | None = None
+        self.rho_pos = self.gains.rho_pos
+        self.rho_yaw = self.gains.rho_yaw
+        self.envelope_violated = False
+        self._prev: tuple | None = None  # (vel, euler, rates) at the previous step
+        self._u_prev = np.zeros(4)
+
+    def feedback_applied(self, u_applied_rad) -> None:
+        """A lower layer applied a different input: the observers use it (saturation error)."""
+        self._u_prev = np.array(u_applied_rad, dtype=float)
+
+    def observer_status(self) -> ObserverStatus:
+        """Lumped disturbance estimates (RBF + NDO) in seed-000 names d1..d6 (dw, dr, du, dv, dp, dq)."""
+        dv, do = self._lumped_v, self._lumped_o
+        return ObserverStatus(names=DISTURBANCE_NAMES, d_hat=np.array([dv[2], do[2], dv[0], dv[1], do[0], do[1]]),
+                              d_hat_dot=np.zeros(6))
+
+    def envelope_m(self, t_s: float) -> np.ndarray:
+        """The prescribed position-error bound rho(t) per NED axis at absolute time ``t_s``."""
+        t0 = 0.0 if self.t0_s is None else self.t0_s
+        return self.rho_pos.derivs(t_s - t0)[0]
+
+    # -- model terms ---------------------------------------------------------------------------
+
+    def _thrust(self, w: float, dcol: float) -> float:
+        p = self.params
+        return -p.g_m_s2 + p.z_w_1_s * w + p.z_col_m_rad_s2 * dcol
+
+    def _vel_model(self, vel: np.ndarray, euler: np.ndarray, dcol: float) -> np.ndarray:
+        """g e3 + gamma Tm + W_V^T S(V): nominal V' (seed 003 Step 2 / seed 000 eq. 7)."""
+        phi, th, psi = euler
+        sf, cf, st, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
+        gamma = np.array([cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct])
+        h = gamma * self._thrust(vel[2], dcol)
+        h[2] += self.params.g_m_s2
+        return h + self.nn_v(vel)
+
+    def _update_observers(self, vel, euler, rates, dt_s: float) -> None:
+        """Chen NDOs with the applied (saturated) input in the model (see module docstring)."""
+        v0, e0, o0 = self._prev
+        u = self._u_prev
+        g = self.gains
+        h_v = 0.5 * (self._vel_model(v0, e0, u[0]) + self._vel_model(vel, euler, u[0]))
+        raw_v = (vel - v0) / dt_s - h_v
+        a = np.exp(-g.do_lambda_v * dt_s)
+        self.d_v_hat = a * self.d_v_hat + (1.0 - a) * raw_v
+        phi, phi1_inv = _zoh_rate_model(self._a_key, round(dt_s, 9))
+        gyro = -np.cross(o0, self._j * o0) / self._j
+        forced = self._b @ u + gyro + self.nn_omega(o0)
+        raw_o = phi1_inv @ ((rates - phi @ o0) / dt_s) - forced
+        a = np.exp(-g.do_lambda_omega * dt_s)
+        self.d_omega_hat = a * self.d_omega_hat + (1.0 - a) * raw_o
+
+    # -- the law ---------------------------------------------------------------------------
+
+    def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
+        """One control step; ``dt_s`` is the time since the previous call (ignored on the first)."""
+        pos, vel = np.asarray(est.pos_ned_m, float), np.asarray(est.vel_ned_m_s, float)
+        euler, rates = np.asarray(est.euler_rad, float), np.asarray(est.rates_frd_rad_s, float)
+        if not all(np.all(np.isfinite(a)) for a in (pos, vel, euler, rates)):
+            raise ValueError("ppc: non-finite state estimate")
+        first = self._prev is None
+        dt = min(max(float(dt_s), 1e-4), 0.5)
+        if first:
+            self._start(est, ref)
+        else:
+            self._update_observers(vel, euler, rates, dt)
+        cmd = self._law(est.t_s - self.t0_s, pos, vel, euler, rates, ref, dt, first)
+        if not (np.all(np.isfinite(cmd.u_rad)) and np.all(np.isfinite(cmd.u_unsat_rad))):
+            raise ValueError("ppc: non-finite command")
+        self._prev = (vel, euler, rates)
+        self._u_prev = cmd.u_rad.copy()
+        return cmd
+
+    def _start(self, est: StateEstimate, ref: Reference) -> None:
+        """Start rho(t) now; widen rho0 where the initial error exceeds 0.9 rho0 (B-R need |e(0)| < rho0)."""
+        self.t0_s = est.t_s
+        e0 = np.abs(np.asarray(est.pos_ned_m) - ref.pos_ned_m[0])
+        rp = self.gains.rho_pos
+        self.rho_pos = PerformanceFunction(np.maximum(rp.rho0, e0 / 0.9), rp.rho_inf, rp.decay_1_s)
+        ey = abs((est.euler_rad[2] - ref.yaw_rad[0] + math.pi) % (2 * math.pi) - math.pi)
+        ry = self.gains.rho_yaw
+        self.rho_yaw = PerformanceFunction(np.maximum(ry.rho0, ey / 0.9), ry.rho_inf, ry.decay_1_s)
+
+    def _law(self, t: float, pos, vel, euler, rates, ref: Reference, dt: float, first: bool) -> ControlCommand:
+        g, G = self.params.g_m_s2, self.gains
+        Pd = ref.pos_ned_m
+        # Step 1: position, prescribed performance
+        rho, rho_d, rho_dd = self.rho_pos.derivs(t)
+        e = pos - Pd[0]
+        if np.any(np.abs(e) >= rho):
+            self.envelope_violated = True
+        xi, w, M = _ppc_error(e, rho)
+        kp = G.k_p * self.rho_pos.rho_inf
+        v_d = Pd[1] + rho_d * xi - kp * w
+        xi_d = (vel - Pd[1] - rho_d * xi) / rho
+        w_d = xi_d / (1.0 - xi * xi)
+        v_d_dot = Pd[2] + rho_dd * xi + rho_d * xi_d - kp * w_d
+        # Step 2: thrust magnitude and direction
+        dv = vel - v_d
+        c_p = self.rho_pos.rho_inf**2
+        nn_v = self.nn_v(vel)
+        self._lumped_v = nn_v + self.d_v_hat
+        a_d = v_d_dot - G.k_v * dv - c_p * M * w - self._lumped_v
+        a_d[2] -= g
+        phi, th, psi = euler
+        sf, cf, st, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
+        r11, r12, r13 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+        r21, r22, r23 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+        r33 = cf * ct
+        tm = min(a_d[2] / r33, -G.tm_min_g * g)
+        zeta_d = a_d[:2] / tm
+        n = math.hypot(*zeta_d)
+        s_max = math.sin(G.max_tilt_rad)
+        if n > s_max:
+            zeta_d *= s_max / n
+        # Step 3: reduced attitude zeta = [r13, r23]
+        dz = np.array([r13, r23]) - zeta_d
+        if first:
+            self.filt_zeta.reset(zeta_d)
+            zeta_d_dot = np.zeros(2)
+        else:
+            zeta_d_dot = self.filt_zeta.update(zeta_d, dt)
+        Z = np.array([[-r12, r11], [-r22, r21]])
+        c_z = g
+        pq_d = np.linalg.solve(Z, zeta_d_dot - G.k_zeta * dz - tm * dv[:2] / c_z)
+        # Step 4: yaw, prescribed performance
+        rho_y, rho_y_d, _ = (v[0] for v in self.rho_yaw.derivs(t))
+        e_y = (psi - ref.yaw_rad[0] + math.pi) % (2 * math.pi) - math.pi
+        if abs(e_y) >= rho_y:
+            self.envelope_violated = True
+        xi_y, w_y, M_y = (float(v[0]) for v in _ppc_error(np.array([e_y]), np.array([rho_y])))
+        c_y = float(self.rho_yaw.rho_inf[0]) ** 2
+        psi_dot_d = ref.yaw_rad[1] + rho_y_d * xi_y - G.k_psi * self.rho_yaw.rho_inf[0] * w_y
+        r_d = (ct * psi_dot_d - sf * rates[1]) / cf
+        # Step 5: angular rates -> angular acceleration
+        om_d = np.array([pq_d[0], pq_d[1], r_d])
+        if first:
+            self.filt_omega.reset(om_d)
+            om_d_dot = np.zeros(3)
+        else:
+            om_d_dot = self.filt_omega.update(om_d, dt)
+        d_om = rates - om_d
+        cross = np.concatenate((c_z * Z.T @ dz, [c_y * M_y * (cf / ct) * w_y]))
+        alpha = om_d_dot - G.k_omega * d_om - cross
+        nn_o = self.nn_omega(rates)
+        self._lumped_o = nn_o + self.d_omega_hat
+        _, phi1_inv = _zoh_rate_model(self._a_key, round(dt, 9))
+        omega_dot_req = phi1_inv @ alpha - self._lumped_o
+        u_unsat, u_sat = self.alloc.inputs(tm, omega_dot_req, vel[2], rates)
+        # adaptation (sigma-modification), driven by the velocity and rate errors
+        if not first:
+            self.nn_v.update(vel, dv, dt)
+            self.nn_omega.update(rates, d_om, dt)
+        sat = tuple(bool(a != b) for a, b in zip(u_sat, u_unsat))
+        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=om_d,
+                              thrust_per_mass_m_s2=float(tm), saturated=sat)
