@@ -138,33 +138,40 @@ class RBFNetwork:
 
 
 @lru_cache(maxsize=64)
-def _filter_design(omega: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH discretisation of y'' = w^2 (u - y) - 2 w y' (critically damped)."""
-    m = np.zeros((3, 3))
+def _filter_design(omega: float, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact discretisation of y'' = w^2 (u - y) - 2 w y' (critically damped) with the input
+    interpolated linearly between samples (first-order hold): (Phi, Gamma_u0, Gamma_slope)."""
+    m = np.zeros((4, 4))
     m[0, 1] = 1.0
     m[1, 0], m[1, 1], m[1, 2] = -omega**2, -2.0 * omega, omega**2
+    m[2, 3] = 1.0
     e = expm(m * dt_s)
-    return e[:2, :2].copy(), e[:2, 2].copy()
+    return e[:2, :2].copy(), e[:2, 2].copy(), e[:2, 3].copy()
 
 
 class CommandFilter:
-    """Second-order command filter giving a virtual control's derivative (Farrell et al. 2009)."""
+    """Second-order command filter giving a virtual control's derivative (Farrell et al. 2009).
+
+    Driven by the linear interpolation of the sampled virtual control, so a ramp is differentiated
+    exactly in steady state (a zero-order hold would add half a sample of lag)."""
 
     def __init__(self, n: int, omega_rad_s: float):
         self.omega = float(omega_rad_s)
-        self.y = np.zeros(n)
-        self.yd = np.zeros(n)
+        self.reset(np.zeros(n))
 
     def reset(self, u: np.ndarray) -> None:
         self.y = np.array(u, dtype=float)
         self.yd = np.zeros_like(self.y)
+        self.u_prev = self.y.copy()
 
     def update(self, u: np.ndarray, dt_s: float) -> np.ndarray:
-        """Advance with input ``u`` over dt; returns the derivative estimate."""
-        phi, gam = _filter_design(self.omega, round(dt_s, 9))
-        y = phi[0, 0] * self.y + phi[0, 1] * self.yd + gam[0] * u
-        self.yd = phi[1, 0] * self.y + phi[1, 1] * self.yd + gam[1] * u
+        """Advance to the new sample ``u`` over dt; returns the derivative estimate."""
+        phi, g0, g1 = _filter_design(self.omega, round(dt_s, 9))
+        slope = (u - self.u_prev) / dt_s
+        y = phi[0, 0] * self.y + phi[0, 1] * self.yd + g0[0] * self.u_prev + g1[0] * slope
+        self.yd = phi[1, 0] * self.y + phi[1, 1] * self.yd + g0[1] * self.u_prev + g1[1] * slope
         self.y = y
+        self.u_prev = np.array(u, dtype=float)
         return self.yd
 
 
