@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heliflight.control.observers import GPIO, NonlinearDO
+from heliflight.control.observers import GPIO, GPIOBank, NonlinearDO
 from heliflight.models.wang2019 import Wang2019Params
 from heliflight.profile import Arr, Map, MapOf, Num, Str, Vec, register_controller_schema
 from heliflight.types import DISTURBANCE_NAMES, ControlCommand, ObserverStatus, Reference, StateEstimate
@@ -108,8 +108,10 @@ class BBSController:
             (self._b1[1][1] / det, -self._b1[0][1] / det),
             (-self._b1[1][0] / det, self._b1[0][0] / det),
         )
+        self._bank = None
         if estimator == "gpio":
             self.observers = {k: GPIO(_GPIO_KIND[k], observer_gains[k], name=k) for k in DISTURBANCE_NAMES}
+            self._bank = GPIOBank([self.observers[k] for k in DISTURBANCE_NAMES])
         elif estimator == "do":
             self.observers = {k: NonlinearDO(lam, name=k) for k, lam in zip(DISTURBANCE_NAMES, observer_gains)}
         else:
@@ -132,12 +134,16 @@ class BBSController:
 
     def reset(self) -> None:
         """Forget all history; the next update initialises the observers from its measurement."""
+        self.internals: tuple = ()
+        """(R1*, R1*', Omega1*, Omega1*') of the last update (seed 000 eqs. 30, 33), for diagnostics."""
         self._x_prev: list[float] | None = None
         self._u_prev: list[float] = [0.0, 0.0, 0.0, 0.0]
 
     def feedback_applied(self, u_applied_rad) -> None:
         """A lower layer (mixer, actuator limits) applied a different input: observers use it."""
         self._u_prev = [float(v) for v in u_applied_rad]
+        if self._x_prev is not None:
+            self._h_prev = self._model_terms(self._x_prev, self._u_prev)
 
     def observer_status(self) -> ObserverStatus:
         obs = self.observers
@@ -154,18 +160,23 @@ class BBSController:
         return [*est.pos_ned_m.tolist(), *est.vel_ned_m_s.tolist(), *est.euler_rad.tolist(), *est.rates_frd_rad_s.tolist()]
 
     def _init_observers(self, xs: list[float]) -> None:
-        for k, ob in self.observers.items():
+        """Remark 8: xi_1 (and xi_2) from the measurement (or all zeros), estimates zero."""
+        inits = []
+        for k in DISTURBANCE_NAMES:
+            ob = self.observers[k]
             if isinstance(ob, GPIO):
                 if self.observer_init == "zero":
-                    ob.reset()
+                    inits.append(None)
                 elif ob.kind == 12:
-                    ob.reset([xs[_GPIO_MEAS[k]], xs[_GPIO_MEAS[k] + 3]])
+                    inits.append([xs[_GPIO_MEAS[k]], xs[_GPIO_MEAS[k] + 3]])
                 else:
-                    ob.reset([xs[_GPIO_MEAS[k]]])
+                    inits.append([xs[_GPIO_MEAS[k]]])
             else:
                 ob.reset([xs[_DO_MEAS[k]]])
+        if self._bank is not None:
+            self._bank.reset(inits)
 
-    def _model_terms(self, xs: list[float], u: list[float]) -> dict[str, float]:
+    def _model_terms(self, xs: list[float], u: list[float]) -> list[float]:
         """Known model terms h_i of the observer channels (seed 000, after (12) and (14))."""
         pr = self.params
         g = pr.g_m_s2
@@ -178,23 +189,25 @@ class BBSController:
         tm = -g + pr.z_w_1_s * xs[5] + pr.z_col_m_rad_s2 * u[0]
         om = (p, q, r)
         rows = [sum(a[i][j] * om[j] for j in range(3)) + sum(b[i][j] * u[j] for j in range(4)) for i in range(3)]
-        return {
-            "d1": g + cf * ct * tm,
-            "d2": (jx - jy) / jz * p * q + rows[2],
-            "d3": (cf * st * cp + sf * sp) * tm,
-            "d4": (cf * st * sp - sf * cp) * tm,
-            "d5": (jy - jz) / jx * q * r + rows[0],
-            "d6": (jz - jx) / jy * p * r + rows[1],
-        }
+        return [
+            g + cf * ct * tm,  # h1 (d1)
+            (jx - jy) / jz * p * q + rows[2],  # h2 (d2)
+            (cf * st * cp + sf * sp) * tm,  # h3 (d3)
+            (cf * st * sp - sf * cp) * tm,  # h4 (d4)
+            (jy - jz) / jx * q * r + rows[0],  # h5 (d5)
+            (jz - jx) / jy * p * r + rows[1],  # h6 (d6)
+        ]
 
     def _update_observers(self, xs: list[float], dt_s: float) -> None:
         if self._x_prev is None:
             self._init_observers(xs)
             return
-        h = self._model_terms(self._x_prev, self._u_prev)
-        meas = _GPIO_MEAS if self.estimator == "gpio" else _DO_MEAS
-        for k, ob in self.observers.items():
-            ob.update(xs[meas[k]], h[k], dt_s)
+        h = self._h_prev
+        if self._bank is not None:
+            self._bank.update([xs[_GPIO_MEAS[k]] for k in DISTURBANCE_NAMES], h, dt_s)
+        else:
+            for i, k in enumerate(DISTURBANCE_NAMES):
+                self.observers[k].update(xs[_DO_MEAS[k]], h[i], dt_s)
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         """One control step; ``dt_s`` is the time since the previous call (ignored on the first)."""
@@ -203,6 +216,7 @@ class BBSController:
         cmd = self._law(xs, ref)
         self._x_prev = xs
         self._u_prev = cmd.u_rad.tolist()
+        self._h_prev = self._h_next
         return cmd
 
     def _law(self, xs: list[float], ref: Reference) -> ControlCommand:  # noqa: C901 (one equation chain)
@@ -341,6 +355,13 @@ class BBSController:
         dped_u = (r_star_d + (jy - jx) / jz * p * q - nr_terms - d2 + (cf / ct) * eps + G.k_r * e_r) / B[2][3]
         dped = min(max(dped_u, umin[3]), umax[3])
 
+        # known model terms h_i with the applied input, for the next observer prediction
+        pd_model = f1[0] + A[0][0] * p + A[0][1] * q + A[0][2] * r + B[0][0] * dcol + B[0][1] * dlon + B[0][2] * dlat
+        qd_model = qd - d6
+        rd_model = (jx - jy) / jz * p * q + nr_terms + B[2][3] * dped
+        self._h_next = [g + r33 * tm, rd_model, r13 * tm, r23 * tm, pd_model, qd_model]
+        # virtual controls and their analytic derivatives, for diagnostics and derivative tests
+        self.internals = (tuple(Rs), tuple(Rsd), oms, (a_vec[0] + m_vec[0] * s_impl, a_vec[1] + m_vec[1] * s_impl))
         u_cmd = np.array([dcol, dlon, dlat, dped])
         return ControlCommand(
             u_rad=u_cmd,

@@ -156,3 +156,49 @@ class NonlinearDO:
 
     def d_hat_derivative(self, k: int) -> float:
         return self.d if k == 0 else 0.0
+
+
+class GPIOBank:
+    """Several GPIOs advanced together as one block-diagonal linear system (same maths, one
+    matrix product instead of one per observer). The member GPIOs' ``x`` are views into the
+    bank's state, so their ``d_hat``/``d_hat_derivative`` stay valid."""
+
+    def __init__(self, observers: list[GPIO]):
+        self.observers = observers
+        sizes = [ob.n for ob in observers]
+        self._starts = np.cumsum([0] + sizes[:-1])
+        self.x = np.zeros(sum(sizes))
+        self._attach()
+        self._dt = None
+
+    def _attach(self) -> None:
+        for ob, s in zip(self.observers, self._starts):
+            ob.x = self.x[s : s + ob.n]
+
+    def reset(self, initials) -> None:
+        """``initials[i]`` initialises observer i (None: zeros)."""
+        for ob, init in zip(self.observers, initials):
+            ob.reset(init)
+        self.x[:] = np.concatenate([ob.x for ob in self.observers])
+        self._attach()
+
+    def _design(self, dt_s: float):
+        key = _dt_key(dt_s)
+        n = self.x.size
+        phi = np.zeros((n, n))
+        gam = np.zeros((n, len(self.observers)))
+        ell = np.zeros((n, len(self.observers)))
+        for i, (ob, s) in enumerate(zip(self.observers, self._starts)):
+            p, g, l_ = _gpio_design(ob.n, ob._h_index, ob.gains, key)
+            phi[s : s + ob.n, s : s + ob.n] = p
+            gam[s : s + ob.n, i] = g
+            ell[s : s + ob.n, i] = l_
+        self._dt, self._phi, self._gam, self._ell = dt_s, phi, gam, ell
+
+    def update(self, measurements, inputs, dt_s: float) -> np.ndarray:
+        if dt_s != self._dt:
+            self._design(dt_s)
+        xm = self._phi @ self.x + self._gam @ inputs
+        innov = np.asarray(measurements) - xm[self._starts]
+        np.add(xm, self._ell @ innov, out=self.x)
+        return self.x
