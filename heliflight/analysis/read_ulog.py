@@ -1,0 +1,121 @@
+"""Reader for PX4 ULog (.ulg) via pyulog (optional extra ``heliflight[ulog]``).
+
+pyulog decodes each topic into numpy arrays (held once, not copied: the Series share them).
+Times are ``timestamp`` (boot time, us) from the log start. Topics with several instances are
+named ``topic`` (instance 0) and ``topic[i]``.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from heliflight.analysis.series import LogData, Series, Signal, Signals, signal_from
+from heliflight.frames import euler_from_quaternion
+
+# PX4 vehicle_status.nav_state (msg/VehicleStatus.msg)
+NAV_STATE = {0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO_MISSION", 4: "AUTO_LOITER", 5: "AUTO_RTL",
+             10: "ACRO", 12: "DESCEND", 13: "TERMINATION", 14: "OFFBOARD", 15: "STAB", 17: "AUTO_TAKEOFF",
+             18: "AUTO_LAND", 19: "AUTO_FOLLOW_TARGET", 20: "AUTO_PRECLAND", 21: "ORBIT", 22: "AUTO_VTOL_TAKEOFF"}
+ARMED = 2  # vehicle_status.arming_state ARMING_STATE_ARMED (PX4 <= 1.13: 2; newer also 2)
+
+
+class MissingDependency(RuntimeError):
+    pass
+
+
+def load_ulog(path: str, progress: bool = False) -> LogData:
+    try:
+        from pyulog import ULog
+    except ImportError:
+        raise MissingDependency(f"{path}: reading ULog needs pyulog: pip install 'heliflight[ulog]'") from None
+    size = os.path.getsize(path)
+    log = LogData(path=path, format="ulog", file_size=size)
+    ulog = ULog(path)
+    # the time base: first sample of any topic with >= 2 samples (single samples are latched
+    # messages, often stamped long before or after the logged interval)
+    multi = [d.data["timestamp"] for d in ulog.data_list if len(d.data["timestamp"]) >= 2]
+    t0 = float(min(ts[0] for ts in multi)) if multi else float(ulog.start_timestamp)
+    t_last = float(max(ts[-1] for ts in multi)) if multi else t0
+    n = 0
+    t_end = (t_last - t0) * 1e-6
+    for d in ulog.data_list:
+        name = d.name if d.multi_id == 0 else f"{d.name}[{d.multi_id}]"
+        ts = d.data["timestamp"].astype(float)
+        t = (ts - t0) * 1e-6
+        cols = {k: v for k, v in d.data.items() if k != "timestamp" and v.dtype.kind in "iuf"}
+        log.series[name] = Series(name, t, {k: v.astype(float) for k, v in cols.items()})
+        log.counts[name] = len(t)
+        n += len(t)
+    log.n_messages = n
+    log.t_start_s, log.t_end_s = 0.0, t_end
+    log.bytes_read = size
+    log.meta.update({"start_timestamp_us": int(t0), "msg_info": dict(ulog.msg_info_dict)})
+    for m in ulog.logged_messages:
+        kind = "failsafe" if "failsafe" in m.message.lower() else "statustext"
+        log.events.append({"t_s": (m.timestamp - t0) * 1e-6, "kind": kind, "message": m.message,
+                           "data": {"level": m.log_level_str()}})
+    _status_events(log)
+    log.events.sort(key=lambda e: e["t_s"])
+    if ulog.file_corruption:
+        log.problem = (f"file corruption detected by pyulog (data after the corrupt part were skipped or "
+                       f"lost), data up to t={t_end:.3f} s")
+        log.complete = False
+    log.signals = ulog_signals(log)
+    return log
+
+
+def _status_events(log: LogData) -> None:
+    vs = log.series.get("vehicle_status")
+    if vs is None:
+        return
+    prev = {"nav_state": None, "arming_state": None, "failsafe": None}
+    for i, t in enumerate(vs.t_s):
+        t = float(t)
+        if "nav_state" in vs.cols:
+            ns = int(vs["nav_state"][i])
+            if ns != prev["nav_state"]:
+                mode = NAV_STATE.get(ns, f"NAV_STATE({ns})")
+                log.events.append({"t_s": t, "kind": "mode", "message": mode, "data": {"mode": mode, "nav_state": ns}})
+                prev["nav_state"] = ns
+        if "arming_state" in vs.cols:
+            armed = int(vs["arming_state"][i]) == ARMED
+            if armed != prev["arming_state"]:
+                if prev["arming_state"] is not None or armed:
+                    log.events.append({"t_s": t, "kind": "arm" if armed else "disarm",
+                                       "message": "armed" if armed else "disarmed", "data": {}})
+                prev["arming_state"] = armed
+        if "failsafe" in vs.cols:
+            fs = bool(vs["failsafe"][i])
+            if fs != prev["failsafe"]:
+                if fs:
+                    log.events.append({"t_s": t, "kind": "failsafe", "message": "PX4 failsafe active", "data": {}})
+                elif prev["failsafe"]:
+                    log.events.append({"t_s": t, "kind": "info", "message": "PX4 failsafe cleared", "data": {}})
+                prev["failsafe"] = fs
+
+
+def ulog_signals(log: LogData) -> Signals:
+    S = log.series.get
+    s = Signals()
+    s.pos_ned_m = signal_from(S("vehicle_local_position"), ("x", "y", "z"), "xyz", "m")
+    s.vel_ned_m_s = signal_from(S("vehicle_local_position"), ("vx", "vy", "vz"), "xyz", "m/s")
+    s.ref_pos_ned_m = (signal_from(S("vehicle_local_position_setpoint"), ("x", "y", "z"), "xyz", "m")
+                       or signal_from(S("trajectory_setpoint"), ("x", "y", "z"), "xyz", "m"))
+    if s.ref_pos_ned_m is not None:  # setpoints may be NaN for unused axes
+        ok = np.all(np.isfinite(s.ref_pos_ned_m.values), axis=1)
+        s.ref_pos_ned_m = Signal(s.ref_pos_ned_m.t_s[ok], s.ref_pos_ned_m.values[ok], tuple("xyz"), "m") if ok.any() else None
+    att = S("vehicle_attitude")
+    if att is not None and all(f"q[{i}]" in att.cols for i in range(4)):
+        q = np.column_stack([att[f"q[{i}]"] for i in range(4)])
+        eul = np.array([euler_from_quaternion(qq) if np.all(np.isfinite(qq)) and np.any(qq) else [np.nan] * 3 for qq in q])
+        s.euler_rad = Signal(att.t_s, eul, ("roll", "pitch", "yaw"), "rad")
+    s.rates_frd_rad_s = signal_from(S("vehicle_angular_velocity"), ("xyz[0]", "xyz[1]", "xyz[2]"), "pqr", "rad/s")
+    sc = S("sensor_combined")
+    s.gyro_rad_s = signal_from(sc, ("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"), "xyz", "rad/s")
+    s.accel_m_s2 = signal_from(sc, ("accelerometer_m_s2[0]", "accelerometer_m_s2[1]", "accelerometer_m_s2[2]"), "xyz", "m/s^2")
+    ao = S("actuator_outputs")
+    if ao is not None:
+        chans = [f"output[{i}]" for i in range(16) if f"output[{i}]" in ao.cols and np.any(ao.cols[f"output[{i}]"] != 0)]
+        s.inputs = signal_from(ao, chans, chans, "PWM us") if chans else None
+    return s
