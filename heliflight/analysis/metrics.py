@@ -94,9 +94,9 @@ def message_rates(log: LogData) -> dict[str, float]:
         s = log.series.get(name)
         if s is not None and len(s) >= 2:
             span = float(s.t_s[-1] - s.t_s[0])
-            rates[name] = round((len(s) - 1) / span, 3) if span > 0 else None
+            rates[name] = (len(s) - 1) / span if span > 0 else None
         else:
-            rates[name] = round(n / dur, 3) if dur > 0 else None
+            rates[name] = n / dur if dur > 0 else None
     return rates
 
 

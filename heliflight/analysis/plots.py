@@ -37,6 +37,18 @@ def _colors(n: int):
     return [f"C{i % 10}" for i in range(n)]
 
 
+def gapped(t: np.ndarray, v: np.ndarray, factor: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """Insert NaN rows where the sample interval exceeds ``factor`` x median, so lines break at
+    gaps (e.g. a reference that is only logged while a position controller runs)."""
+    if len(t) < 3:
+        return t, v
+    dt = np.diff(t)
+    big = np.nonzero(dt > factor * max(np.median(dt), 1e-9))[0]
+    if not big.size:
+        return t, v
+    return (np.insert(t, big + 1, np.nan), np.insert(v.astype(float), big + 1, np.nan, axis=0))
+
+
 def plot_path_3d(logs: Sequence[LogData], path: str) -> str | None:
     have = [l for l in logs if l.signals.pos_ned_m is not None]
     if not have:
@@ -49,7 +61,8 @@ def plot_path_3d(logs: Sequence[LogData], path: str) -> str | None:
         ax.plot(p[:, 1], p[:, 0], -p[:, 2], color=c, label=f"{l.label} estimate")
         r = l.signals.ref_pos_ned_m
         if r is not None:
-            ax.plot(r.values[:, 1], r.values[:, 0], -r.values[:, 2], "--", color=c, alpha=0.7, label=f"{l.label} reference")
+            _, rv = gapped(r.t_s, r.values)
+            ax.plot(rv[:, 1], rv[:, 0], -rv[:, 2], "--", color=c, alpha=0.7, label=f"{l.label} reference")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_zlabel("up [m]")
@@ -70,7 +83,8 @@ def plot_path_top(logs: Sequence[LogData], path: str) -> str | None:
         ax.plot(p[:1, 1], p[:1, 0], "o", color=c)
         r = l.signals.ref_pos_ned_m
         if r is not None:
-            ax.plot(r.values[:, 1], r.values[:, 0], "--", color=c, alpha=0.7, label=f"{l.label} reference")
+            _, rv = gapped(r.t_s, r.values)
+            ax.plot(rv[:, 1], rv[:, 0], "--", color=c, alpha=0.7, label=f"{l.label} reference")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal", adjustable="datalim")
@@ -87,7 +101,7 @@ def plot_error(logs: Sequence[LogData], path: str) -> str | None:
     plt = _plt()
     fig, axs = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for l, c in zip(have, _colors(len(have))):
-        t, err = tracking_error(l.signals.pos_ned_m, l.signals.ref_pos_ned_m)
+        t, err = gapped(*tracking_error(l.signals.pos_ned_m, l.signals.ref_pos_ned_m))
         for k, ax in enumerate(axs):
             ax.plot(t, err[:, k], color=c, lw=0.9, label=l.label)
     for k, (ax, a) in enumerate(zip(axs, "xyz")):

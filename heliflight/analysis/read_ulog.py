@@ -6,7 +6,11 @@ named ``topic`` (instance 0) and ``topic[i]``.
 """
 from __future__ import annotations
 
+import contextlib
+import io
+import mmap
 import os
+import struct
 
 import numpy as np
 
@@ -31,7 +35,9 @@ def load_ulog(path: str, progress: bool = False) -> LogData:
         raise MissingDependency(f"{path}: reading ULog needs pyulog: pip install 'heliflight[ulog]'") from None
     size = os.path.getsize(path)
     log = LogData(path=path, format="ulog", file_size=size)
-    ulog = ULog(path)
+    with contextlib.redirect_stdout(io.StringIO()) as said:  # pyulog prints its complaints
+        ulog = ULog(path)
+    complete_bytes, trunc = _framing_check(path, size)
     # the time base: first sample of any topic with >= 2 samples (single samples are latched
     # messages, often stamped long before or after the logged interval)
     multi = [d.data["timestamp"] for d in ulog.data_list if len(d.data["timestamp"]) >= 2]
@@ -49,7 +55,7 @@ def load_ulog(path: str, progress: bool = False) -> LogData:
         n += len(t)
     log.n_messages = n
     log.t_start_s, log.t_end_s = 0.0, t_end
-    log.bytes_read = size
+    log.bytes_read = complete_bytes
     log.meta.update({"start_timestamp_us": int(t0), "msg_info": dict(ulog.msg_info_dict)})
     for m in ulog.logged_messages:
         kind = "failsafe" if "failsafe" in m.message.lower() else "statustext"
@@ -57,12 +63,35 @@ def load_ulog(path: str, progress: bool = False) -> LogData:
                            "data": {"level": m.log_level_str()}})
     _status_events(log)
     log.events.sort(key=lambda e: e["t_s"])
+    problems = []
+    if trunc:
+        problems.append(f"{trunc}, after t={t_end:.3f} s")
     if ulog.file_corruption:
-        log.problem = (f"file corruption detected by pyulog (data after the corrupt part were skipped or "
-                       f"lost), data up to t={t_end:.3f} s")
+        note = " ".join(said.getvalue().split())[:200]
+        problems.append("file corruption detected by pyulog (corrupt messages skipped)" + (f": {note}" if note else ""))
+    if problems:
+        log.problem = "; ".join(problems)
         log.complete = False
     log.signals = ulog_signals(log)
     return log
+
+
+def _framing_check(path: str, size: int) -> tuple[int, str | None]:
+    """Walk the ULog message framing (16-byte header, then u16 size, u8 type, payload) to find
+    where the last complete message ends: (bytes, problem or None)."""
+    if size < 16:
+        return 0, f"truncated header ({size} of 16 bytes)"
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+        pos = 16
+        unpack = struct.Struct("<H").unpack_from
+        while pos + 3 <= size:
+            end = pos + 3 + unpack(buf, pos)[0]
+            if end > size:
+                return pos, f"truncated message at byte {pos} (needs {end - pos} bytes, {size - pos} left)"
+            pos = end
+        if pos < size:
+            return pos, f"truncated message header at byte {pos}"
+    return pos, None
 
 
 def _status_events(log: LogData) -> None:
