@@ -42,8 +42,10 @@ def _clean(obj):
 
 
 def run(logs: Sequence[str], html: str | None = None, json_path: str | None = None, plots: str | None = None,
-        fmt: str | None = None, progress: bool = False, quiet: bool = False, out=sys.stdout, err=sys.stderr) -> list[dict]:
+        fmt: str | None = None, progress: bool = False, quiet: bool = False, out=None, err=None) -> list[dict]:
     """Analyse the logs; raises LogFormatError (one line, names the file) for unreadable input."""
+    out = out or sys.stdout
+    err = err or sys.stderr
     loaded = []
     for path in logs:
         log = load_log(path, progress=progress, fmt=fmt)
