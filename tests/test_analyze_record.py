@@ -188,3 +188,21 @@ def test_bad_files_give_one_line_error(tmp_path: Path, capsys, content: bytes) -
 def test_missing_file(tmp_path: Path, capsys) -> None:
     assert cli_main(["analyze", str(tmp_path / "nope.tlog")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_progress_bar_only_after_delay() -> None:
+    import io
+
+    from heliflight.analysis.series import Progress
+
+    quiet = io.StringIO()
+    p = Progress("reading x", 100, force=True, delay_s=10.0, stream=quiet)
+    p(50)
+    p.close()
+    assert quiet.getvalue() == ""  # fast reads show nothing
+    shown = io.StringIO()
+    p = Progress("reading x", 100, force=True, delay_s=0.0, stream=shown)
+    p(50)
+    p.close()
+    assert "reading x" in shown.getvalue() and "50.0 %" in shown.getvalue()
+    assert not Progress("x", 1, stream=io.StringIO()).enabled  # not a TTY, not forced
