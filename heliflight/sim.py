@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from heliflight.control.registry import make_controller
+from heliflight.record_fields import cycle_row
 from heliflight.scenarios import Scenario, make_scenario  # noqa: F401  (re-export)
 from heliflight.types import DISTURBANCE_NAMES, StateEstimate
 from sitl.integrate import integrate_zoh
@@ -64,8 +65,13 @@ def simulate(
     duration_s: float | None = None,
     control_dt_s: float = 0.02,
     plant_dt_s: float = 0.002,
+    record=None,
 ) -> SimResult:
-    """Run ``controller_name`` (nominal parameters) on the scenario's (perturbed) plant."""
+    """Run ``controller_name`` (nominal parameters) on the scenario's (perturbed) plant.
+
+    ``record``: an open ``heliflight.recorder.RecordWriter`` with ``CYCLE_FIELDS`` to log every
+    control cycle into (the estimate is the true state: a simulation has no estimator).
+    """
     plant = make_plant(profile, np.random.default_rng(seed), scenario.perturb_fraction, scenario.disturbance)
     ctrl = make_controller(controller_name, profile)
     ctrl.reset()
@@ -87,11 +93,14 @@ def simulate(
         t = k * control_dt_s
         ref = scenario.trajectory(t)
         rigid = plant.rigid_state(xs)
-        cmd = ctrl.update(estimate_from_state(t, rigid), ref, control_dt_s)
+        est = estimate_from_state(t, rigid)
+        cmd = ctrl.update(est, ref, control_dt_s)
         u = cmd.u_rad.tolist()
         T[k], X[k], RP[k], RY[k], U[k], US[k] = t, rigid, ref.pos_ned_m[0], ref.yaw_rad[0], u, cmd.saturated
         DH[k] = observer_d_hat(ctrl)
         DT[k] = plant.true_disturbances(t, xs, u)
+        if record is not None:
+            record.write_cycle(cycle_row(t, est, ref, cmd, DH[k], DT[k], rigid[0:3], (control_dt_s, 0.0, 0.0, 0.0)))
         err = math.dist(rigid[0:3], ref.pos_ned_m[0].tolist())
         tilt = max(abs(rigid[6]), abs(rigid[7]))
         if not (all(math.isfinite(v) for v in xs) and err < DIVERGENCE_POS_ERR_M and tilt < DIVERGENCE_TILT_RAD):

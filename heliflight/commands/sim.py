@@ -22,7 +22,21 @@ def register(sub) -> None:
     p.add_argument("--plant-dt", type=float, default=0.002, help="RK4 plant step [s]")
     p.add_argument("--json", metavar="FILE", help="write the metrics as JSON (a list when several laws)")
     p.add_argument("--plot", metavar="FILE.png", help="write paths, errors and disturbance estimates")
+    p.add_argument("--record", metavar="FILE", help="write a flight record (one file per law: FILE, FILE.<law>)")
     p.set_defaults(func=run)
+
+
+def _open_record(path: str, i: int, name: str, profile, scenario, args):
+    from heliflight.record_fields import CYCLE_FIELDS
+    from heliflight.recorder import RecordWriter
+
+    p = Path(path) if i == 0 else Path(f"{path}.{name}")
+    meta = {
+        "controller": name, "airframe": profile.name, "mission": scenario.trajectory.name, "source": "sim",
+        "scenario": scenario.name, "seed": args.seed, "control_dt_s": args.control_dt,
+        "u_min_rad": list(profile.u_min_rad), "u_max_rad": list(profile.u_max_rad),
+    }
+    return RecordWriter(p, CYCLE_FIELDS, meta)
 
 
 def run(args) -> int:
@@ -44,12 +58,17 @@ def run(args) -> int:
     except ValueError as exc:
         raise UserError(str(exc)) from None
     results, rows = [], []
-    for name in controllers:
+    for i, name in enumerate(controllers):
+        rec = _open_record(args.record, i, name, profile, scenario, args) if args.record else None
         try:
             res = simulate(profile, name, scenario, seed=args.seed, duration_s=args.duration,
-                           control_dt_s=args.control_dt, plant_dt_s=args.plant_dt)
+                           control_dt_s=args.control_dt, plant_dt_s=args.plant_dt, record=rec)
         except ValueError as exc:
             raise UserError(str(exc)) from None
+        finally:
+            if rec is not None:
+                rec.close()
+                print(f"record: {rec.path}")
         results.append(res)
         rows.append(sim_metrics(res))
     print(f"airframe {profile.name}, scenario {scenario.name}, seed {args.seed}, control dt {args.control_dt} s")
