@@ -2,8 +2,9 @@
 
 Every law in ``heliflight.control.registry.FACTORIES`` is flown on every profile in
 ``hardware_profiles/`` (or the given subsets) with ``simulate``; each run perturbs the plant's
-parameters by U(+-perturb) with its own seed. A law without gains in a profile is reported as
-"no gains", a profile whose model has no SITL plant as "no plant"; neither stops the matrix.
+parameters by U(+-perturb) with its own seed. A law without gains in a profile (or without the
+model knowledge it needs, e.g. a ``linear_model`` section) is reported as "no gains", a profile
+whose model has no SITL plant as "no plant"; neither stops the matrix.
 Runs go to a process pool (``jobs``); results are ordered by their spec, so the tables do not
 depend on the number of workers.
 
@@ -107,7 +108,8 @@ def run_metrics(res) -> dict:
 
 def run_one(spec: RunSpec) -> RunResult:
     """One simulation; never raises (the status says what happened)."""
-    from heliflight.profile import load_profile
+    from heliflight.control.registry import make_controller
+    from heliflight.profile import ProfileError, load_profile
     from heliflight.sim import simulate
     from sitl.plants import PLANT_MODULES
 
@@ -116,6 +118,10 @@ def run_one(spec: RunSpec) -> RunResult:
         return RunResult(spec, profile.name, "no gains")
     if profile.model not in PLANT_MODULES:
         return RunResult(spec, profile.name, "no plant", message=f"no SITL plant for model '{profile.model}'")
+    try:  # model knowledge the law needs (e.g. a linear_model section) is part of its "gains"
+        make_controller(spec.law, profile)
+    except (ProfileError, ValueError) as exc:
+        return RunResult(spec, profile.name, "no gains", message=str(exc))
     try:
         sc = dataclasses.replace(scenario_for(profile, spec.scenario), perturb_fraction=spec.perturb_fraction)
         res = simulate(profile, spec.law, sc, seed=spec.seed, duration_s=spec.duration_s,

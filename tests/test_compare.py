@@ -122,3 +122,15 @@ def test_bad_input_is_a_one_line_error(argv, message, tmp_path, capsys):
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()  # nothing written before validation passed
+
+
+def test_law_that_cannot_be_built_for_an_airframe_is_no_gains(tmp_path):
+    """A pedal column of zeros makes the allocation singular: reported, not run, not a crash."""
+    from heliflight.compare import run_one
+
+    text = Path(load_profile("trex250_ppc").source_path).read_text()
+    text = text.replace("[-1.23, 0.0, 0.0, 451.7]", "[-1.23, 0.0, 0.0, 0.0]")
+    path = tmp_path / "trex_nopedal.yaml"
+    path.write_text(text)
+    r = run_one(RunSpec("ppc", str(path), "trex-figure8", 0, 1.0, 0.1))
+    assert r.status == "no gains" and "singular" in r.message

@@ -302,7 +302,9 @@ class PPCController:
         a = np.exp(-g.do_lambda_v * dt_s)
         self.d_v_hat = a * self.d_v_hat + (1.0 - a) * raw_v
         phi, phi1_inv = _zoh_rate_model(self._a_key, round(dt_s, 9))
-        gyro = -np.cross(o0, self._j * o0) / self._j
+        jx, jy, jz = self._j
+        p, q, r = o0
+        gyro = np.array([(jy - jz) / jx * q * r, (jz - jx) / jy * p * r, (jx - jy) / jz * p * q])  # -J^-1 (O x J O)
         forced = self._b @ u + gyro + self.nn_omega(o0)
         raw_o = phi1_inv @ ((rates - phi @ o0) / dt_s) - forced
         a = np.exp(-g.do_lambda_omega * dt_s)
