@@ -6,12 +6,14 @@ psi(0) = pi/12 against a zero yaw reference, +-10 % plant parameters (Monte Carl
 six disturbances from 20 s at equal accelerations, 80 s, control at 50 Hz.
 """
 import dataclasses
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from heliflight.cli import main
 from heliflight.control.registry import make_controller
 from heliflight.profile import load_profile
 from heliflight.scenarios import make_scenario
@@ -79,6 +81,9 @@ def test_trex_saturated_inputs_and_initial_offset_keep_the_envelope(tmp_path):
     assert res.u_sat[:, 1:3].any(), "the test must exercise saturation"
     assert_inside_limits(prof, res)
     assert np.all(np.abs(res.u_rad[:, 1:3]) <= 0.006 + 1e-12)
+    # the observers are told the applied (saturated) input: no windup of the estimates while saturated
+    sat = res.u_sat.any(axis=1)
+    assert np.all(np.abs(res.d_hat[sat]) <= np.abs(res.d_true).max(axis=0) + 0.2)
 
 
 def test_ppc_flies_seed000_plant_on_the_figure_eight():
@@ -96,3 +101,14 @@ def test_ppc_flies_seed000_plant_on_the_figure_eight():
     # the disturbance estimates (RBF + NDO, seed-000 names) follow the true lumped disturbances
     err = res.d_hat[late] - res.d_true[late]
     assert np.all(np.sqrt(np.mean(err**2, axis=0)) < 0.5 * np.sqrt(np.mean(res.d_true[late] ** 2, axis=0)))
+
+
+def test_selectable_in_heliflight_sim(tmp_path, capsys):
+    out = tmp_path / "m.json"
+    rc = main(["sim", "--controller", "ppc", "--airframe", "trex250_ppc", "--scenario", "trex-figure8",
+               "--duration", "10", "--json", str(out)])
+    assert rc == 0
+    m = json.loads(out.read_text())
+    m = m[0] if isinstance(m, list) else m
+    assert m["controller"] == "ppc" and not m["diverged"]
+    assert max(m["max_error_m"].values()) < 0.2
