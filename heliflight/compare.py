@@ -286,6 +286,11 @@ def write_outputs(results: list[RunResult], out_dir: Path) -> dict[str, Path]:
     write_markdown(rows, files["markdown"])
     write_csv(rows, files["csv"])
     write_runs_csv(results, files["runs"])
+    try:
+        import matplotlib  # noqa: F401  (optional: the 'plots' extra)
+    except ImportError:
+        print("heliflight compare: matplotlib not installed, no plots (pip install heliflight[plots])", file=sys.stderr)
+        return files
     for p in write_plots(rows, out_dir):
         files[p.stem] = p
     return files
