@@ -93,7 +93,7 @@ controllers:
     rbf_nodes: 7
     rbf_span: 2.0
     rbf_width: 2.0
-    rbf_gamma_v: 0.5
+    rbf_gamma_v: 2.0
     rbf_sigma_v: 0.1
     rbf_gamma_omega: 0.5
     rbf_sigma_omega: 0.1
