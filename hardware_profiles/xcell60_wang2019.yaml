@@ -98,6 +98,7 @@ controllers:
     rbf_gamma_omega: 0.5
     rbf_sigma_omega: 0.1
     do_lambda_v_1_s: [2.0, 2.0, 2.0]
-    do_lambda_omega_1_s: [5.0, 5.0, 5.0]
+    do_lambda_omega_1_s: [2.0, 2.0, 2.0]
     filter_omega_rad_s: 30.0
     max_tilt_rad: 0.5
+    max_rate_rad_s: 2.0

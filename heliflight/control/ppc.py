@@ -48,7 +48,8 @@ Not in the paper (named, stated):
   zero-order-hold period of the profile's linear rate model Omega' = A Omega + B U + ..., so the
   request passed to the allocation is phi1(A dt)^-1 alpha (phi1(M) = sum M^k / (k+1)!; -> alpha as
   dt -> 0). The rate observer uses the same exact discretisation.
-- Thrust and tilt are bounded (Tm <= -tm_min_g g; |zeta_d| <= sin(max_tilt_rad)), and if the initial
+- Thrust, tilt and rate commands are bounded (Tm <= -tm_min_g g; |zeta_d| <= sin(max_tilt_rad);
+  |p_d|, |q_d|, |r_d| <= max_rate_rad_s, the magnitude limit of command-filtered backstepping), and if the initial
   error is outside 0.9 rho0 the law widens rho0 for that axis (``envelope_m`` reports the envelope
   actually prescribed; its time origin is the first update).
 Inputs are produced through heliflight.control.allocation (the profile's linear_model) and
@@ -93,6 +94,7 @@ register_controller_schema(
             "do_lambda_omega_1_s": Arr((3,), 1e-3, 1e3),
             "filter_omega_rad_s": Num(1.0, 1e3),
             "max_tilt_rad": Num(0.05, 1.4),
+            "max_rate_rad_s": Num(0.1, 20.0),
             "tm_min_g": Num(0.0, 1.0, required=False, default=0.2),
         }
     ),
@@ -199,6 +201,7 @@ class PPCGains:
     do_lambda_omega: np.ndarray
     filter_omega: float
     max_tilt_rad: float
+    max_rate_rad_s: float
     tm_min_g: float
 
     @classmethod
@@ -210,7 +213,7 @@ class PPCGains:
             k_p=f(s.k_p_1_s), k_v=f(s.k_v_1_s), k_zeta=f(s.k_zeta_1_s), k_psi=float(s.k_psi_1_s),
             k_omega=f(s.k_omega_1_s), do_lambda_v=f(s.do_lambda_v_1_s),
             do_lambda_omega=f(s.do_lambda_omega_1_s), filter_omega=float(s.filter_omega_rad_s),
-            max_tilt_rad=float(s.max_tilt_rad), tm_min_g=float(s.tm_min_g),
+            max_tilt_rad=float(s.max_tilt_rad), max_rate_rad_s=float(s.max_rate_rad_s), tm_min_g=float(s.tm_min_g),
         )
 
 
@@ -393,7 +396,7 @@ class PPCController:
         psi_dot_d = ref.yaw_rad[1] + rho_y_d * xi_y - G.k_psi * self.rho_yaw.rho_inf[0] * w_y
         r_d = (ct * psi_dot_d - sf * rates[1]) / cf
         # Step 5: angular rates -> angular acceleration
-        om_d = np.array([pq_d[0], pq_d[1], r_d])
+        om_d = np.clip([pq_d[0], pq_d[1], r_d], -G.max_rate_rad_s, G.max_rate_rad_s)
         if first:
             self.filt_omega.reset(om_d)
             om_d_dot = np.zeros(3)
