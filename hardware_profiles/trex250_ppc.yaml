@@ -70,7 +70,7 @@ actuators:
 controllers:
   # Seed 003 law (heliflight/control/ppc.py, reconstructed); gains tuned here on trex-figure8 offline
   # and through the bridge against the SITL (20 ms latency, servo lag): k_omega 30 for the same
-  # reason as bbs below (15-20 oscillates with latency, 25-40 flies).
+  # reason as bbs below (15-20 oscillates with latency, 25-40 flies; bbs needs 40 with sensor noise).
   ppc:
     rho0_m: [1.0, 1.0, 1.0]           # rho_i(0), must exceed the initial error
     rho_inf_m: [0.25, 0.25, 0.25]     # steady-state bound
@@ -94,8 +94,9 @@ controllers:
     filter_omega_rad_s: 30.0
     max_tilt_rad: 0.5
     max_rate_rad_s: 3.0
+    c_zeta_g: 10.0                    # Lyapunov weight of d_zeta (x g): 1 (default) oscillates in rates output through the bridge
   # Seed 000 laws: the X-Cell gains of Wang et al. Sec. 4 (the law inverts this profile's own model),
-  # except k_omega1 = 30 (paper 13-14): the T-REX's rate loop must be well faster than its attitude
+  # except k_omega1 = 40 (paper 13-14): the T-REX's rate loop must be well faster than its attitude
   # loop once MAVLink latency (20 ms) and servo lag act; at 13-14 both laws oscillate in pitch at
   # ~10 rad/s and trip the tilt envelope through the bridge (measured against the SITL, wall clock).
   bbs-gpio:
@@ -106,7 +107,7 @@ controllers:
     k_p1: [3.8, 3.9]
     k_v1: [1.3, 1.2]
     k_r1: [10.0, 9.5]
-    k_omega1: [30.0, 30.0]
+    k_omega1: [40.0, 40.0]
     gpio_gains:
       d1: [10, 49, 118, 159, 114, 34]
       d2: [10, 48, 115, 154, 110, 32]
@@ -122,5 +123,5 @@ controllers:
     k_p1: [3.9, 4.0]
     k_v1: [1.4, 1.3]
     k_r1: [10.1, 9.6]
-    k_omega1: [30.0, 30.0]
+    k_omega1: [40.0, 40.0]
     do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]

@@ -38,7 +38,8 @@ RECONSTRUCTION of that structure from the literature the paper cites:
 - Rates (Step 5, eqs. 59-66): alpha = Omega_d' - K_Omega dOmega - [c_zeta Z^T d_zeta;
   c_psi M_psi (cos phi / cos theta) w_psi] - W_O^T S(Omega) - d_O_hat.
 Lyapunov weights (our choice, for consistent units): V1 = sum c_P,i w_i^2 / 2 with
-c_P,i = rho_inf,i^2 (1/s^2), V3 = c_zeta |d_zeta|^2 / 2 with c_zeta = g, c_psi = rho_inf_psi^2.
+c_P,i = rho_inf,i^2 (1/s^2), V3 = c_zeta |d_zeta|^2 / 2 with c_zeta = c_zeta_g g (default g),
+c_psi = rho_inf_psi^2.
 
 Not in the paper (named, stated):
 - Virtual-control derivatives zeta_d' and Omega_d' come from second-order critically damped command
@@ -96,6 +97,7 @@ register_controller_schema(
             "max_tilt_rad": Num(0.05, 1.4),
             "max_rate_rad_s": Num(0.1, 20.0),
             "tm_min_g": Num(0.0, 1.0, required=False, default=0.2),
+            "c_zeta_g": Num(0.01, 100.0, required=False, default=1.0),
         }
     ),
 )
@@ -203,6 +205,7 @@ class PPCGains:
     max_tilt_rad: float
     max_rate_rad_s: float
     tm_min_g: float
+    c_zeta_g: float
 
     @classmethod
     def from_section(cls, s) -> "PPCGains":
@@ -214,6 +217,7 @@ class PPCGains:
             k_omega=f(s.k_omega_1_s), do_lambda_v=f(s.do_lambda_v_1_s),
             do_lambda_omega=f(s.do_lambda_omega_1_s), filter_omega=float(s.filter_omega_rad_s),
             max_tilt_rad=float(s.max_tilt_rad), max_rate_rad_s=float(s.max_rate_rad_s), tm_min_g=float(s.tm_min_g),
+            c_zeta_g=float(s.c_zeta_g),
         )
 
 
@@ -384,7 +388,7 @@ class PPCController:
         else:
             zeta_d_dot = self.filt_zeta.update(zeta_d, dt)
         Z = np.array([[-r12, r11], [-r22, r21]])
-        c_z = g
+        c_z = G.c_zeta_g * g
         pq_d = np.linalg.solve(Z, zeta_d_dot - G.k_zeta * dz - tm * dv[:2] / c_z)
         # Step 4: yaw, prescribed performance
         rho_y, rho_y_d, _ = (v[0] for v in self.rho_yaw.derivs(t))
