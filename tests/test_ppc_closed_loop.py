@@ -56,7 +56,7 @@ def test_trex_figure8_errors_inside_prescribed_envelope(seed):
     e, e_yaw = errors(res)
     assert np.all(e < rho), (e / rho).max(axis=0)  # at every sample, every axis
     assert np.all(e_yaw < rho_yaw)
-    # measured (seed 0): max |e|/rho = 0.10, 0.16, 0.08; RMS error 5, 6, 9 mm
+    # measured (seed 0): max |e|/rho = 0.09, 0.19, 0.08; RMS error 6, 7, 9 mm
     assert (e / rho).max() < 0.5
     assert np.all(np.sqrt(np.mean(e**2, axis=0)) < 0.03)
     assert_inside_limits(prof, res)
@@ -88,7 +88,7 @@ def test_trex_saturated_inputs_and_initial_offset_keep_the_envelope(tmp_path):
 
 def test_ppc_flies_seed000_plant_on_the_figure_eight():
     """The X-Cell of seed 000 on its own paper scenario (climbing figure eight, disturbances from 20 s,
-    +-10 % parameters): same envelope claim; measured RMS 6, 20, 26 mm, max |e|/rho 0.25."""
+    +-10 % parameters): same envelope claim; measured RMS 9, 25, 26 mm, max |e|/rho 0.33."""
     prof, res, rho, rho_yaw, _ = fly("xcell60_wang2019", make_scenario("wang2019"), 0)
     assert not res.diverged and res.duration_s == pytest.approx(80.0)
     e, e_yaw = errors(res)
