@@ -1,0 +1,166 @@
+"""The simulated autopilot's own controllers: the baseline the bridge's laws must beat.
+
+A cascade like ArduPilot's guided mode (AC_PosControl -> AC_AttitudeControl -> rate PIDs):
+    position P -> velocity PI (+ feed-forward) -> acceleration -> lean angles + thrust
+    -> attitude P (ATC_ANG_*_P 4.5) -> body-rate PI with model feed-forward -> [dcol, dlon, dlat, dped].
+The rate loop inverts the profile's hover-linearised seed-000 model (Wang et al. 2019, eq. 7) via
+``heliflight.control.allocation`` for feed-forward (it cancels the rotor damping A Omega and the
+collective-to-yaw coupling) and closes a PI on the rate error. Thrust: az = g + r33 Tm (eq. 7),
+collective from Tm by the same model. Gains are per airframe under the profile's ``sitl:`` section.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from heliflight.control.allocation import LinearAllocation
+
+G = 9.80665
+
+
+@dataclass(frozen=True)
+class ApGains:
+    rate_kp_rp_1_s: float = 20.0  # roll/pitch rate P: desired angular accel per rate error
+    rate_ki_rp_1_s2: float = 40.0
+    rate_kp_yaw_1_s: float = 8.0
+    rate_ki_yaw_1_s2: float = 8.0
+    ang_p_rp_1_s: float = 4.5  # ArduPilot ATC_ANG_RLL_P / ATC_ANG_PIT_P default
+    ang_p_yaw_1_s: float = 4.5  # ATC_ANG_YAW_P default
+    pos_xy_p_1_s: float = 1.0  # PSC_POSXY_P default
+    vel_xy_p_1_s: float = 1.5  # PSC_VELXY_P (heli-typical, below the multicopter 2.0)
+    vel_xy_i_1_s2: float = 0.5
+    pos_z_p_1_s: float = 1.0  # PSC_POSZ_P default
+    vel_z_p_1_s: float = 3.0
+    vel_z_i_1_s2: float = 1.5
+    max_lean_rad: float = 0.35  # ~20 deg
+    max_rate_rad_s: float = 3.0
+    speed_xy_m_s: float = 5.0  # WPNAV_SPEED
+    speed_up_m_s: float = 2.5  # WPNAV_SPEED_UP / PILOT_SPEED_UP
+    speed_dn_m_s: float = 1.5  # WPNAV_SPEED_DN
+    land_speed_m_s: float = 0.5  # LAND_SPEED
+
+    @classmethod
+    def from_sitl(cls, s, envelope=None) -> "ApGains":
+        kw = {f.name: float(s[f.name]) for f in fields(cls) if f.name in s}
+        if envelope is not None:
+            kw.setdefault("max_rate_rad_s", float(envelope.max_rate_rad_s))
+            kw.setdefault("max_lean_rad", min(cls.max_lean_rad, float(envelope.max_tilt_rad)))
+        return cls(**kw)
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+class ApController:
+    """Cascaded controllers on the autopilot's own estimate; pure apart from integrator state."""
+
+    def __init__(self, alloc: LinearAllocation, gains: ApGains, dt_s: float):
+        self.alloc = alloc
+        self.g = gains
+        self.dt = dt_s
+        self.gravity = alloc.params.g_m_s2
+        self.reset()
+
+    def reset(self) -> None:
+        self._rate_i = [0.0, 0.0, 0.0]
+        self._vel_i = [0.0, 0.0, 0.0]
+        self._sat = (False, False, False, False)
+
+    def feedback_saturation(self, saturated) -> None:
+        """Mixer limit flags (col, lon, lat, ped): integrators on those axes freeze."""
+        self._sat = tuple(bool(s) for s in saturated)
+
+    # -- rate loop ---------------------------------------------------------------------------
+
+    def rates(self, est, rates_cmd, dcol_rad: float) -> list[float]:
+        """Body-rate PI with model feed-forward; ``dcol_rad`` is passed through."""
+        g = self.g
+        om = est.rates_frd_rad_s
+        mr = g.max_rate_rad_s
+        cmd = [_clip(float(v), -mr, mr) for v in rates_cmd]
+        err = [c - o for c, o in zip(cmd, om)]
+        kp = (g.rate_kp_rp_1_s, g.rate_kp_rp_1_s, g.rate_kp_yaw_1_s)
+        ki = (g.rate_ki_rp_1_s2, g.rate_ki_rp_1_s2, g.rate_ki_yaw_1_s2)
+        sat_axis = (self._sat[2], self._sat[1], self._sat[3])  # roll<-lat, pitch<-lon, yaw<-ped
+        for i in range(3):
+            if not sat_axis[i]:
+                self._rate_i[i] = _clip(self._rate_i[i] + ki[i] * err[i] * self.dt, -50.0, 50.0)
+        omega_dot = [kp[i] * err[i] + self._rate_i[i] for i in range(3)]
+        p = self.alloc.params
+        w = est.vel_ned_m_s[2]
+        tm = -p.g_m_s2 + p.z_w_1_s * w + p.z_col_m_rad_s2 * dcol_rad
+        u_unsat, _ = self.alloc.inputs(tm, omega_dot, w, om)
+        return [float(dcol_rad)] + [float(v) for v in u_unsat[1:]]
+
+    # -- attitude loop -----------------------------------------------------------------------
+
+    def attitude_rates(self, est, roll_rad: float, pitch_rad: float, yaw_rad: float, yaw_rate_ff: float = 0.0):
+        """Euler-angle P -> body-rate command (inverse of H(Theta), seed 000 Sec. 2.3)."""
+        g = self.g
+        phi, th, psi = est.euler_rad
+        e_phi = roll_rad - phi
+        e_th = pitch_rad - th
+        e_psi = math.remainder(yaw_rad - psi, 2.0 * math.pi)
+        d_phi = g.ang_p_rp_1_s * e_phi
+        d_th = g.ang_p_rp_1_s * e_th
+        d_psi = g.ang_p_yaw_1_s * e_psi + yaw_rate_ff
+        sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
+        # Omega = H^-1 Theta':  p = phi' - s_theta psi', q = c_phi theta' + s_phi c_theta psi',
+        # r = -s_phi theta' + c_phi c_theta psi'
+        return [d_phi - st * d_psi, cf * d_th + sf * ct * d_psi, -sf * d_th + cf * ct * d_psi]
+
+    def dcol_for_accel_z(self, est, acc_z_ned_m_s2: float) -> float:
+        """Collective for a vertical NED acceleration at the current tilt (angle boost)."""
+        phi, th, _ = est.euler_rad
+        r33 = max(math.cos(phi) * math.cos(th), 0.5)
+        tm = min((acc_z_ned_m_s2 - self.gravity) / r33, -0.2 * self.gravity)
+        return float(self.alloc.dcol_for_thrust(tm, est.vel_ned_m_s[2]))
+
+    # -- position / velocity loops -----------------------------------------------------------
+
+    def velocity_z(self, est, vel_z_cmd: float, acc_ff: float = 0.0) -> float:
+        """Vertical velocity PI (NED, down positive) -> dcol."""
+        g = self.g
+        vz_cmd = _clip(vel_z_cmd, -g.speed_up_m_s, g.speed_dn_m_s)
+        err = vz_cmd - est.vel_ned_m_s[2]
+        if not self._sat[0]:
+            self._vel_i[2] = _clip(self._vel_i[2] + g.vel_z_i_1_s2 * err * self.dt, -4.0, 4.0)
+        acc = g.vel_z_p_1_s * err + self._vel_i[2] + acc_ff
+        return self.dcol_for_accel_z(est, _clip(acc, -0.8 * self.gravity, 0.8 * self.gravity))
+
+    def position(self, est, pos_ned_m, vel_ff=(0.0, 0.0, 0.0), acc_ff=(0.0, 0.0, 0.0),
+                 yaw_rad: float | None = None, yaw_rate_ff: float = 0.0, vel_only: bool = False) -> list[float]:
+        """Full cascade to [dcol, dlon, dlat, dped]; ``vel_only`` skips the position P."""
+        g = self.g
+        p, v = est.pos_ned_m, est.vel_ned_m_s
+        if vel_only:
+            vcmd = [float(vel_ff[i]) for i in range(3)]
+        else:
+            vcmd = [g.pos_xy_p_1_s * (pos_ned_m[0] - p[0]) + vel_ff[0],
+                    g.pos_xy_p_1_s * (pos_ned_m[1] - p[1]) + vel_ff[1],
+                    g.pos_z_p_1_s * (pos_ned_m[2] - p[2]) + vel_ff[2]]
+        sxy = math.hypot(vcmd[0], vcmd[1])
+        if sxy > g.speed_xy_m_s:
+            vcmd[0] *= g.speed_xy_m_s / sxy
+            vcmd[1] *= g.speed_xy_m_s / sxy
+        acc = [0.0, 0.0]
+        for i in range(2):
+            err = vcmd[i] - v[i]
+            self._vel_i[i] = _clip(self._vel_i[i] + g.vel_xy_i_1_s2 * err * self.dt, -3.0, 3.0)
+            acc[i] = g.vel_xy_p_1_s * err + self._vel_i[i] + acc_ff[i]
+        dcol = self.velocity_z(est, vcmd[2], acc_ff[2])
+        # lean angles for the horizontal acceleration (thrust vector tilt, yaw frame)
+        amax = self.gravity * math.tan(g.max_lean_rad)
+        an = math.hypot(acc[0], acc[1])
+        if an > amax:
+            acc = [a * amax / an for a in acc]
+        psi = est.euler_rad[2]
+        yaw_t = psi if yaw_rad is None else yaw_rad
+        c, s = math.cos(psi), math.sin(psi)
+        a_fwd = c * acc[0] + s * acc[1]
+        a_right = -s * acc[0] + c * acc[1]
+        pitch = math.atan2(-a_fwd, self.gravity)
+        roll = math.atan2(a_right * math.cos(pitch), self.gravity)
+        rates = self.attitude_rates(est, roll, pitch, yaw_t, yaw_rate_ff)
+        return self.rates(est, rates, dcol)

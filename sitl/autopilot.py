@@ -1,0 +1,473 @@
+"""The simulated autopilot: modes, arming, parameters, setpoints, failsafes (no I/O).
+
+Driven by the server: message handlers take plain values (already decoded from MAVLink) and
+``step(t_us, est)`` returns the input command [dcol, dlon, dlat, dped] (rad from trim) that the
+simulator mixes into servo outputs. Events for STATUSTEXT are queued in ``events``.
+
+Flavours (wire semantics of the SITL <-> bridge contract):
+- ArduPilot (ArduCopter TradHeli): custom_mode STABILIZE 0, ACRO 1, ALT_HOLD 2, GUIDED 4, LOITER 5,
+  RTL 6, LAND 9. Setpoints act in GUIDED; rate/attitude/velocity/actuator streams older than
+  GUID_TIMEOUT -> hold position, still GUIDED (a position target persists, as in ArduCopter).
+  SET_ATTITUDE_TARGET thrust is a climb rate (0.5 = hold) unless GUID_OPTIONS bit 3 (8) is set.
+- PX4: custom_mode = main << 16 | sub << 24. OFFBOARD is refused unless setpoints stream at
+  > 2 Hz; no setpoint for COM_OF_LOSS_T -> COM_OBL_RC_ACT (no RC in SITL: hold = AUTO.LOITER,
+  4 = land). Takeoff altitude (param7) is AMSL as in PX4 (NaN -> MIS_TAKEOFF_ALT above home).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+from sitl.apcontrol import ApController
+
+ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+
+
+def px4_mode(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+PX4_MODES = {
+    "MANUAL": px4_mode(1), "ALTCTL": px4_mode(2), "POSCTL": px4_mode(3),
+    "AUTO.TAKEOFF": px4_mode(4, 2), "AUTO.LOITER": px4_mode(4, 3), "AUTO.RTL": px4_mode(4, 5),
+    "AUTO.LAND": px4_mode(4, 6), "ACRO": px4_mode(5), "OFFBOARD": px4_mode(6), "STABILIZED": px4_mode(7),
+}
+FLAVOURS = ("ardupilot", "px4")
+
+# MAV_RESULT, MAV_SEVERITY, MAV_STATE, MAV_MODE_FLAG values (MAVLink common.xml)
+ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+STATE_STANDBY, STATE_ACTIVE, STATE_CRITICAL = 3, 4, 5
+FLAG_CUSTOM, FLAG_AUTO, FLAG_GUIDED, FLAG_STABILIZE, FLAG_MANUAL, FLAG_ARMED = 1, 4, 8, 16, 64, 128
+FORCE_DISARM_MAGIC = 21196
+
+# name -> (default, is_integer)
+ARDUPILOT_PARAMS = {
+    "SYSID_THISMAV": (1, True), "SYSID_MYGCS": (255, True), "FRAME_CLASS": (6, True),
+    "GUID_TIMEOUT": (3.0, False), "GUID_OPTIONS": (0, True),
+    "FS_GCS_ENABLE": (0, True), "FS_GCS_TIMEOUT": (5.0, False),
+    "WPNAV_SPEED": (500.0, False), "WPNAV_SPEED_UP": (250.0, False), "WPNAV_SPEED_DN": (150.0, False),
+    "LAND_SPEED": (50.0, False), "H_SW_TYPE": (3, True),
+}
+PX4_PARAMS = {
+    "MAV_SYS_ID": (1, True), "SYSID_MYGCS": (255, True),
+    "COM_OF_LOSS_T": (1.0, False), "COM_OBL_RC_ACT": (0, True),
+    "NAV_DLL_ACT": (0, True), "COM_DL_LOSS_T": (10.0, False),
+    "MIS_TAKEOFF_ALT": (2.5, False), "MPC_XY_CRUISE": (5.0, False),
+    "MPC_Z_VEL_MAX_UP": (2.5, False), "MPC_LAND_SPEED": (0.5, False),
+}
+
+# setpoint kinds
+RATES, ATTITUDE, POSITION, VELOCITY, ACTUATORS = "rates", "attitude", "position", "velocity", "actuators"
+
+
+@dataclass
+class Setpoint:
+    kind: str
+    t_us: int
+    pos_ned_m: tuple = (0.0, 0.0, 0.0)
+    vel_ned_m_s: tuple = (0.0, 0.0, 0.0)
+    acc_ned_m_s2: tuple = (0.0, 0.0, 0.0)
+    yaw_rad: float | None = None
+    yaw_rate_rad_s: float = 0.0
+    rates_frd_rad_s: tuple = (0.0, 0.0, 0.0)
+    euler_rad: tuple = (0.0, 0.0, 0.0)
+    thrust01: float | None = None  # None: thrust ignored (hold vertical speed 0)
+    u_rad: tuple = (0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass
+class Hold:
+    pos_ned_m: tuple
+    yaw_rad: float
+
+
+@dataclass
+class Autopilot:
+    flavour: str
+    ctl: ApController
+    amap: object  # heliflight.mixing.ActuatorMap
+    dt_s: float
+    home_alt_m: float = 0.0
+    armed: bool = False
+    mode: int = 0
+    params: dict = field(default_factory=dict)
+    events: list = field(default_factory=list)  # (severity, text)
+    failsafe: str = ""
+    landed: bool = True
+    setpoint: Setpoint | None = None
+    hold: Hold | None = None
+    takeoff_alt_m: float = 0.0
+    last_gcs_heartbeat_us: int | None = None
+    t_us: int = 0
+    _sp_times: deque = field(default_factory=lambda: deque(maxlen=8))
+    _landed_since_us: int | None = None
+    _est: object = None
+    _last_sp: Setpoint | None = None
+
+    def __post_init__(self):
+        if self.flavour not in FLAVOURS:
+            raise ValueError(f"flavour must be one of {list(FLAVOURS)}, got {self.flavour!r}")
+        table = ARDUPILOT_PARAMS if self.flavour == "ardupilot" else PX4_PARAMS
+        self.param_types = {k: isint for k, (_, isint) in table.items()}
+        self.params = {k: float(v) for k, (v, _) in table.items()} | self.params
+        self.mode = self.modes["STABILIZE" if self.ardupilot else "POSCTL"] if not self.mode else self.mode
+
+    # -- names -----------------------------------------------------------------------------
+
+    @property
+    def ardupilot(self) -> bool:
+        return self.flavour == "ardupilot"
+
+    @property
+    def modes(self) -> dict:
+        return ARDUPILOT_MODES if self.ardupilot else PX4_MODES
+
+    @property
+    def mode_name(self) -> str:
+        for k, v in self.modes.items():
+            if v == self.mode:
+                return k
+        return f"MODE_{self.mode}"
+
+    def _in(self, *names: str) -> bool:
+        return self.mode_name in names
+
+    @property
+    def offboard(self) -> bool:
+        return self._in("GUIDED") if self.ardupilot else self._in("OFFBOARD")
+
+    def event(self, text: str, severity: int = SEV_INFO) -> None:
+        self.events.append((severity, text[:50]))
+
+    # -- heartbeat fields ------------------------------------------------------------------
+
+    def base_mode(self) -> int:
+        b = FLAG_CUSTOM | FLAG_STABILIZE
+        if self.ardupilot:
+            b |= FLAG_MANUAL
+            if self._in("GUIDED", "RTL", "LAND"):
+                b |= FLAG_GUIDED
+        elif self.mode_name.startswith("AUTO"):
+            b |= FLAG_AUTO | FLAG_GUIDED
+        elif self._in("OFFBOARD", "POSCTL"):
+            b |= FLAG_GUIDED
+        else:
+            b |= FLAG_MANUAL
+        return b | (FLAG_ARMED if self.armed else 0)
+
+    def system_status(self) -> int:
+        if self.failsafe:
+            return STATE_CRITICAL
+        return STATE_ACTIVE if self.armed else STATE_STANDBY
+
+    # -- parameters ------------------------------------------------------------------------
+
+    def param_set(self, name: str, value: float) -> bool:
+        if name not in self.params or not math.isfinite(value):
+            self.event(f"PARAM_SET: unknown or bad {name}", SEV_WARNING)
+            return False
+        self.params[name] = float(round(value)) if self.param_types[name] else float(value)
+        return True
+
+    # -- GCS link --------------------------------------------------------------------------
+
+    def gcs_heartbeat(self, src_system: int) -> None:
+        if src_system == int(self.params["SYSID_MYGCS"]):
+            self.last_gcs_heartbeat_us = self.t_us
+
+    # -- modes and arming ------------------------------------------------------------------
+
+    def _capture_hold(self) -> None:
+        e = self._est
+        if e is None:
+            self.hold = Hold((0.0, 0.0, 0.0), 0.0)
+        else:
+            self.hold = Hold(tuple(e.pos_ned_m), e.euler_rad[2])
+
+    def _enter(self, custom_mode: int) -> None:
+        if custom_mode != self.mode:
+            self.mode = custom_mode
+            self.ctl.reset()
+            self._capture_hold()
+        if not self.offboard:
+            self.setpoint = None
+        elif not self.ardupilot and self.stream_ok():
+            self.setpoint = self._last_sp  # PX4 flies the setpoint already streaming
+        self.failsafe = ""
+
+    def stream_ok(self) -> bool:
+        """PX4: setpoints already streaming at > 2 Hz (last three within 1 s, newest < 0.5 s old)."""
+        ts = list(self._sp_times)
+        return len(ts) >= 3 and self.t_us - ts[-1] < 500_000 and ts[-1] - ts[-3] < 1_000_000
+
+    def set_mode(self, custom_mode: int, source: str = "gcs") -> int:
+        if custom_mode not in self.modes.values():
+            self.event(f"Unknown mode {custom_mode}", SEV_WARNING)
+            return DENIED
+        name = [k for k, v in self.modes.items() if v == custom_mode][0]
+        if name == "OFFBOARD" and not self.stream_ok():
+            self.event("Offboard refused: no setpoint stream >2Hz", SEV_WARNING)
+            return DENIED
+        if name == "AUTO.TAKEOFF":
+            return self.takeoff(float("nan"))
+        self._enter(custom_mode)
+        return ACCEPTED
+
+    def set_mode_px4(self, main: int, sub: int) -> int:
+        return self.set_mode(px4_mode(int(main), int(sub)))
+
+    def arm(self, arm: bool, force: bool = False) -> int:
+        if arm == self.armed:
+            return ACCEPTED
+        if arm:
+            if self._in("LAND", "RTL", "AUTO.LAND", "AUTO.RTL"):
+                self.event(f"Arm: mode {self.mode_name} not armable", SEV_WARNING)
+                return DENIED
+            if self._in("OFFBOARD") and not self.stream_ok():
+                self.event("Arm refused: no offboard setpoint stream", SEV_WARNING)
+                return DENIED
+            self.armed = True
+            self.ctl.reset()
+            self._capture_hold()
+            self.event("Arming motors")
+            return ACCEPTED
+        if not self.landed and not force:
+            self.event("Disarm refused: flying", SEV_WARNING)
+            return DENIED
+        self.armed = False
+        self.event("Disarming motors")
+        return ACCEPTED
+
+    def takeoff(self, alt_param: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF: ArduPilot in GUIDED, param7 m above home; PX4 param7 AMSL."""
+        if self.ardupilot:
+            if not self._in("GUIDED") or not self.armed:
+                self.event("Takeoff: need GUIDED and armed", SEV_WARNING)
+                return DENIED
+            alt = alt_param
+        else:
+            alt = self.params["MIS_TAKEOFF_ALT"] if not math.isfinite(alt_param) else alt_param - self.home_alt_m
+        if not (math.isfinite(alt) and 0.5 <= alt <= 500.0):
+            self.event("Takeoff: bad altitude", SEV_WARNING)
+            return DENIED
+        if not self.landed:
+            self.event("Takeoff: already flying", SEV_WARNING)
+            return FAILED
+        if not self.ardupilot:
+            self._enter(PX4_MODES["AUTO.TAKEOFF"])
+        self._capture_hold()
+        self.takeoff_alt_m = alt
+        h = self.hold
+        self.hold = Hold((h.pos_ned_m[0], h.pos_ned_m[1], -alt), h.yaw_rad)
+        self.setpoint = None
+        self.event(f"Takeoff to {alt:.1f} m")
+        return ACCEPTED
+
+    def land(self) -> int:
+        return self.set_mode(self.modes["LAND" if self.ardupilot else "AUTO.LAND"])
+
+    # -- setpoints -------------------------------------------------------------------------
+
+    def _accept(self, sp: Setpoint) -> bool:
+        self._sp_times.append(self.t_us)
+        self._last_sp = sp
+        if not self.offboard:
+            return False
+        self.setpoint = sp
+        if self.failsafe == "offboard":
+            self.failsafe = ""
+            self.event("Offboard setpoints resumed")
+        return True
+
+    def attitude_target(self, type_mask: int, q_wxyz, rates_frd, thrust: float) -> bool:
+        from heliflight.frames import euler_from_quaternion
+
+        vals = list(rates_frd) + [thrust]
+        att_ignored = bool(type_mask & 128)
+        if not all(math.isfinite(v) for v in vals) or (not att_ignored and not all(math.isfinite(v) for v in q_wxyz)):
+            self.event("Rejected non-finite attitude target", SEV_WARNING)
+            return False
+        rates = tuple(0.0 if type_mask & (1 << i) else float(rates_frd[i]) for i in range(3))
+        thrust01 = None if type_mask & 64 else min(max(float(thrust), 0.0), 1.0)
+        if att_ignored:
+            return self._accept(Setpoint(RATES, self.t_us, rates_frd_rad_s=rates, thrust01=thrust01))
+        try:
+            eul = tuple(float(v) for v in euler_from_quaternion(q_wxyz))
+        except ValueError:
+            self.event("Rejected zero attitude quaternion", SEV_WARNING)
+            return False
+        return self._accept(Setpoint(ATTITUDE, self.t_us, euler_rad=eul, rates_frd_rad_s=rates, thrust01=thrust01))
+
+    def position_target(self, frame: int, type_mask: int, pos, vel, acc, yaw: float, yaw_rate: float) -> bool:
+        """SET_POSITION_TARGET_LOCAL_NED; frames LOCAL_NED 1, LOCAL_OFFSET_NED 7, BODY_NED 8, BODY_OFFSET_NED 9."""
+        if frame not in (1, 7, 8, 9):
+            self.event(f"Position target: frame {frame} unsupported", SEV_WARNING)
+            return False
+        use_pos = not type_mask & 0b111
+        use_vel = not type_mask & 0b111000
+        use_acc = not type_mask & 0b111000000
+        use_yaw = not type_mask & 1024
+        use_yaw_rate = not type_mask & 2048
+        vals = (list(pos) if use_pos else []) + (list(vel) if use_vel else []) + (list(acc) if use_acc else [])
+        vals += ([yaw] if use_yaw else []) + ([yaw_rate] if use_yaw_rate else [])
+        if not all(math.isfinite(float(v)) for v in vals):
+            self.event("Rejected non-finite position target", SEV_WARNING)
+            return False
+        if not (use_pos or use_vel):
+            self.event("Position target: need position or velocity", SEV_WARNING)
+            return False
+        e = self._est
+        psi = e.euler_rad[2] if e is not None else 0.0
+        pos, vel, acc = (tuple(float(v) for v in a) for a in (pos, vel, acc))
+        if frame in (8, 9):  # body frames: offsets and velocities rotated by yaw
+            c, s = math.cos(psi), math.sin(psi)
+            rot = lambda a: (c * a[0] - s * a[1], s * a[0] + c * a[1], a[2])  # noqa: E731
+            pos, vel, acc = rot(pos), rot(vel), rot(acc)
+        if frame in (7, 8, 9) and e is not None:
+            pos = tuple(e.pos_ned_m[i] + pos[i] for i in range(3))
+        sp = Setpoint(
+            POSITION if use_pos else VELOCITY, self.t_us, pos_ned_m=pos,
+            vel_ned_m_s=vel if use_vel else (0.0, 0.0, 0.0), acc_ned_m_s2=acc if use_acc else (0.0, 0.0, 0.0),
+            yaw_rad=float(yaw) if use_yaw else None, yaw_rate_rad_s=float(yaw_rate) if use_yaw_rate else 0.0,
+        )
+        if sp.yaw_rad is None and not use_yaw_rate:
+            cur = self.setpoint
+            sp.yaw_rad = cur.yaw_rad if cur is not None and cur.yaw_rad is not None else psi
+        return self._accept(sp)
+
+    def actuator_target(self, u_rad) -> bool:
+        if not all(math.isfinite(float(v)) for v in u_rad):
+            self.event("Rejected non-finite actuator target", SEV_WARNING)
+            return False
+        return self._accept(Setpoint(ACTUATORS, self.t_us, u_rad=tuple(float(v) for v in u_rad)))
+
+    # -- failsafes -------------------------------------------------------------------------
+
+    def _check_failsafes(self) -> None:
+        sp = self.setpoint
+        if self.offboard and sp is not None and not (self.ardupilot and sp.kind == POSITION):
+            timeout = self.params["GUID_TIMEOUT" if self.ardupilot else "COM_OF_LOSS_T"]
+            if self.t_us - sp.t_us > timeout * 1e6:
+                self.setpoint = None
+                self.ctl.reset()
+                self._capture_hold()
+                if self.ardupilot:
+                    self.failsafe = "offboard"
+                    self.event("Guided setpoint timeout: holding position", SEV_WARNING)
+                else:
+                    act = int(self.params["COM_OBL_RC_ACT"])
+                    self._enter(PX4_MODES["AUTO.LAND" if act == 4 else "AUTO.LOITER"])
+                    self.failsafe = "offboard"
+                    self.event("Failsafe: offboard lost, " + ("landing" if act == 4 else "holding"), SEV_CRITICAL)
+        if self.armed and self.last_gcs_heartbeat_us is not None and self.failsafe != "gcs":
+            if self.ardupilot:
+                act, timeout = int(self.params["FS_GCS_ENABLE"]), self.params["FS_GCS_TIMEOUT"]
+                target = {1: "RTL", 2: "RTL", 3: "RTL", 4: "LAND", 5: "LAND"}.get(act)
+            else:
+                act, timeout = int(self.params["NAV_DLL_ACT"]), self.params["COM_DL_LOSS_T"]
+                target = {1: "AUTO.LOITER", 2: "AUTO.RTL", 3: "AUTO.LAND"}.get(act)
+            if target and self.t_us - self.last_gcs_heartbeat_us > timeout * 1e6:
+                self._enter(self.modes[target])
+                self.failsafe = "gcs"
+                self.event(f"Failsafe: GCS heartbeat lost, {target}", SEV_CRITICAL)
+
+    # -- control step ----------------------------------------------------------------------
+
+    def _update_landed(self, est) -> None:
+        z, vz = est.pos_ned_m[2], est.vel_ned_m_s[2]
+        near_ground = z > -0.15 and abs(vz) < 0.3
+        if near_ground:
+            if self._landed_since_us is None:
+                self._landed_since_us = self.t_us
+        else:
+            self._landed_since_us = None
+            self.landed = False
+        if near_ground and (not self.armed or self.t_us - self._landed_since_us > 500_000):
+            self.landed = True
+
+    def step(self, t_us: int, est) -> list[float]:
+        """Run one autopilot cycle on the estimate ``est``; returns u_rad (before mixing)."""
+        self.t_us = t_us
+        self._est = est
+        if self.hold is None:
+            self._capture_hold()
+        self._update_landed(est)
+        self._check_failsafes()
+        u_off = [float(self.amap.dcol_from_thrust01(0.0)), 0.0, 0.0, 0.0]
+        if not self.armed:
+            return u_off
+        if self.offboard and self.setpoint is not None:
+            return self._fly_setpoint(est, self.setpoint)
+        return self._fly_mode(est)
+
+    def _ground_idle(self, est) -> list[float]:
+        self.ctl.reset()
+        return [self.ctl.dcol_for_accel_z(est, 0.3 * self.ctl.gravity), 0.0, 0.0, 0.0]
+
+    def _fly_mode(self, est) -> list[float]:
+        h = self.hold
+        name = self.mode_name
+        if name in ("LAND", "AUTO.LAND"):
+            if self.landed and self._landed_since_us is not None and self.t_us - self._landed_since_us > 1_000_000:
+                self.armed = False
+                self.event("Landed: disarming")
+                return [float(self.amap.dcol_from_thrust01(0.0)), 0.0, 0.0, 0.0]
+            speed = self.params["LAND_SPEED"] / 100.0 if self.ardupilot else self.params["MPC_LAND_SPEED"]
+            return self._land_cmd(est, h, speed)
+        if name in ("RTL", "AUTO.RTL"):
+            if math.hypot(est.pos_ned_m[0], est.pos_ned_m[1]) < 1.0:
+                self._enter(self.modes["LAND" if self.ardupilot else "AUTO.LAND"])
+                return self._fly_mode(est)
+            return self.ctl.position(est, (0.0, 0.0, min(h.pos_ned_m[2], -3.0)), yaw_rad=h.yaw_rad)
+        if self.landed and h.pos_ned_m[2] > -0.3:
+            return self._ground_idle(est)
+        if name == "AUTO.TAKEOFF" and abs(est.pos_ned_m[2] - h.pos_ned_m[2]) < 0.2:
+            self.event("Takeoff complete")
+            self._enter(PX4_MODES["AUTO.LOITER"])
+            self.hold = h
+        if name in ("STABILIZE", "MANUAL", "STABILIZED", "ALT_HOLD", "ALTCTL"):
+            rates = self.ctl.attitude_rates(est, 0.0, 0.0, h.yaw_rad)
+            return self.ctl.rates(est, rates, self.ctl.velocity_z(est, 0.0))
+        if name == "ACRO":
+            return self.ctl.rates(est, (0.0, 0.0, 0.0), self.ctl.velocity_z(est, 0.0))
+        return self.ctl.position(est, h.pos_ned_m, yaw_rad=h.yaw_rad)
+
+    def _land_cmd(self, est, h: Hold, speed: float) -> list[float]:
+        if self.landed:
+            return self._ground_idle(est)
+        u = self.ctl.position(est, (h.pos_ned_m[0], h.pos_ned_m[1], est.pos_ned_m[2]), yaw_rad=h.yaw_rad)
+        u[0] = self.ctl.velocity_z(est, speed)
+        return u
+
+    def _dcol_for(self, est, thrust01: float | None) -> float:
+        if thrust01 is None:
+            return self.ctl.velocity_z(est, 0.0)
+        if self.ardupilot and not int(self.params["GUID_OPTIONS"]) & 8:
+            # ArduCopter guided: thrust is a climb-rate demand, 0.5 = hold
+            up = self.params["WPNAV_SPEED_UP"] / 100.0
+            dn = self.params["WPNAV_SPEED_DN"] / 100.0
+            climb = (thrust01 - 0.5) * 2.0 * (up if thrust01 >= 0.5 else dn)
+            return self.ctl.velocity_z(est, -climb)
+        return float(self.amap.dcol_from_thrust01(thrust01))
+
+    def _fly_setpoint(self, est, sp: Setpoint) -> list[float]:
+        if sp.kind == ACTUATORS:
+            self.ctl.reset()
+            return list(sp.u_rad)
+        if sp.kind == RATES:
+            return self.ctl.rates(est, sp.rates_frd_rad_s, self._dcol_for(est, sp.thrust01))
+        if sp.kind == ATTITUDE:
+            r = self.ctl.attitude_rates(est, *sp.euler_rad)
+            rates = [r[i] + sp.rates_frd_rad_s[i] for i in range(3)]
+            return self.ctl.rates(est, rates, self._dcol_for(est, sp.thrust01))
+        if sp.yaw_rad is None:  # yaw-rate control: integrate the yaw target
+            sp.yaw_rad = est.euler_rad[2]
+        yaw_t = sp.yaw_rad
+        if sp.yaw_rate_rad_s:
+            sp.yaw_rad = math.remainder(yaw_t + sp.yaw_rate_rad_s * self.dt_s, 2.0 * math.pi)
+        if sp.kind == VELOCITY:
+            return self.ctl.position(est, est.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, yaw_t,
+                                     sp.yaw_rate_rad_s, vel_only=True)
+        return self.ctl.position(est, sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, yaw_t, sp.yaw_rate_rad_s)

@@ -1,0 +1,164 @@
+"""The simulated vehicle, without I/O: plant + servos + sensors + autopilot, one fixed step at a time.
+
+Per step (``dt_s``, default 2.5 ms = ArduCopter's 400 Hz main loop):
+    estimate (sensors) -> autopilot -> mixing (heliflight.mixing, PWM for SERVO_OUTPUT_RAW)
+    -> servo dynamics -> swashplate (inverse mixing) -> plant RK4 step (+ wind, paper disturbances)
+    -> ground contact.
+The plant is any model registered in ``sitl.plants`` (u = [col, lon, lat, ped] rad from trim).
+Time is an integer microsecond counter, so time stamps are exact in lockstep.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from heliflight.control.allocation import LinearAllocation
+from heliflight.frames import rotation_body_to_ned
+from heliflight.mixing import ActuatorMap
+from heliflight.scenarios import make_scenario
+from sitl.actuators import ServoBank, ServoParams
+from sitl.apcontrol import ApController, ApGains
+from sitl.autopilot import PX4_MODES, ARDUPILOT_MODES, Autopilot
+from sitl.integrate import rk4_step
+from sitl.plants import make_plant
+from sitl.sensors import NoiseParams, SensorModel
+from sitl.wind import Wind, WindParams
+
+DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # lat deg, lon deg, alt m AMSL (PX4 SITL default)
+EARTH_RADIUS_M = 6378137.0
+STARTS = ("ground", "air")
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    flavour: str = "ardupilot"
+    scenario: str = "hover"
+    noise: str = "default"
+    latency_s: float | None = None
+    seed: int = 0
+    home: tuple[float, float, float] = DEFAULT_HOME
+    dt_s: float = 0.0025
+    start: str = "ground"  # "air": armed, holding the scenario's initial state
+    wind_ned_m_s: tuple[float, float, float] | None = None
+    gust_std_m_s: float | None = None
+
+
+class Engine:
+    def __init__(self, profile, cfg: EngineConfig):
+        if cfg.start not in STARTS:
+            raise ValueError(f"start must be one of {list(STARTS)}, got {cfg.start!r}")
+        self.profile = profile
+        self.cfg = cfg
+        s = profile.sitl
+        self.dt_s = cfg.dt_s
+        self.dt_us = int(round(cfg.dt_s * 1e6))
+        rng = np.random.default_rng(cfg.seed)
+        self.rng_sensors, self.rng_wind, rng_plant = rng.spawn(3)
+        self.scenario = make_scenario(cfg.scenario)
+        wp = WindParams.from_sitl(s)
+        if cfg.wind_ned_m_s is not None or cfg.gust_std_m_s is not None:
+            wp = WindParams(
+                mean_ned_m_s=tuple(cfg.wind_ned_m_s) if cfg.wind_ned_m_s is not None else wp.mean_ned_m_s,
+                gust_std_m_s=cfg.gust_std_m_s if cfg.gust_std_m_s is not None else wp.gust_std_m_s,
+                gust_tau_s=wp.gust_tau_s, drag_area_m2=wp.drag_area_m2)
+        self.wind = Wind(wp, cfg.dt_s, self.rng_wind)
+        self._wind_frd = [0.0, 0.0, 0.0]
+        base = self.scenario.disturbance
+        self._base_dist = base
+
+        def disturbance(t: float):
+            d = base(t)
+            f = self._wind_frd
+            return (d[0] + f[0], d[1] + f[1], d[2] + f[2], d[3], d[4], d[5])
+
+        self.plant = make_plant(profile, rng_plant, self.scenario.perturb_fraction, disturbance)
+        self.amap = ActuatorMap.from_profile(profile)
+        alloc = LinearAllocation.from_profile(profile)
+        self.gains = ApGains.from_sitl(s, profile.envelope)
+        latency = float(s.get("latency_s", 0.03)) if cfg.latency_s is None else cfg.latency_s
+        self.sensors = SensorModel(NoiseParams.from_sitl(s, cfg.noise), latency, cfg.dt_s, self.rng_sensors)
+        self.autopilot = Autopilot(cfg.flavour, ApController(alloc, self.gains, cfg.dt_s), self.amap, cfg.dt_s,
+                                   home_alt_m=cfg.home[2])
+        x0 = list(self.scenario.x0)
+        if cfg.start == "ground":
+            x0 = [x0[0], x0[1], 0.0, 0, 0, 0, 0, 0, x0[8], 0, 0, 0]
+        self.x = self.plant.initial_state(x0)
+        self.t_us = 0
+        u0 = [0.0, 0.0, 0.0, 0.0] if cfg.start == "air" else [self.amap.dcol_from_thrust01(0.0), 0, 0, 0]
+        mix0 = self.amap.mix(u0)
+        self.pwm_us = mix0.pwm_us
+        self.servos = ServoBank(ServoParams.from_sitl(s), cfg.dt_s, mix0.servo_norm)
+        self.u_plant = list(self.amap.servo_norm_to_u(mix0.servo_norm))
+        self.accel_frd = [0.0, 0.0, -alloc.params.g_m_s2]
+        self.est = self.sensors.sample(0, self.rigid(), self.accel_frd)
+        if cfg.start == "air":
+            ap = self.autopilot
+            ap._est = self.est
+            ap.mode = (ARDUPILOT_MODES["GUIDED"] if ap.ardupilot else PX4_MODES["AUTO.LOITER"])
+            ap.armed = True
+            ap.landed = False
+            ap._capture_hold()
+
+    # -- state ------------------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        return self.t_us * 1e-6
+
+    def rigid(self) -> list[float]:
+        return [float(v) for v in self.plant.rigid_state(self.x)]
+
+    def true_disturbances(self) -> np.ndarray:
+        return self.plant.true_disturbances(self.time_s, self.x, self.u_plant)
+
+    def global_position(self, pos_ned_m) -> tuple[float, float, float]:
+        """(lat deg, lon deg, alt m AMSL) of a NED position from home (flat earth)."""
+        lat0, lon0, alt0 = self.cfg.home
+        lat = lat0 + math.degrees(pos_ned_m[0] / EARTH_RADIUS_M)
+        lon = lon0 + math.degrees(pos_ned_m[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+        return lat, lon, alt0 - pos_ned_m[2]
+
+    # -- one step ---------------------------------------------------------------------------
+
+    def step(self) -> None:
+        t_us = self.t_us
+        self.est = self.sensors.sample(t_us, self.rigid(), self.accel_frd)
+        u_cmd = self.autopilot.step(t_us, self.est)
+        if not all(math.isfinite(v) for v in u_cmd):  # never let NaN reach a servo
+            u_cmd = list(self.u_plant)
+        mix = self.amap.mix(u_cmd)
+        self.autopilot.ctl.feedback_saturation(mix.saturated)
+        self.pwm_us = mix.pwm_us
+        servo_pos = self.servos.step(mix.servo_norm)
+        self.u_plant = self.amap.servo_norm_to_u(servo_pos).tolist()
+        rigid = self.rigid()
+        if self.wind.p.active:
+            self.wind.step()
+            self._wind_frd = self.wind.force_frd_n(rigid)
+        t = t_us * 1e-6
+        x = rk4_step(self.plant, t, self.x, self.u_plant, self.dt_s)
+        self.x = self._ground_contact(x)
+        self.t_us = t_us + self.dt_us
+        self._update_accel()
+
+    def _ground_contact(self, x):
+        r = [float(v) for v in self.plant.rigid_state(x)]
+        if r[2] < 0.0 or (r[2] == 0.0 and r[5] < 0.0):
+            return x
+        if r[5] < 0.0 and r[2] < 0.01:  # lifting off through the contact
+            return x
+        return self.plant.initial_state([r[0], r[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, r[8], 0.0, 0.0, 0.0])
+
+    def _update_accel(self) -> None:
+        """Specific force in body FRD from the plant derivative (for HIGHRES_IMU)."""
+        r = self.rigid()
+        g = self.autopilot.ctl.gravity
+        if r[2] >= 0.0 and r[5] == 0.0:
+            a_ned = [0.0, 0.0, 0.0]
+        else:
+            xd = self.plant(self.time_s, self.x, self.u_plant)
+            a_ned = [float(xd[3]), float(xd[4]), float(xd[5])]
+        f = np.array([a_ned[0], a_ned[1], a_ned[2] - g])
+        self.accel_frd = (rotation_body_to_ned(*r[6:9]).T @ f).tolist()

@@ -1,0 +1,267 @@
+"""MAVLink endpoints of the SITL: TCP server, UDP (out to a GCS, or listening), pseudo-terminal.
+
+Every endpoint is non-blocking and polled by the server's select loop. Each connected peer is a
+``Link`` with its own pymavlink parser/encoder (own sequence numbers, MAVLink 2) and its own
+stream rates. Endpoints bind to loopback unless an address says otherwise.
+"""
+from __future__ import annotations
+
+import errno
+import os
+import socket
+import tty
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl.telemetry import StreamTable
+
+MAX_PENDING_BYTES = 1 << 20  # a peer that stops reading loses telemetry, never blocks the sim
+
+
+class EndpointError(ValueError):
+    """A bad endpoint string or an address that cannot be bound (message says which)."""
+
+
+@dataclass(frozen=True)
+class Address:
+    kind: str  # "tcp" | "udp"
+    host: str
+    port: int
+
+
+def parse_address(text: str) -> Address:
+    """'tcp:HOST:PORT' / 'udp:HOST:PORT' (also 'tcpin:'/'udpin:'/'udpout:' spellings)."""
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise EndpointError(f"endpoint '{text}': expected tcp:HOST:PORT or udp:HOST:PORT")
+    kind = {"tcp": "tcp", "tcpin": "tcp", "udp": "udp", "udpin": "udp", "udpout": "udp"}.get(parts[0].lower())
+    if kind is None:
+        raise EndpointError(f"endpoint '{text}': protocol must be tcp or udp, got '{parts[0]}'")
+    try:
+        port = int(parts[2])
+    except ValueError:
+        raise EndpointError(f"endpoint '{text}': port '{parts[2]}' is not a number") from None
+    if not 0 <= port <= 65535:
+        raise EndpointError(f"endpoint '{text}': port {port} out of range 0..65535")
+    return Address(kind, parts[1] or "127.0.0.1", port)
+
+
+class Link:
+    """One MAVLink peer: parse incoming bytes, pack outgoing messages, per-link stream rates."""
+
+    name = "link"
+
+    def __init__(self, flavour: str):
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.mav.robust_parsing = True
+        self.streams = StreamTable(flavour)
+        self.closed = False
+        self.bytes_dropped = 0
+        self._pending = bytearray()
+
+    def fileno(self) -> int:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def parse(self, data: bytes) -> list:
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except mavlink.MAVError:
+            return []
+        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+    def send(self, msg) -> None:
+        if self.closed:
+            return
+        self.write(msg.pack(self.mav))
+
+    def write(self, data: bytes) -> None:
+        if self._pending:
+            if len(self._pending) + len(data) > MAX_PENDING_BYTES:
+                self.bytes_dropped += len(data)
+                return
+            self._pending += data
+            self.flush()
+            return
+        n = self._raw_write(data)
+        if n < len(data):
+            self._pending += data[n:]
+
+    def flush(self) -> None:
+        if self._pending and not self.closed:
+            n = self._raw_write(bytes(self._pending))
+            del self._pending[:n]
+
+    @property
+    def wants_write(self) -> bool:
+        return bool(self._pending)
+
+    def _raw_write(self, data: bytes) -> int:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def read(self) -> bytes:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def close(self) -> None:
+        self.closed = True
+
+
+class TcpLink(Link):
+    name = "tcp"
+
+    def __init__(self, sock: socket.socket, flavour: str):
+        super().__init__(flavour)
+        self.sock = sock
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def read(self) -> bytes:
+        try:
+            data = self.sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:
+            data = b""
+        if not data:
+            self.close()
+        return data
+
+    def _raw_write(self, data: bytes) -> int:
+        try:
+            return self.sock.send(data)
+        except (BlockingIOError, InterruptedError):
+            return 0
+        except OSError:
+            self.close()
+            return len(data)
+
+    def close(self) -> None:
+        super().close()
+        self.sock.close()
+
+
+class TcpListener:
+    """``--listen tcp:HOST:PORT``: accepts any number of clients (port 0 = pick a free port)."""
+
+    def __init__(self, addr: Address):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self.sock.bind((addr.host, addr.port))
+        except OSError as exc:
+            self.sock.close()
+            raise EndpointError(f"cannot listen on tcp:{addr.host}:{addr.port}: {exc.strerror}") from None
+        self.sock.listen(8)
+        self.sock.setblocking(False)
+        self.port = self.sock.getsockname()[1]
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def accept(self, flavour: str) -> TcpLink | None:
+        try:
+            conn, _ = self.sock.accept()
+        except (BlockingIOError, InterruptedError):
+            return None
+        return TcpLink(conn, flavour)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class UdpLink(Link):
+    """``--out udp:HOST:PORT`` (fixed peer, we send first, like ArduPilot --out) or
+    ``--listen udp:HOST:PORT`` (we reply to whoever last sent to us, like PX4's onboard port)."""
+
+    name = "udp"
+
+    def __init__(self, addr: Address, flavour: str, listen: bool):
+        super().__init__(flavour)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((addr.host, addr.port) if listen else (addr.host if addr.host.startswith("127.") else "", 0))
+        except OSError as exc:
+            self.sock.close()
+            raise EndpointError(f"cannot bind udp:{addr.host}:{addr.port}: {exc.strerror}") from None
+        self.sock.setblocking(False)
+        self.peer = None if listen else (addr.host, addr.port)
+        self.port = self.sock.getsockname()[1]
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def read(self) -> bytes:
+        try:
+            data, peer = self.sock.recvfrom(65536)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            return b""
+        except OSError:
+            return b""
+        if self.peer is None or self.peer != peer:
+            self.peer = peer
+        return data
+
+    def send(self, msg) -> None:  # one datagram per message, never queued
+        if self.peer is None or self.closed:
+            return
+        try:
+            self.sock.sendto(msg.pack(self.mav), self.peer)
+        except (BlockingIOError, InterruptedError):
+            self.bytes_dropped += 1
+        except OSError:  # ECONNREFUSED etc.: nobody listening yet
+            pass
+
+    def close(self) -> None:
+        super().close()
+        self.sock.close()
+
+
+class PtyLink(Link):
+    """``--serial-pty``: a pseudo-terminal; clients open ``path`` like a serial port."""
+
+    name = "pty"
+
+    def __init__(self, flavour: str):
+        super().__init__(flavour)
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line discipline: a clean 8-bit serial line
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self._slave)
+
+    def fileno(self) -> int:
+        return self.master
+
+    def read(self) -> bytes:
+        try:
+            return os.read(self.master, 65536)
+        except BlockingIOError:
+            return b""
+        except OSError as exc:
+            if exc.errno == errno.EIO:  # no client on the other side
+                return b""
+            raise
+
+    def _raw_write(self, data: bytes) -> int:
+        try:
+            return os.write(self.master, data)
+        except (BlockingIOError, InterruptedError):
+            return 0
+        except OSError:
+            return len(data)
+
+    def write(self, data: bytes) -> None:
+        # a tty buffers only a few kB: a client that does not read just loses telemetry
+        n = self._raw_write(data)
+        if n < len(data):
+            self.bytes_dropped += len(data) - n
+
+    def close(self) -> None:
+        super().close()
+        for fd in (self.master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass

@@ -1,0 +1,380 @@
+"""The SITL server: endpoints, message dispatch and pacing (lockstep or wall clock x speedup).
+
+One thread runs ``Server.run``: a select loop over every endpoint that decodes MAVLink with
+pymavlink, drives the autopilot state machine and steps the engine.
+Pacing (SITL <-> bridge contract, item 3):
+- free run: simulation time follows the wall clock times ``speedup``;
+- lockstep: each received setpoint message (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED,
+  RC_CHANNELS_OVERRIDE, SET_ACTUATOR_CONTROL_TARGET, COMMAND_LONG DO_SET_ACTUATOR) is applied, then
+  the simulation advances exactly ``lockstep_dt_s`` and sends ATTITUDE then LOCAL_POSITION_NED (the
+  step-complete marker) stamped with the new time; other telemetry goes out when due. With no
+  setpoint for 0.25 s of wall time it free-runs, so handshakes, commands and timeouts still work.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import select
+import socket
+import time
+from concurrent.futures import Future
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl.autopilot import ACCEPTED, DENIED, FAILED, UNSUPPORTED
+from sitl.links import Link, PtyLink, TcpListener, UdpLink, parse_address
+from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
+
+M = mavlink
+LOCKSTEP_IDLE_S = 0.25
+SETPOINT_TYPES = {"SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED", "RC_CHANNELS_OVERRIDE",
+                  "SET_ACTUATOR_CONTROL_TARGET"}
+MARKERS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+
+
+class Server:
+    def __init__(self, engine, listen=(), out=(), serial_pty: bool = False, lockstep: bool = False,
+                 lockstep_dt_s: float = 0.01, speedup: float = 1.0):
+        if not speedup > 0 or not math.isfinite(speedup):
+            raise ValueError(f"speedup must be a positive number, got {speedup}")
+        n_sub = lockstep_dt_s / engine.dt_s
+        if lockstep and (n_sub < 1 or abs(n_sub - round(n_sub)) > 1e-6):
+            raise ValueError(f"lockstep_dt_s ({lockstep_dt_s}) must be a multiple of the {engine.dt_s} s sim step")
+        self.engine = engine
+        self.ap = engine.autopilot
+        self.flavour = self.ap.flavour
+        self.tel = TelemetryBuilder(engine)
+        self.lockstep = lockstep
+        self.lockstep_steps = int(round(n_sub))
+        self.speedup = float(speedup)
+        self.listeners: list[TcpListener] = []
+        self.links: list[Link] = []
+        self.pty: PtyLink | None = None
+        self.udp_ports: list[int] = []
+        self.calls: queue.Queue = queue.Queue()
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self.running = False
+        self.drop_telemetry = False
+        self.heartbeats = True
+        self.steps = 0
+        self.lockstep_steps_done = 0
+        self._last_sp_wall = -math.inf
+        self._anchor = None
+        try:
+            for text in listen:
+                a = parse_address(text)
+                if a.kind == "tcp":
+                    self.listeners.append(TcpListener(a))
+                else:
+                    link = UdpLink(a, self.flavour, listen=True)
+                    self.links.append(link)
+                    self.udp_ports.append(link.port)
+            for text in out:
+                a = parse_address(text)
+                if a.kind != "udp":
+                    raise ValueError(f"--out '{text}': only udp outputs are supported")
+                self.links.append(UdpLink(a, self.flavour, listen=False))
+            if serial_pty:
+                self.pty = PtyLink(self.flavour)
+                self.links.append(self.pty)
+        except Exception:
+            self.close()
+            raise
+
+    @property
+    def tcp_port(self) -> int | None:
+        return self.listeners[0].port if self.listeners else None
+
+    # -- main loop ----------------------------------------------------------------------------
+
+    def run(self) -> None:
+        self.running = True
+        try:
+            while self.running:
+                self._iterate()
+        finally:
+            self.close()
+
+    def _iterate(self) -> None:
+        now = time.monotonic()
+        locked = self.lockstep and now - self._last_sp_wall < LOCKSTEP_IDLE_S
+        if locked:
+            self._anchor = None
+            timeout = LOCKSTEP_IDLE_S - (now - self._last_sp_wall)
+        else:
+            if self._anchor is None:
+                self._anchor = (now, self.engine.t_us)
+            due_us = self._anchor[1] + (now - self._anchor[0]) * self.speedup * 1e6
+            timeout = max(0.0, (self.engine.t_us + self.engine.dt_us - due_us) / (self.speedup * 1e6))
+        rlist = [self._wake_r, *self.listeners, *self.links]
+        wlist = [link for link in self.links if link.wants_write]
+        try:
+            readable, writable, _ = select.select(rlist, wlist, [], min(timeout, 0.05))
+        except (ValueError, OSError):  # a link closed under us
+            self.links = [link for link in self.links if not link.closed]
+            return
+        for link in writable:
+            link.flush()
+        for r in readable:
+            if r is self._wake_r:
+                try:
+                    self._wake_r.recv(4096)
+                except BlockingIOError:
+                    pass
+                continue
+            if isinstance(r, TcpListener):
+                new = r.accept(self.flavour)
+                if new is not None:
+                    self.links.append(new)
+                continue
+            data = r.read()
+            if data:
+                for msg in r.parse(data):
+                    self._handle(r, msg)
+        self.links = [link for link in self.links if not link.closed]
+        self._run_calls()
+        if not (self.lockstep and time.monotonic() - self._last_sp_wall < LOCKSTEP_IDLE_S):
+            self._free_run()
+
+    def _free_run(self) -> None:
+        now = time.monotonic()
+        if self._anchor is None:
+            self._anchor = (now, self.engine.t_us)
+        due_us = self._anchor[1] + (now - self._anchor[0]) * self.speedup * 1e6
+        n = 0
+        while self.engine.t_us + self.engine.dt_us <= due_us and n < 400:
+            self._step(send_markers=False)
+            n += 1
+        if n == 400:  # cannot keep up: re-anchor instead of bursting forever
+            self._anchor = (time.monotonic(), self.engine.t_us)
+
+    def _step(self, send_markers: bool) -> None:
+        self.engine.step()
+        self.steps += 1
+        self._emit_events()
+        self._emit_telemetry(skip_markers=send_markers)
+
+    def _lockstep_advance(self) -> None:
+        self._last_sp_wall = time.monotonic()
+        for _ in range(self.lockstep_steps):
+            self._step(send_markers=True)
+        self.lockstep_steps_done += 1
+        if not self.drop_telemetry:
+            for mid in MARKERS:
+                msg = None
+                for link in self.links:
+                    msg = msg or self.tel.build(mid, link.mav)
+                    link.send(msg)
+
+    # -- outgoing -----------------------------------------------------------------------------
+
+    def _emit_telemetry(self, skip_markers: bool) -> None:
+        t = self.engine.t_us
+        built: dict[int, object] = {}
+        for link in self.links:
+            for mid in link.streams.due(t):
+                if skip_markers and mid in MARKERS:
+                    continue
+                if mid == M.MAVLINK_MSG_ID_HEARTBEAT and not self.heartbeats:
+                    continue
+                if self.drop_telemetry and mid != M.MAVLINK_MSG_ID_HEARTBEAT:
+                    continue
+                if mid not in built:
+                    built[mid] = self.tel.build(mid, link.mav)
+                if built[mid] is not None:
+                    link.send(built[mid])
+
+    def _emit_events(self) -> None:
+        while self.ap.events:
+            sev, text = self.ap.events.pop(0)
+            self.broadcast(lambda mav: mav.statustext_encode(sev, text.encode()))
+
+    def broadcast(self, make) -> None:
+        msg = None
+        for link in self.links:
+            msg = msg or make(link.mav)
+            link.send(msg)
+
+    def _param_value(self, mav, name: str):
+        names = list(self.ap.params)
+        isint = self.ap.param_types[name]
+        ptype = M.MAV_PARAM_TYPE_INT32 if isint else M.MAV_PARAM_TYPE_REAL32
+        return mav.param_value_encode(name.encode(), float(self.ap.params[name]), ptype, len(names), names.index(name))
+
+    # -- incoming -----------------------------------------------------------------------------
+
+    def _for_us(self, msg) -> bool:
+        ts = getattr(msg, "target_system", 1)
+        return ts in (0, 1)
+
+    def _handle(self, link: Link, msg) -> None:
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT":
+            if msg.type == M.MAV_TYPE_GCS or msg.get_srcSystem() == int(self.ap.params["SYSID_MYGCS"]):
+                self.ap.gcs_heartbeat(msg.get_srcSystem())
+            return
+        if not self._for_us(msg):
+            return
+        handler = getattr(self, "_on_" + mtype.lower(), None)
+        is_setpoint = mtype in SETPOINT_TYPES or (
+            mtype == "COMMAND_LONG" and msg.command == M.MAV_CMD_DO_SET_ACTUATOR)
+        if handler is not None:
+            handler(link, msg)
+        self._emit_events()
+        if is_setpoint and self.lockstep:
+            self._lockstep_advance()
+
+    def _ack(self, link: Link, command: int, result: int) -> None:
+        link.send(link.mav.command_ack_encode(command, result, 0, 0, 0, 0))
+
+    def _on_command_long(self, link: Link, msg) -> None:
+        p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+        self._ack(link, msg.command, self._command(link, msg.command, p))
+
+    def _on_command_int(self, link: Link, msg) -> None:
+        p = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
+        self._ack(link, msg.command, self._command(link, msg.command, p))
+
+    def _command(self, link: Link, cmd: int, p: list) -> int:  # noqa: C901 (a dispatch table)
+        ap = self.ap
+        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            return ap.arm(p[0] >= 0.5, force=int(p[1]) == 21196)
+        if cmd == M.MAV_CMD_DO_SET_MODE:
+            if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return DENIED
+            return ap.set_mode(int(p[1])) if ap.ardupilot else ap.set_mode_px4(int(p[1]), int(p[2]))
+        if cmd == M.MAV_CMD_NAV_TAKEOFF:
+            return ap.takeoff(p[6])
+        if cmd == M.MAV_CMD_NAV_LAND:
+            return ap.land()
+        if cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return ap.set_mode(ap.modes["RTL" if ap.ardupilot else "AUTO.RTL"])
+        if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            mid = int(p[0])
+            if not self.tel.supported(mid) or not math.isfinite(p[1]):
+                return DENIED
+            if 0 < p[1] < 1e6 / MAX_RATE_HZ - 1:
+                link.streams.set_rate(mid, MAX_RATE_HZ, self.engine.t_us)  # honoured up to 400 Hz
+            else:
+                link.streams.set_interval(mid, p[1], self.engine.t_us)
+            return ACCEPTED
+        if cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
+            mid = int(p[0])
+            link.send(link.mav.message_interval_encode(mid, link.streams.get_interval_us(mid)))
+            return ACCEPTED
+        if cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else int(p[0])
+            msg = self.tel.build(mid, link.mav)
+            if msg is None:
+                return DENIED
+            link.send(msg)
+            return ACCEPTED
+        if cmd == M.MAV_CMD_DO_SET_ACTUATOR:
+            if ap.ardupilot:
+                return UNSUPPORTED
+            if int(p[6]) != 0:
+                return DENIED
+            cur = self.engine.amap.mix(ap.setpoint.u_rad if ap.setpoint and ap.setpoint.kind == "actuators"
+                                       else self.engine.u_plant).servo_norm
+            norms = [float(cur[i]) if math.isnan(p[i]) else p[i] for i in range(4)]
+            if not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in norms):
+                return DENIED
+            ok = ap.actuator_target(self.engine.amap.servo_norm_to_u(norms))
+            return ACCEPTED if ok else DENIED
+        return UNSUPPORTED
+
+    def _on_set_mode(self, link: Link, msg) -> None:
+        result = self.ap.set_mode(int(msg.custom_mode))
+        self._ack(link, M.MAVLINK_MSG_ID_SET_MODE, result)
+
+    def _on_set_attitude_target(self, link: Link, msg) -> None:
+        self.ap.attitude_target(msg.type_mask, list(msg.q), (msg.body_roll_rate, msg.body_pitch_rate,
+                                                              msg.body_yaw_rate), msg.thrust)
+
+    def _on_set_position_target_local_ned(self, link: Link, msg) -> None:
+        self.ap.position_target(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z),
+                                (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate)
+
+    def _on_rc_channels_override(self, link: Link, msg) -> None:
+        ap = self.ap
+        if not ap.ardupilot or msg.get_srcSystem() != int(ap.params["SYSID_MYGCS"]):
+            return
+        amap = self.engine.amap
+        pwm = {ch: getattr(msg, f"chan{ch}_raw", 0) for ch in amap.channels}
+        if any(v in (0, 65535) for v in pwm.values()):  # released channels: no passthrough
+            return
+        ap.actuator_target(amap.unmix_pwm(pwm))
+
+    def _on_set_actuator_control_target(self, link: Link, msg) -> None:
+        if self.ap.ardupilot or msg.group_mlx != 0:
+            return
+        self.ap.actuator_target(self.engine.amap.controls_to_u(list(msg.controls)[:4]))
+
+    def _on_request_data_stream(self, link: Link, msg) -> None:
+        if not self.ap.ardupilot:
+            return
+        ids = DATA_STREAMS.get(msg.req_stream_id) if msg.req_stream_id else sum(DATA_STREAMS.values(), ())
+        for mid in ids or ():
+            link.streams.set_rate(mid, float(msg.req_message_rate) if msg.start_stop else 0.0, self.engine.t_us)
+
+    def _on_param_request_list(self, link: Link, msg) -> None:
+        for name in self.ap.params:
+            link.send(self._param_value(link.mav, name))
+
+    def _on_param_request_read(self, link: Link, msg) -> None:
+        names = list(self.ap.params)
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+        name = name.rstrip("\x00")
+        if msg.param_index >= 0:
+            name = names[msg.param_index] if msg.param_index < len(names) else ""
+        if name in self.ap.params:
+            link.send(self._param_value(link.mav, name))
+
+    def _on_param_set(self, link: Link, msg) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+        name = name.rstrip("\x00")
+        if self.ap.param_set(name, float(msg.param_value)):
+            self.broadcast(lambda mav: self._param_value(mav, name))
+
+    def _on_timesync(self, link: Link, msg) -> None:
+        if msg.tc1 == 0:
+            link.send(link.mav.timesync_encode(self.engine.t_us * 1000, msg.ts1))
+
+    def _on_mission_request_list(self, link: Link, msg) -> None:
+        link.send(link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
+                                                getattr(msg, "mission_type", 0)))
+
+    # -- cross-thread calls ---------------------------------------------------------------------
+
+    def call(self, fn):
+        """Run ``fn()`` in the server thread (or here if it is not running) and return its result."""
+        if not self.running:
+            return fn()
+        fut: Future = Future()
+        self.calls.put((fn, fut))
+        try:
+            self._wake_w.send(b"x")
+        except OSError:
+            pass
+        return fut.result(timeout=10.0)
+
+    def _run_calls(self) -> None:
+        while True:
+            try:
+                fn, fut = self.calls.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                fut.set_result(fn())
+            except Exception as exc:  # delivered to the caller
+                fut.set_exception(exc)
+            self._emit_events()
+
+    def close(self) -> None:
+        self.running = False
+        for ep in [*self.listeners, *self.links]:
+            ep.close()
+        self.listeners, self.links = [], []
+        for s in (self._wake_r, self._wake_w):
+            s.close()

@@ -1,0 +1,212 @@
+"""Telemetry: MAVLink message builders from the engine state, and per-link stream rates.
+
+Default rates approximate the real flavours: ArduPilot's SRx_ stream defaults as MAVProxy sets
+them (4 Hz attitude/position, 2 Hz status), PX4's "onboard" MAVLink mode (attitude 100 Hz class
+streams scaled down to what a Python bridge reads: 50 Hz attitude, 30 Hz local position).
+Every rate is per link and changeable with MAV_CMD_SET_MESSAGE_INTERVAL (up to 400 Hz) or, in the
+ArduPilot flavour, REQUEST_DATA_STREAM.
+"""
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from heliflight.frames import quaternion_from_euler
+
+M = mavlink
+MAX_RATE_HZ = 400.0
+
+DEFAULT_RATES_HZ = {
+    "ardupilot": {
+        M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 2.0, M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+        M.MAVLINK_MSG_ID_ATTITUDE: 4.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 4.0,
+        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 4.0, M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0,
+    },
+    "px4": {
+        M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0, M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+        M.MAVLINK_MSG_ID_ATTITUDE: 50.0, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+        M.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1.0,
+        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    },
+}
+
+# ArduPilot REQUEST_DATA_STREAM groups (GCS_MAVLink stream ids) -> messages we send
+DATA_STREAMS = {
+    1: (M.MAVLINK_MSG_ID_HIGHRES_IMU,),  # RAW_SENSORS
+    2: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT),  # EXTENDED_STATUS
+    3: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),  # RC_CHANNELS
+    6: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),  # POSITION
+    10: (M.MAVLINK_MSG_ID_ATTITUDE,),  # EXTRA1
+    11: (M.MAVLINK_MSG_ID_VFR_HUD,),  # EXTRA2
+    12: (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,),  # EXTRA3
+}
+
+
+class StreamTable:
+    """Per-link message intervals and due times, in simulation microseconds."""
+
+    def __init__(self, flavour: str):
+        self.flavour = flavour
+        self.interval_us: dict[int, int] = {}
+        self.next_us: dict[int, int] = {}
+        for mid, hz in DEFAULT_RATES_HZ[flavour].items():
+            self.set_rate(mid, hz, 0)
+
+    def set_rate(self, msg_id: int, hz: float, now_us: int) -> None:
+        if hz <= 0:
+            self.interval_us.pop(msg_id, None)
+            self.next_us.pop(msg_id, None)
+            return
+        iv = max(int(round(1e6 / min(hz, MAX_RATE_HZ))), int(1e6 / MAX_RATE_HZ))
+        self.interval_us[msg_id] = iv
+        self.next_us[msg_id] = now_us
+
+    def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, else the interval."""
+        if interval_us == 0:
+            self.set_rate(msg_id, DEFAULT_RATES_HZ[self.flavour].get(msg_id, 0.0), now_us)
+        elif interval_us < 0:
+            self.set_rate(msg_id, 0.0, now_us)
+        else:
+            self.set_rate(msg_id, 1e6 / interval_us, now_us)
+
+    def get_interval_us(self, msg_id: int) -> int:
+        return self.interval_us.get(msg_id, -1)
+
+    def due(self, now_us: int) -> list[int]:
+        out = []
+        for mid, t in self.next_us.items():
+            if now_us >= t:
+                iv = self.interval_us[mid]
+                nxt = t + iv
+                self.next_us[mid] = nxt if nxt > now_us else now_us + iv  # no burst after a stall
+                out.append(mid)
+        return out
+
+
+def _i(v: float, lo: int, hi: int) -> int:
+    return int(min(max(round(v), lo), hi))
+
+
+class TelemetryBuilder:
+    """Builds each message from the engine; ``build(msg_id, mav)`` -> message or None."""
+
+    def __init__(self, engine):
+        self.e = engine
+        self.builders = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            M.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
+            M.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+        }
+
+    def supported(self, msg_id: int) -> bool:
+        return msg_id in self.builders
+
+    def build(self, msg_id: int, mav):
+        fn = self.builders.get(msg_id)
+        return None if fn is None else fn(mav)
+
+    # -- helpers ----------------------------------------------------------------------------
+
+    @property
+    def _ms(self) -> int:
+        return (self.e.t_us // 1000) & 0xFFFFFFFF
+
+    def _tel(self):
+        return self.e.sensors.telemetry() or self.e.est
+
+    # -- builders ---------------------------------------------------------------------------
+
+    def heartbeat(self, mav):
+        ap = self.e.autopilot
+        autopilot = M.MAV_AUTOPILOT_ARDUPILOTMEGA if ap.ardupilot else M.MAV_AUTOPILOT_PX4
+        return mav.heartbeat_encode(M.MAV_TYPE_HELICOPTER, autopilot, ap.base_mode(), ap.mode, ap.system_status(), 3)
+
+    def sys_status(self, mav):
+        sensors = 0x3F | 0x20000 | 0x200000  # gyro..gps, ahrs, prearm
+        return mav.sys_status_encode(sensors, sensors, sensors, 150, 22200, 1200, 90, 0, 0, 0, 0, 0, 0)
+
+    def attitude(self, mav):
+        s = self._tel()
+        return mav.attitude_encode(self._ms, *s.euler_rad, *s.rates_frd_rad_s)
+
+    def attitude_quaternion(self, mav):
+        s = self._tel()
+        q = quaternion_from_euler(*s.euler_rad)
+        return mav.attitude_quaternion_encode(self._ms, *(float(v) for v in q), *s.rates_frd_rad_s, [0.0] * 4)
+
+    def local_position_ned(self, mav):
+        s = self._tel()
+        return mav.local_position_ned_encode(self._ms, *s.pos_ned_m, *s.vel_ned_m_s)
+
+    def global_position_int(self, mav):
+        s = self._tel()
+        lat, lon, alt = self.e.global_position(s.pos_ned_m)
+        hdg = _i(math.degrees(s.euler_rad[2]) % 360.0 * 100, 0, 35999)
+        v = s.vel_ned_m_s
+        return mav.global_position_int_encode(
+            self._ms, _i(lat * 1e7, -900000000, 900000000), _i(lon * 1e7, -1800000000, 1800000000),
+            _i(alt * 1000, -2**31, 2**31 - 1), _i(-s.pos_ned_m[2] * 1000, -2**31, 2**31 - 1),
+            _i(v[0] * 100, -32768, 32767), _i(v[1] * 100, -32768, 32767), _i(v[2] * 100, -32768, 32767), hdg)
+
+    def highres_imu(self, mav):
+        s = self._tel()
+        _, _, alt = self.e.global_position(s.pos_ned_m)
+        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        return mav.highres_imu_encode(self.e.t_us, *s.accel_frd_m_s2, *s.rates_frd_rad_s, 0.21, 0.0, 0.43,
+                                      pressure_hpa, 0.0, alt, 25.0, 0x1FFF)
+
+    def servo_output_raw(self, mav):
+        ch = [0] * 16
+        for c, v in self.e.pwm_us.items():
+            ch[c - 1] = v
+        return mav.servo_output_raw_encode(self.e.t_us & 0xFFFFFFFF, 0, *ch)
+
+    def gps_raw_int(self, mav):
+        s = self._tel()
+        lat, lon, alt = self.e.global_position(s.pos_ned_m)
+        rtk = self.e.cfg.noise != "gnss"
+        v = s.vel_ned_m_s
+        cog = _i(math.degrees(math.atan2(v[1], v[0])) % 360.0 * 100, 0, 35999)
+        return mav.gps_raw_int_encode(self.e.t_us, 6 if rtk else 3, int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
+                                      70 if rtk else 120, 100 if rtk else 200, _i(math.hypot(v[0], v[1]) * 100, 0, 65534),
+                                      cog, 18)
+
+    def vfr_hud(self, mav):
+        s = self._tel()
+        v = s.vel_ned_m_s
+        _, _, alt = self.e.global_position(s.pos_ned_m)
+        throttle = _i(100 * self.e.amap.thrust01_from_dcol(self.e.u_plant[0]), 0, 100)
+        hdg = _i(math.degrees(s.euler_rad[2]) % 360.0, 0, 359)
+        return mav.vfr_hud_encode(math.hypot(v[0], v[1]), math.hypot(v[0], v[1]), hdg, throttle, alt, -v[2])
+
+    def extended_sys_state(self, mav):
+        ap = self.e.autopilot
+        landed = M.MAV_LANDED_STATE_ON_GROUND if ap.landed else M.MAV_LANDED_STATE_IN_AIR
+        return mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, landed)
+
+    def home_position(self, mav):
+        lat, lon, alt = self.e.cfg.home
+        return mav.home_position_encode(int(lat * 1e7), int(lon * 1e7), int(alt * 1000), 0.0, 0.0, 0.0,
+                                        [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.e.t_us)
+
+    def autopilot_version(self, mav):
+        caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+        version = (4 << 24) | (5 << 16) | (0 << 8) | 255 if self.e.autopilot.ardupilot else (1 << 24) | (14 << 16) | 255
+        return mav.autopilot_version_encode(caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
