@@ -230,11 +230,18 @@ class Server:
 
     def _on_command_long(self, link: Link, msg) -> None:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
-        self._ack(link, msg.command, self._command(link, msg.command, p))
+        self._answer(link, msg.command, p)
 
     def _on_command_int(self, link: Link, msg) -> None:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
-        self._ack(link, msg.command, self._command(link, msg.command, p))
+        self._answer(link, msg.command, p)
+
+    def _answer(self, link: Link, cmd: int, p: list) -> None:
+        """COMMAND_ACK first, then any message the command asked for."""
+        self._followups: list = []
+        self._ack(link, cmd, self._command(link, cmd, p))
+        for msg in self._followups:
+            link.send(msg)
 
     def _command(self, link: Link, cmd: int, p: list) -> int:  # noqa: C901 (a dispatch table)
         ap = self.ap
@@ -261,14 +268,14 @@ class Server:
             return ACCEPTED
         if cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = int(p[0])
-            link.send(link.mav.message_interval_encode(mid, link.streams.get_interval_us(mid)))
+            self._followups.append(link.mav.message_interval_encode(mid, link.streams.get_interval_us(mid)))
             return ACCEPTED
         if cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else int(p[0])
             msg = self.tel.build(mid, link.mav)
             if msg is None:
                 return DENIED
-            link.send(msg)
+            self._followups.append(msg)
             return ACCEPTED
         if cmd == M.MAV_CMD_DO_SET_ACTUATOR:
             if ap.ardupilot:

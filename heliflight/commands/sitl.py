@@ -1,0 +1,89 @@
+"""``heliflight sitl``: the built-in simulated autopilot speaking MAVLink on loopback.
+
+    heliflight sitl --airframe xcell60_wang2019 --flavour ardupilot \
+        --listen tcp:127.0.0.1:5760 --out udp:127.0.0.1:14550 [--serial-pty] [--lockstep]
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+
+from heliflight.cli import UserError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sitl", help="simulated ArduPilot/PX4 helicopter autopilot over MAVLink (SITL)")
+    p.add_argument("--airframe", default="xcell60_wang2019", help="profile name or YAML path")
+    p.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--listen", action="append", metavar="tcp:HOST:PORT",
+                   help="TCP server (or udp:HOST:PORT to listen); default tcp:127.0.0.1:5760; repeatable")
+    p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
+                   help="UDP output to a ground station, e.g. udp:127.0.0.1:14550; repeatable")
+    p.add_argument("--serial-pty", action="store_true", help="also serve a pseudo-terminal; prints its path")
+    p.add_argument("--lockstep", action="store_true", help="advance time one step per received setpoint")
+    p.add_argument("--lockstep-dt", type=float, default=0.01, metavar="S", help="lockstep step (s), default 0.01")
+    p.add_argument("--speedup", type=float, default=1.0, help="wall-clock pacing factor (1 = real time)")
+    p.add_argument("--scenario", default="hover", help="disturbance/uncertainty scenario (heliflight.scenarios)")
+    p.add_argument("--noise", choices=("default", "none", "gnss"), default="default",
+                   help="estimator noise: default RTK-class 0.02 m, gnss 0.5 m, none")
+    p.add_argument("--latency-ms", type=float, default=None, help="telemetry latency (ms), profile default")
+    p.add_argument("--wind", type=float, nargs=2, metavar=("NORTH", "EAST"), default=None,
+                   help="steady wind (m/s, blowing towards)")
+    p.add_argument("--gusts", type=float, default=None, metavar="STD", help="gust standard deviation (m/s)")
+    p.add_argument("--home", type=float, nargs=3, metavar=("LAT", "LON", "ALT"), default=None,
+                   help="home position (deg, deg, m AMSL)")
+    p.add_argument("--start", choices=("ground", "air"), default="ground",
+                   help="start disarmed on the ground, or armed and holding in the air")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def build(args):
+    from heliflight.scenarios import SCENARIOS
+    from sitl.engine import DEFAULT_HOME
+    from sitl.links import EndpointError
+    from sitl.simulator import Simulator
+
+    if args.scenario not in SCENARIOS:
+        raise UserError(f"unknown scenario '{args.scenario}'; available: {sorted(SCENARIOS)}")
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise UserError(f"--speedup must be a positive number, got {args.speedup}")
+    if args.latency_ms is not None and not 0 <= args.latency_ms <= 1000:
+        raise UserError(f"--latency-ms must be in 0..1000, got {args.latency_ms}")
+    try:
+        return Simulator(
+            args.airframe, flavour=args.flavour, listen=args.listen or ["tcp:127.0.0.1:5760"], out=args.out,
+            serial_pty=args.serial_pty, lockstep=args.lockstep, lockstep_dt_s=args.lockstep_dt,
+            speedup=args.speedup, scenario=args.scenario, noise=args.noise,
+            latency_s=None if args.latency_ms is None else args.latency_ms / 1000.0, seed=args.seed,
+            home=tuple(args.home) if args.home else DEFAULT_HOME, start=args.start,
+            wind_ned_m_s=(args.wind[0], args.wind[1], 0.0) if args.wind else None, gust_std_m_s=args.gusts)
+    except EndpointError as exc:
+        raise UserError(str(exc)) from None
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+
+
+def run(args) -> int:
+    sim = build(args)
+    lines = [f"heliflight sitl: {sim.profile.name}, flavour {args.flavour}, "
+             + ("lockstep" if args.lockstep else f"speedup {args.speedup:g}")]
+    if sim.tcp_port:
+        host = (args.listen or ["tcp:127.0.0.1:5760"])[0].split(":")[1]
+        lines.append(f"  TCP server: tcp:{host}:{sim.tcp_port}  (mavproxy.py --master tcp:{host}:{sim.tcp_port})")
+    for port in sim.udp_ports:
+        lines.append(f"  UDP listening on port {port}")
+    for out in args.out:
+        lines.append(f"  UDP out: {out}")
+    if sim.pty_path:
+        lines.append(f"  serial pty: {sim.pty_path}")
+    print("\n".join(lines), flush=True)
+    signal.signal(signal.SIGTERM, lambda *_: setattr(sim.server, "running", False))
+    try:
+        sim.run_forever()
+    except KeyboardInterrupt:
+        print("heliflight sitl: stopped", file=sys.stderr)
+    finally:
+        sim.stop()
+    return 0

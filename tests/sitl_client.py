@@ -1,0 +1,135 @@
+"""A plain pymavlink client for the SITL tests (real sockets, pymavlink's own codec)."""
+from __future__ import annotations
+
+import os
+import time
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+M = mavutil.mavlink
+
+
+def connect(url: str, timeout_s: float = 5.0, **kw):
+    """Connect as the bridge does (sysid 255, compid 191) and wait for the first HEARTBEAT."""
+    m = mavutil.mavlink_connection(url, source_system=255, source_component=191, dialect="ardupilotmega",
+                                   autoreconnect=False, **kw)
+    hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout_s)
+    assert hb is not None, f"no HEARTBEAT on {url}"
+    return m, hb
+
+
+def gcs_heartbeat(m) -> None:
+    m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+
+def command(m, cmd: int, *params: float, timeout_s: float = 3.0) -> int:
+    p = list(params) + [0.0] * (7 - len(params))
+    m.mav.command_long_send(1, 1, cmd, 0, *p)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        ack = m.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+        if ack is not None and ack.command == cmd:
+            return ack.result
+    raise AssertionError(f"no COMMAND_ACK for command {cmd}")
+
+
+def set_mode(m, custom_mode: int) -> int:
+    return command(m, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
+
+
+def set_mode_px4(m, main: int, sub: int = 0) -> int:
+    return command(m, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+
+
+def param(m, name: str, timeout_s: float = 2.0) -> float:
+    m.mav.param_request_read_send(1, 1, name.encode(), -1)
+    msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=timeout_s,
+                       condition=f"PARAM_VALUE.param_id=='{name}'")
+    assert msg is not None, f"no PARAM_VALUE for {name}"
+    return msg.param_value
+
+
+def set_param(m, name: str, value: float, timeout_s: float = 2.0) -> float:
+    m.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+    msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=timeout_s,
+                       condition=f"PARAM_VALUE.param_id=='{name}'")
+    assert msg is not None, f"PARAM_SET {name} not confirmed"
+    return msg.param_value
+
+
+def rates_setpoint(m, p=0.0, q=0.0, r=0.0, thrust=0.5) -> None:
+    m.mav.set_attitude_target_send(0, 1, 1, 128, [1.0, 0.0, 0.0, 0.0], p, q, r, thrust)
+
+
+POS_ONLY = 0b110111111000  # position + yaw, ignore velocity/accel/yaw rate
+
+
+def position_setpoint(m, x, y, z, yaw=0.0, mask=POS_ONLY) -> None:
+    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask, x, y, z, 0, 0, 0, 0, 0, 0, yaw, 0)
+
+
+def drain(m, quiet_s: float = 0.05, max_s: float = 0.3) -> None:
+    """Discard what was already received (stale telemetry), for at most ``max_s``."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < max_s and m.recv_match(blocking=True, timeout=quiet_s) is not None:
+        pass
+
+
+class Lockstep:
+    """Drive a lockstep SITL: send one setpoint, wait for its step-complete LOCAL_POSITION_NED.
+
+    The first step synchronises (the last LOCAL_POSITION_NED within 0.1 s is the marker: the SITL
+    holds still until the next setpoint); afterwards each marker is exactly ``dt_ms`` later.
+    Keep stepping without pauses over 0.25 s, or the SITL returns to free run.
+    """
+
+    def __init__(self, m, dt_ms: int = 10, collect=()):
+        self.m = m
+        self.dt_ms = dt_ms
+        self.last_ms: int | None = None
+        self.collect = set(collect)
+        self.seen: list = []
+        self.attitude = None
+        self.position = None
+
+    def _take(self, msg) -> None:
+        t = msg.get_type()
+        if t in self.collect:
+            self.seen.append(msg)
+        if t == "ATTITUDE":
+            self.attitude = msg
+
+    def step(self, send, timeout_s: float = 2.0):
+        send()
+        if self.last_ms is None:
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 0.1 or self.position is None:
+                msg = self.m.recv_match(blocking=True, timeout=0.1)
+                if msg is not None:
+                    self._take(msg)
+                    if msg.get_type() == "LOCAL_POSITION_NED":
+                        self.position = msg
+                if time.monotonic() - t0 > timeout_s:
+                    raise AssertionError("lockstep: no LOCAL_POSITION_NED")
+            self.last_ms = self.position.time_boot_ms
+            self.seen = [x for x in self.seen if _stamp_ms(x) <= self.last_ms]
+            return self.position
+        want = self.last_ms + self.dt_ms
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = self.m.recv_match(blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            self._take(msg)
+            if msg.get_type() == "LOCAL_POSITION_NED" and msg.time_boot_ms >= want:
+                assert msg.time_boot_ms == want, f"lockstep: step to {msg.time_boot_ms} ms, expected {want}"
+                self.last_ms = want
+                self.position = msg
+                return msg
+        raise AssertionError(f"lockstep: no step-complete LOCAL_POSITION_NED at {want} ms")
+
+
+def _stamp_ms(msg) -> int:
+    t = getattr(msg, "time_boot_ms", None)
+    return t if t is not None else msg.time_usec // 1000
