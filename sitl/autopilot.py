@@ -105,6 +105,7 @@ class Autopilot:
     _landed_since_us: int | None = None
     _est: object = None
     _last_sp: Setpoint | None = None
+    _gcs_lost: bool = False
 
     def __post_init__(self):
         if self.flavour not in FLAVOURS:
@@ -176,6 +177,7 @@ class Autopilot:
     def gcs_heartbeat(self, src_system: int) -> None:
         if src_system == int(self.params["SYSID_MYGCS"]):
             self.last_gcs_heartbeat_us = self.t_us
+            self._gcs_lost = False
 
     # -- modes and arming ------------------------------------------------------------------
 
@@ -361,7 +363,7 @@ class Autopilot:
                     self._enter(PX4_MODES["AUTO.LAND" if act == 4 else "AUTO.LOITER"])
                     self.failsafe = "offboard"
                     self.event("Failsafe: offboard lost, " + ("landing" if act == 4 else "holding"), SEV_CRITICAL)
-        if self.armed and self.last_gcs_heartbeat_us is not None and self.failsafe != "gcs":
+        if self.armed and self.last_gcs_heartbeat_us is not None and not self._gcs_lost:
             if self.ardupilot:
                 act, timeout = int(self.params["FS_GCS_ENABLE"]), self.params["FS_GCS_TIMEOUT"]
                 target = {1: "RTL", 2: "RTL", 3: "RTL", 4: "LAND", 5: "LAND"}.get(act)
@@ -370,6 +372,7 @@ class Autopilot:
                 target = {1: "AUTO.LOITER", 2: "AUTO.RTL", 3: "AUTO.LAND"}.get(act)
             if target and self.t_us - self.last_gcs_heartbeat_us > timeout * 1e6:
                 self._enter(self.modes[target])
+                self._gcs_lost = True  # once per loss: the pilot may change mode afterwards
                 self.failsafe = "gcs"
                 self.event(f"Failsafe: GCS heartbeat lost, {target}", SEV_CRITICAL)
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 import os
 import time
 
+import pytest
+
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
@@ -79,8 +81,8 @@ def drain(m, quiet_s: float = 0.05, max_s: float = 0.3) -> None:
 class Lockstep:
     """Drive a lockstep SITL: send one setpoint, wait for its step-complete LOCAL_POSITION_NED.
 
-    The first step synchronises (the last LOCAL_POSITION_NED within 0.1 s is the marker: the SITL
-    holds still until the next setpoint); afterwards each marker is exactly ``dt_ms`` later.
+    The first step synchronises with a TIMESYNC round trip; afterwards each marker is exactly
+    ``dt_ms`` later.
     Keep stepping without pauses over 0.25 s, or the SITL returns to free run.
     """
 
@@ -103,18 +105,24 @@ class Lockstep:
     def step(self, send, timeout_s: float = 2.0):
         send()
         if self.last_ms is None:
-            t0 = time.monotonic()
-            while time.monotonic() - t0 < 0.1 or self.position is None:
-                msg = self.m.recv_match(blocking=True, timeout=0.1)
-                if msg is not None:
-                    self._take(msg)
-                    if msg.get_type() == "LOCAL_POSITION_NED":
-                        self.position = msg
-                if time.monotonic() - t0 > timeout_s:
-                    raise AssertionError("lockstep: no LOCAL_POSITION_NED")
-            self.last_ms = self.position.time_boot_ms
-            self.seen = [x for x in self.seen if _stamp_ms(x) <= self.last_ms]
-            return self.position
+            # TIMESYNC right behind the first setpoint: its reply (simulation time) follows that
+            # step's markers, so it tells which LOCAL_POSITION_NED completed the step
+            token = int(time.monotonic_ns() & 0x7FFFFFFFFFFF) | 1
+            self.m.mav.timesync_send(0, token)
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                msg = self.m.recv_match(blocking=True, timeout=0.2)
+                if msg is None:
+                    continue
+                self._take(msg)
+                if msg.get_type() == "LOCAL_POSITION_NED":
+                    self.position = msg
+                if msg.get_type() == "TIMESYNC" and msg.ts1 == token:
+                    self.last_ms = msg.tc1 // 1_000_000
+                    assert self.position is not None and self.position.time_boot_ms == self.last_ms
+                    self.seen = [x for x in self.seen if _stamp_ms(x) <= self.last_ms]
+                    return self.position
+            raise AssertionError("lockstep: no TIMESYNC reply to synchronise on")
         want = self.last_ms + self.dt_ms
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -133,3 +141,20 @@ class Lockstep:
 def _stamp_ms(msg) -> int:
     t = getattr(msg, "time_boot_ms", None)
     return t if t is not None else msg.time_usec // 1000
+
+
+@pytest.fixture
+def sitl_factory():
+    """Start SITLs in-process (``Simulator(**kw)``); all are stopped after the test."""
+    from sitl.simulator import Simulator
+
+    sims = []
+
+    def make(**kw):
+        sim = Simulator(**kw).start()
+        sims.append(sim)
+        return sim
+
+    yield make
+    for sim in sims:
+        sim.stop()
