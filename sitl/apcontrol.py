@@ -20,10 +20,10 @@ G = 9.80665
 
 @dataclass(frozen=True)
 class ApGains:
-    rate_kp_rp_1_s: float = 20.0  # roll/pitch rate P: desired angular accel per rate error
-    rate_ki_rp_1_s2: float = 40.0
-    rate_kp_yaw_1_s: float = 8.0
-    rate_ki_yaw_1_s2: float = 8.0
+    rate_kp_rp_1_s: float = 25.0  # roll/pitch rate P: desired angular accel per rate error
+    rate_ki_rp_1_s2: float = 100.0
+    rate_kp_yaw_1_s: float = 12.0
+    rate_ki_yaw_1_s2: float = 30.0
     ang_p_rp_1_s: float = 4.5  # ArduPilot ATC_ANG_RLL_P / ATC_ANG_PIT_P default
     ang_p_yaw_1_s: float = 4.5  # ATC_ANG_YAW_P default
     pos_xy_p_1_s: float = 1.0  # PSC_POSXY_P default

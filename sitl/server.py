@@ -287,8 +287,8 @@ class Server:
             norms = [float(cur[i]) if math.isnan(p[i]) else p[i] for i in range(4)]
             if not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in norms):
                 return DENIED
-            ok = ap.actuator_target(self.engine.amap.servo_norm_to_u(norms))
-            return ACCEPTED if ok else DENIED
+            ap.actuator_target(self.engine.amap.servo_norm_to_u(norms))  # flown in OFFBOARD only
+            return ACCEPTED
         return UNSUPPORTED
 
     def _on_set_mode(self, link: Link, msg) -> None:

@@ -139,8 +139,11 @@ class Lockstep:
 
 
 def _stamp_ms(msg) -> int:
+    """Simulation time stamp of a message in ms (-1 for messages without one)."""
     t = getattr(msg, "time_boot_ms", None)
-    return t if t is not None else msg.time_usec // 1000
+    if t is None:
+        t = getattr(msg, "time_usec", -1000) // 1000
+    return t
 
 
 @pytest.fixture
