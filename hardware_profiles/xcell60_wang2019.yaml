@@ -78,3 +78,37 @@ controllers:
     k_r1: [10.1, 9.6]
     k_omega1: [13.2, 14.2]
     do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]   # lambda_1..6 for d1..d6
+
+# Built-in SITL (heliflight sitl): servo, estimator and baseline-autopilot settings. Free mapping of
+# numbers; every key is optional (defaults in sitl/*.py) and unknown keys are rejected.
+sitl:
+  servo_delay_s: 0.005          # PWM frame + servo electronics transport delay
+  servo_lag_s: 0.015            # first-order servo time constant (digital heli cyclic servo class)
+  servo_rate_norm_s: 10.0       # slew limit: full travel -1..1 in 0.2 s (~0.1 s/60 deg servo)
+  gyro_noise_rad_s: 0.015       # ArduPilot EK3_GYRO_P_NSE default
+  att_noise_rad: 0.002          # EKF attitude output noise (~0.1 deg)
+  pos_noise_m: 0.02             # RTK-class EKF position error (Gauss-Markov std), --noise default
+  pos_noise_gnss_m: 0.5         # plain GNSS position error, --noise gnss
+  pos_noise_tau_s: 2.0          # correlation time of the position error
+  vel_noise_m_s: 0.02           # RTK-class velocity noise
+  vel_noise_gnss_m_s: 0.1       # plain GNSS velocity noise
+  accel_noise_m_s2: 0.05        # HIGHRES_IMU accelerometer noise
+  latency_s: 0.03               # estimate -> offboard computer latency (real links: 0.01-0.11 s)
+  rate_kp_rp_1_s: 25.0          # baseline rate loop P (roll/pitch), on top of model feed-forward
+  rate_ki_rp_1_s2: 100.0        # baseline rate loop I (roll/pitch)
+  rate_kp_yaw_1_s: 12.0         # baseline yaw rate P
+  rate_ki_yaw_1_s2: 30.0        # baseline yaw rate I
+  ang_p_rp_1_s: 4.5             # ArduPilot ATC_ANG_RLL_P/ATC_ANG_PIT_P default
+  ang_p_yaw_1_s: 4.5            # ArduPilot ATC_ANG_YAW_P default
+  pos_xy_p_1_s: 1.0             # ArduPilot PSC_POSXY_P default
+  vel_xy_p_1_s: 1.5             # PSC_VELXY_P, heli-typical (below the multicopter 2.0)
+  vel_xy_i_1_s2: 0.5            # PSC_VELXY_I
+  pos_z_p_1_s: 1.0              # PSC_POSZ_P default
+  vel_z_p_1_s: 3.0              # vertical velocity P
+  vel_z_i_1_s2: 1.5             # vertical velocity I
+  max_lean_rad: 0.35            # lean limit of the baseline position controller (~20 deg)
+  wind_n_m_s: 0.0               # steady wind towards north (m/s)
+  wind_e_m_s: 0.0               # steady wind towards east (m/s)
+  gust_std_m_s: 0.0             # gust standard deviation (Gauss-Markov)
+  gust_tau_s: 2.0               # gust correlation time
+  drag_area_m2: 0.15            # Cd*A of the fuselage for wind forces (estimate)

@@ -10,7 +10,7 @@ Time is an integer microsecond counter, so time stamps are exact in lockstep.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -29,6 +29,22 @@ from sitl.wind import Wind, WindParams
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # lat deg, lon deg, alt m AMSL (PX4 SITL default)
 EARTH_RADIUS_M = 6378137.0
 STARTS = ("ground", "air")
+SITL_KEYS = {
+    "servo_delay_s", "servo_lag_s", "servo_rate_norm_s", "gyro_noise_rad_s", "att_noise_rad", "pos_noise_m",
+    "pos_noise_gnss_m", "pos_noise_tau_s", "vel_noise_m_s", "vel_noise_gnss_m_s", "accel_noise_m_s2", "latency_s",
+    "wind_n_m_s", "wind_e_m_s", "gust_std_m_s", "gust_tau_s", "drag_area_m2",
+} | {f.name for f in fields(ApGains)}
+
+
+def check_sitl_section(profile) -> None:
+    """Unknown keys under ``sitl:`` are typos: refuse them with file and key."""
+    from heliflight.profile import ProfileError
+
+    for key in profile.sitl:
+        if key not in SITL_KEYS:
+            raise ProfileError(f"{profile.source_path}: unknown key 'sitl.{key}'; allowed here: {sorted(SITL_KEYS)}")
+    if profile.actuators is None:
+        raise ProfileError(f"{profile.source_path}: the SITL needs an 'actuators' section (swashplate, servos)")
 
 
 @dataclass(frozen=True)
@@ -49,6 +65,7 @@ class Engine:
     def __init__(self, profile, cfg: EngineConfig):
         if cfg.start not in STARTS:
             raise ValueError(f"start must be one of {list(STARTS)}, got {cfg.start!r}")
+        check_sitl_section(profile)
         self.profile = profile
         self.cfg = cfg
         s = profile.sitl

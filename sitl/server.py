@@ -55,6 +55,7 @@ class Server:
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
         self.running = False
+        self.error: BaseException | None = None
         self.drop_telemetry = False
         self.heartbeats = True
         self.steps = 0
@@ -93,7 +94,12 @@ class Server:
         try:
             while self.running:
                 self._iterate()
+        except BaseException as exc:
+            self.error = exc
+            raise
         finally:
+            self.running = False
+            self._fail_calls()
             self.close()
 
     def _iterate(self) -> None:
@@ -131,7 +137,12 @@ class Server:
             data = r.read()
             if data:
                 for msg in r.parse(data):
-                    self._handle(r, msg)
+                    try:
+                        self._handle(r, msg)
+                    except (ValueError, TypeError, AttributeError, IndexError, KeyError) as exc:
+                        # a malformed message is refused loudly and never stops the simulation
+                        self.ap.event(f"Rejected {msg.get_type()}: {exc}"[:50], 4)
+                        self._emit_events()
         self.links = [link for link in self.links if not link.closed]
         self._run_calls()
         if not (self.lockstep and time.monotonic() - self._last_sp_wall < LOCKSTEP_IDLE_S):
@@ -377,6 +388,14 @@ class Server:
             except Exception as exc:  # delivered to the caller
                 fut.set_exception(exc)
             self._emit_events()
+
+    def _fail_calls(self) -> None:
+        while True:
+            try:
+                _, fut = self.calls.get_nowait()
+            except queue.Empty:
+                return
+            fut.set_exception(RuntimeError(f"SITL server stopped ({self.error!r})"))
 
     def close(self) -> None:
         self.running = False

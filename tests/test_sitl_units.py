@@ -1,0 +1,161 @@
+"""SITL building blocks without sockets: servos, sensors, stream rates, autopilot rules, profile, CLI."""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heliflight.cli import main
+from heliflight.profile import ProfileError, load_profile
+from sitl.actuators import ServoBank, ServoParams
+from sitl.autopilot import ARDUPILOT_MODES, PX4_MODES
+from sitl.engine import Engine, EngineConfig
+from sitl.sensors import NoiseParams, SensorModel
+from sitl.telemetry import StreamTable
+
+ROOT = Path(__file__).resolve().parent.parent
+PROFILE = load_profile("xcell60_wang2019")
+
+
+def test_servo_delay_lag_and_rate_limit():
+    dt = 0.0025
+    bank = ServoBank(ServoParams(delay_s=0.005, lag_s=0.0, rate_norm_s=1e6), dt, [0.0])
+    assert [bank.step([1.0])[0] for _ in range(3)] == [0.0, 0.0, 1.0]  # two-step transport delay
+    lag = ServoBank(ServoParams(delay_s=0.0, lag_s=0.02, rate_norm_s=1e6), dt, [0.0])
+    ys = [lag.step([0.1])[0] for _ in range(8)]  # one time constant
+    assert ys[-1] == pytest.approx(0.1 * (1 - math.exp(-1)), rel=1e-6)
+    slew = ServoBank(ServoParams(delay_s=0.0, lag_s=0.0, rate_norm_s=10.0), dt, [0.0])
+    ys = [slew.step([1.0])[0] for _ in range(4)]
+    assert ys == pytest.approx([0.025, 0.05, 0.075, 0.1])
+    assert slew.step([5.0])[0] <= 1.0
+    with pytest.raises(ValueError):
+        ServoBank(ServoParams(rate_norm_s=0.0), dt, [0.0])
+
+
+def test_sensor_noise_levels_latency_and_seed():
+    x = [1.0, 2.0, -5.0, 0, 0, 0, 0.1, -0.1, 0.3, 0, 0, 0]
+    s = SensorModel(NoiseParams.from_sitl(PROFILE.sitl, "none"), 0.0, 0.0025, np.random.default_rng(0))
+    out = s.sample(0, x, [0, 0, -9.81])
+    assert out.pos_ned_m == [1.0, 2.0, -5.0] and out.rates_frd_rad_s == [0, 0, 0]
+    sens = [SensorModel(NoiseParams.from_sitl(PROFILE.sitl, "default"), 0.03, 0.0025, np.random.default_rng(7))
+            for _ in range(2)]
+    gyro = np.array([sens[0].sample(k, x, [0, 0, -9.81]).rates_frd_rad_s for k in range(4000)])
+    assert np.std(gyro) == pytest.approx(0.015, rel=0.1)
+    again = np.array([sens[1].sample(k, x, [0, 0, -9.81]).rates_frd_rad_s for k in range(4000)])
+    np.testing.assert_array_equal(gyro, again)  # every draw from the given Generator
+    lat = SensorModel(NoiseParams.from_sitl(PROFILE.sitl, "none"), 0.03, 0.0025, np.random.default_rng(0))
+    for k in range(20):
+        lat.sample(k, [float(k)] + x[1:], [0, 0, -9.81])
+    assert lat.latest.pos_ned_m[0] == 19.0 and lat.telemetry().pos_ned_m[0] == 19.0 - 12  # 30 ms = 12 steps
+    gnss = SensorModel(NoiseParams.from_sitl(PROFILE.sitl, "gnss"), 0.0, 0.0025, np.random.default_rng(3))
+    pos = np.array([gnss.sample(k, x, [0, 0, -9.81]).pos_ned_m for k in range(40000)])
+    assert 0.2 < np.std(pos[:, 0]) < 0.9  # 0.5 m Gauss-Markov (tau 2 s, 100 s sample)
+    with pytest.raises(ValueError):
+        NoiseParams.from_sitl(PROFILE.sitl, "loud")
+
+
+def test_stream_table_intervals():
+    st = StreamTable("ardupilot")
+    st.set_interval(30, 1e6 / 400, 0)
+    assert sum(len([m for m in st.due(t) if m == 30]) for t in range(0, 1_000_000, 2500)) == 400
+    st.set_interval(30, 1000, 0)  # faster than 400 Hz: clamped
+    assert st.get_interval_us(30) == 2500
+    st.set_interval(30, -1, 0)
+    assert st.get_interval_us(30) == -1
+    st.set_interval(30, 0, 0)  # 0 = the flavour's default (ATTITUDE 4 Hz)
+    assert st.get_interval_us(30) == 250000
+
+
+def test_mode_numbers_match_the_flavours():
+    assert ARDUPILOT_MODES == {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+    assert PX4_MODES["OFFBOARD"] == 6 << 16 and PX4_MODES["POSCTL"] == 3 << 16
+    assert PX4_MODES["AUTO.LOITER"] == (4 << 16) | (3 << 24) and PX4_MODES["AUTO.LAND"] == (4 << 16) | (6 << 24)
+
+
+def run_engine(eng, n, fn=None):
+    for k in range(n):
+        if fn:
+            fn(k)
+        eng.step()
+
+
+def test_ardupilot_thrust_semantics_and_nan_rejection():
+    eng = Engine(PROFILE, EngineConfig(start="air", noise="none", scenario="wang2019-nominal"))
+    ap = eng.autopilot
+    eng.x = eng.plant.initial_state([0, 0, -5.0] + [0.0] * 9)
+    # GUID_OPTIONS bit 3 clear: thrust 0.8 is a climb-rate demand (0.6 * WPNAV_SPEED_UP = 1.5 m/s)
+    run_engine(eng, 1600, lambda k: ap.attitude_target(128, [1, 0, 0, 0], (0, 0, 0), 0.8))
+    assert -eng.rigid()[5] == pytest.approx(1.5, abs=0.1)
+    assert not ap.attitude_target(128, [1, 0, 0, 0], (math.nan, 0, 0), 0.5)
+    assert not ap.position_target(1, 0b110111111000, (math.inf, 0, 0), (0, 0, 0), (0, 0, 0), 0, 0)
+    assert ap.events[-1][1].startswith("Rejected")
+    # bit 3 set: thrust is the collective, linear over collective_deg min..max
+    assert ap.param_set("GUID_OPTIONS", 8)
+    ap.attitude_target(128, [1, 0, 0, 0], (0, 0, 0), 0.25)
+    eng.step()
+    assert eng.autopilot.step(eng.t_us, eng.est)[0] == pytest.approx(eng.amap.dcol_from_thrust01(0.25))
+    assert not ap.param_set("NO_SUCH_PARAM", 1.0)
+    assert all(math.isfinite(v) for v in eng.u_plant)
+
+
+def test_engine_is_deterministic_for_a_seed():
+    def run():
+        eng = Engine(PROFILE, EngineConfig(start="air", noise="default", scenario="hover", seed=5))
+        run_engine(eng, 400, lambda k: eng.autopilot.position_target(
+            1, 0b110111111000, (1.0, 0.0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0))
+        return eng.rigid()
+    assert run() == run()
+
+
+def test_wind_pushes_and_the_baseline_holds():
+    eng = Engine(PROFILE, EngineConfig(start="air", noise="none", scenario="wang2019-nominal",
+                                       wind_ned_m_s=(5.0, 0.0, 0.0), gust_std_m_s=1.0))
+    eng.x = eng.plant.initial_state([0, 0, -5.0] + [0.0] * 9)
+    eng.autopilot._capture_hold()
+    eng.autopilot.hold.pos_ned_m = (0.0, 0.0, -5.0)
+    run_engine(eng, 3000)
+    r = eng.rigid()
+    # wind towards north pushes north: holding needs thrust tilted south, i.e. nose up
+    assert abs(r[0]) < 1.0 and r[7] > 0.005
+
+
+def test_unknown_sitl_key_is_refused(tmp_path):
+    text = (ROOT / "hardware_profiles" / "xcell60_wang2019.yaml").read_text()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("  servo_lag_s: 0.015", "  servo_lagg_s: 0.015"))
+    with pytest.raises(ProfileError, match="sitl.servo_lagg_s"):
+        Engine(load_profile(bad), EngineConfig())
+
+
+def test_cli_bad_input_is_one_line(capsys):
+    assert main(["sitl", "--listen", "tcp:127.0.0.1:notaport"]) == 2
+    assert main(["sitl", "--scenario", "nope"]) == 2
+    assert main(["sitl", "--out", "tcp:127.0.0.1:5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all(line.startswith("heliflight sitl: error:") for line in err)
+
+
+def test_cli_subprocess_serves_and_stops_on_sigterm():
+    from sitl_client import connect
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "heliflight", "sitl", "--listen", "tcp:127.0.0.1:0",
+                             "--flavour", "px4", "--serial-pty", "--speedup", "2"],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        lines = [proc.stdout.readline() for _ in range(3)]
+        port = int([ln for ln in lines if "TCP server" in ln][0].split("tcp:127.0.0.1:")[1].split()[0])
+        assert any("serial pty: /dev/" in ln for ln in lines)
+        m, hb = connect(f"tcp:127.0.0.1:{port}")
+        assert hb.autopilot == 12  # MAV_AUTOPILOT_PX4
+        m.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        rc = proc.wait(timeout=10)
+    assert rc == 0 and time.monotonic() - t0 < 5
