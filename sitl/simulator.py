@@ -140,3 +140,61 @@ class Simulator:
         else:
             raise ValueError(f"unknown inject event {event!r}")
         srv.call(fn)
+
+
+class SpawnedSimulator:
+    """A ``heliflight sitl`` subprocess; endpoints parsed from what it prints."""
+
+    def __init__(self, proc, tcp_port: int | None, pty_path: str | None):
+        self.proc = proc
+        self.tcp_port = tcp_port
+        self.pty_path = pty_path
+
+    def stop(self, timeout_s: float = 10.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            return self.proc.wait(timeout=timeout_s)
+        finally:
+            for f in (self.proc.stdout, self.proc.stderr):
+                if f:
+                    f.close()
+
+    def __enter__(self) -> "SpawnedSimulator":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def spawn(*cli_args: str, timeout_s: float = 20.0) -> SpawnedSimulator:
+    """Start ``python -m heliflight sitl --listen tcp:127.0.0.1:0 *cli_args`` as a subprocess."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    args = list(cli_args)
+    if "--listen" not in args:
+        args = ["--listen", "tcp:127.0.0.1:0", *args]
+    proc = subprocess.Popen([sys.executable, "-m", "heliflight", "sitl", *args], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    tcp_port, pty_path = None, None
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            err = proc.stderr.read()
+            proc.wait()
+            raise RuntimeError(f"heliflight sitl exited: {err.strip()}")
+        if "TCP server:" in line:
+            tcp_port = int(line.split("TCP server:")[1].split()[0].rsplit(":", 1)[1])
+        if "serial pty:" in line:
+            pty_path = line.split("serial pty:")[1].strip()
+        if tcp_port is not None and ("--serial-pty" not in args or pty_path):
+            return SpawnedSimulator(proc, tcp_port, pty_path)
+    proc.terminate()
+    raise RuntimeError("heliflight sitl did not report its endpoints in time")

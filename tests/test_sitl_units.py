@@ -1,9 +1,5 @@
 """SITL building blocks without sockets: servos, sensors, stream rates, autopilot rules, profile, CLI."""
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -143,19 +139,15 @@ def test_cli_bad_input_is_one_line(capsys):
 def test_cli_subprocess_serves_and_stops_on_sigterm():
     from sitl_client import connect
 
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "heliflight", "sitl", "--listen", "tcp:127.0.0.1:0",
-                             "--flavour", "px4", "--serial-pty", "--speedup", "2"],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        lines = [proc.stdout.readline() for _ in range(3)]
-        port = int([ln for ln in lines if "TCP server" in ln][0].split("tcp:127.0.0.1:")[1].split()[0])
-        assert any("serial pty: /dev/" in ln for ln in lines)
-        m, hb = connect(f"tcp:127.0.0.1:{port}")
+    from sitl.simulator import spawn
+
+    t0 = None
+    with spawn("--flavour", "px4", "--serial-pty", "--speedup", "2") as proc:
+        assert proc.pty_path.startswith("/dev/")
+        m, hb = connect(f"tcp:127.0.0.1:{proc.tcp_port}")
         assert hb.autopilot == 12  # MAV_AUTOPILOT_PX4
         m.close()
-    finally:
-        proc.send_signal(signal.SIGTERM)
         t0 = time.monotonic()
-        rc = proc.wait(timeout=10)
-    assert rc == 0 and time.monotonic() - t0 < 5
+    assert proc.proc.returncode == 0 and time.monotonic() - t0 < 5  # SIGTERM: clean exit
+    with pytest.raises(RuntimeError, match="error"):
+        spawn("--scenario", "nope")
