@@ -151,3 +151,48 @@ def test_cli_subprocess_serves_and_stops_on_sigterm():
     assert proc.proc.returncode == 0 and time.monotonic() - t0 < 5  # SIGTERM: clean exit
     with pytest.raises(RuntimeError, match="error"):
         spawn("--scenario", "nope")
+
+
+def airborne(flavour="ardupilot", **kw):
+    eng = Engine(PROFILE, EngineConfig(flavour=flavour, start="air", noise="none", scenario="hover", **kw))
+    return eng, eng.autopilot
+
+
+def test_attitude_target_and_body_offset_frame():
+    from heliflight.frames import quaternion_from_euler
+
+    eng, ap = airborne()
+    q = quaternion_from_euler(0.1, -0.05, 0.3).tolist()
+    run_engine(eng, 800, lambda k: ap.attitude_target(0b00000111, q, (0, 0, 0), 0.5))
+    np.testing.assert_allclose(eng.rigid()[6:9], [0.1, -0.05, 0.3], atol=0.01)
+    eng, ap = airborne()
+    # BODY_OFFSET_NED: 2 m forward of the current position, yaw pi/2 -> east
+    eng.x = eng.plant.initial_state([0, 0, -5.0] + [0.0] * 5 + [math.pi / 2, 0, 0, 0])
+    eng.step()
+    assert ap.position_target(9, 0b110111111000, (2.0, 0.0, 0.0), (0, 0, 0), (0, 0, 0), math.pi / 2, 0.0)
+    assert ap.setpoint.pos_ned_m == pytest.approx((0.0, 2.0, -5.0), abs=1e-6)
+    assert not ap.position_target(6, 0, (0, 0, 0), (0, 0, 0), (0, 0, 0), 0, 0)  # unsupported frame
+
+
+def test_ardupilot_velocity_targets_time_out_position_targets_persist():
+    eng, ap = airborne()
+    ap.position_target(1, 0b110111000111, (0, 0, 0), (1.0, 0.0, 0.0), (0, 0, 0), 0.0, 0.0)  # velocity only
+    run_engine(eng, int(2.0 / eng.dt_s))
+    assert eng.rigid()[3] == pytest.approx(1.0, abs=0.2) and ap.setpoint.kind == "velocity"
+    run_engine(eng, int(1.2 / eng.dt_s))
+    assert ap.setpoint is None and ap.failsafe == "offboard" and ap.mode_name == "GUIDED"
+    ap.position_target(1, 0b110111111000, (0.0, 0.0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0)
+    run_engine(eng, int(4.0 / eng.dt_s))
+    assert ap.setpoint.kind == "position" and ap.failsafe == ""
+
+
+def test_px4_refuses_offboard_for_a_slow_stream():
+    eng, ap = airborne("px4")
+    for _ in range(5):  # 1 Hz: not a stream
+        ap.position_target(1, 0b110111111000, (0, 0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0)
+        run_engine(eng, 400)
+    assert ap.set_mode(PX4_MODES["OFFBOARD"]) == 2  # MAV_RESULT_DENIED
+    for _ in range(5):  # 10 Hz
+        ap.position_target(1, 0b110111111000, (0, 0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0)
+        run_engine(eng, 40)
+    assert ap.set_mode(PX4_MODES["OFFBOARD"]) == 0 and ap.setpoint.kind == "position"
