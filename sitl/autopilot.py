@@ -204,7 +204,7 @@ class Autopilot:
         ts = list(self._sp_times)
         return len(ts) >= 3 and self.t_us - ts[-1] < 500_000 and ts[-1] - ts[-3] < 1_000_000
 
-    def set_mode(self, custom_mode: int, source: str = "gcs") -> int:
+    def set_mode(self, custom_mode: int) -> int:
         if custom_mode not in self.modes.values():
             self.event(f"Unknown mode {custom_mode}", SEV_WARNING)
             return DENIED

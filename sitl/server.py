@@ -21,7 +21,7 @@ from concurrent.futures import Future
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl.autopilot import ACCEPTED, DENIED, FAILED, UNSUPPORTED
+from sitl.autopilot import ACCEPTED, DENIED, FORCE_DISARM_MAGIC, UNSUPPORTED
 from sitl.links import Link, PtyLink, TcpListener, UdpLink, parse_address
 from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
 
@@ -61,6 +61,7 @@ class Server:
         self.steps = 0
         self.lockstep_steps_done = 0
         self._last_sp_wall = -math.inf
+        self._followups: list = []
         self._anchor = None
         try:
             for text in listen:
@@ -249,15 +250,20 @@ class Server:
 
     def _answer(self, link: Link, cmd: int, p: list) -> None:
         """COMMAND_ACK first, then any message the command asked for."""
-        self._followups: list = []
-        self._ack(link, cmd, self._command(link, cmd, p))
+        self._followups = []
+        try:
+            result = self._command(link, cmd, p)
+        except (ValueError, OverflowError, TypeError):  # NaN/inf where an integer is needed
+            self._followups = []
+            result = DENIED
+        self._ack(link, cmd, result)
         for msg in self._followups:
             link.send(msg)
 
     def _command(self, link: Link, cmd: int, p: list) -> int:  # noqa: C901 (a dispatch table)
         ap = self.ap
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            return ap.arm(p[0] >= 0.5, force=int(p[1]) == 21196)
+            return ap.arm(p[0] >= 0.5, force=p[1] == FORCE_DISARM_MAGIC)
         if cmd == M.MAV_CMD_DO_SET_MODE:
             if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return DENIED

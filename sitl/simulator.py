@@ -134,7 +134,7 @@ class Simulator:
         elif event == "mode":
             if value not in ap.modes:
                 raise ValueError(f"unknown mode {value!r}; available: {sorted(ap.modes)}")
-            fn = lambda: ap.set_mode(ap.modes[value], source="pilot")  # noqa: E731
+            fn = lambda: ap.set_mode(ap.modes[value])  # noqa: E731
         elif event == "disarm":
             fn = lambda: ap.arm(False, force=True)  # noqa: E731
         else:

@@ -134,3 +134,19 @@ def test_request_data_stream_and_params_timesync():
         ts = m.recv_match(type="TIMESYNC", blocking=True, timeout=2, condition="TIMESYNC.ts1==123456789")
         assert ts is not None and abs(ts.tc1 * 1e-9 - sim.time_s) < 0.5
         m.close()
+
+
+def test_bad_commands_are_acked_and_lose_nothing():
+    with Simulator(flavour="ardupilot", noise="none", speedup=2.0) as sim:
+        m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
+        nan = float("nan")
+        assert command(m, M.MAV_CMD_DO_SET_MODE, 1, nan) == M.MAV_RESULT_DENIED
+        assert command(m, M.MAV_CMD_SET_MESSAGE_INTERVAL, nan, 1000) == M.MAV_RESULT_DENIED
+        assert command(m, 31999) == M.MAV_RESULT_UNSUPPORTED
+        assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 77) == M.MAV_RESULT_DENIED  # no such mode
+        m.write(b"\xfd\x09garbage-bytes\x00\xff" * 20)  # line noise: skipped by the parser
+        assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=3,
+                          condition="HEARTBEAT.base_mode & 128")
+        assert hb is not None and sim.server.error is None
+        m.close()
