@@ -252,6 +252,32 @@ PHYSICS_SCHEMAS: dict[str, Map] = {
             "b_matrix_1_s2": Arr((3, 4), -1e5, 1e5),
         }
     ),
+    # Seed 001 (Zou & Huo 2016) Sec. 3.1 forces/torques, Sec. 5 numbers; actuator map estimated
+    # (heliflight.models.zouhuo2016).
+    "zouhuo2016": Map(
+        {
+            "gravity_m_s2": Num(9.7, 9.9),
+            "mass_kg": Num(0.1, 500.0),
+            "inertia_kg_m2": Arr((3,), 1e-4, 500.0),
+            "inertia_xz_kg_m2": Num(-100.0, 100.0),
+            "hub_height_hm_m": Num(0.0, 5.0),
+            "hub_aft_lm_m": Num(-1.0, 1.0),
+            "tail_height_ht_m": Num(-2.0, 2.0),
+            "tail_arm_lt_m": Num(0.05, 10.0),
+            "rotor_stiffness_l_nm_rad": Num(0.0, 1e4),
+            "rotor_stiffness_m_nm_rad": Num(0.0, 1e4),
+            "main_torque_c_nm_n1_5": Num(0.0, 1.0),
+            "main_torque_d_nm": Num(0.0, 100.0),
+            "tail_torque_c_nm_n1_5": Num(0.0, 1.0),
+            "tail_torque_d_nm": Num(0.0, 100.0),
+            "col_thrust_n_rad": Num(1.0, 1e5),
+            "heave_damping_n_s_m": Num(0.0, 1e4),
+            "lon_flap_rad_rad": Num(0.05, 20.0),
+            "lat_flap_rad_rad": Num(0.05, 20.0),
+            "ped_thrust_n_rad": Num(0.1, 1e4),
+            "flap_time_constant_s": Num(0.001, 1.0),
+        }
+    ),
 }
 
 LIMITS_SCHEMA = Map(

@@ -5,7 +5,8 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from heliflight.trajectory import ClimbingFigureEight, Hover, Trajectory
+from heliflight.frames import ned_from_zup
+from heliflight.trajectory import AccelerateThenCircle, Circle, ClimbingFigureEight, Hover, Trajectory
 from sitl.disturbances import NoDisturbance, Wang2019Disturbance
 
 
@@ -39,11 +40,28 @@ def _hover() -> Scenario:
     return Scenario("hover", Hover((0.0, 0.0, -5.0)), (0.0, 0.0, -5.0) + (0.0,) * 9, Wang2019Disturbance(), 0.1, 60.0)
 
 
+def _zouhuo_x0() -> tuple[float, ...]:
+    """Seed 001 Sec. 5.1: 'initially still at p(0) = [0, 5, 0] m (z-up) with psi(0) = 0', level."""
+    return tuple(ned_from_zup([0.0, 5.0, 0.0]).tolist()) + (0.0,) * 9
+
+
+def _zouhuo_circle() -> Scenario:
+    """Seed 001 Sec. 5.1: circle [5 cos 0.2t, 5 sin 0.2t, 5] m (z-up), psi_r = 0, no disturbance."""
+    return Scenario("zouhuo-circle", Circle(5.0, 0.2, 5.0, duration_s=60.0), _zouhuo_x0(), NoDisturbance(), 0.0, 60.0)
+
+
+def _zouhuo_compare() -> Scenario:
+    """Seed 001 Sec. 5.2: [0.1 t^2, 0, 5] for t <= 10 s, then a 10 m circle at 0.2 rad/s (z-up)."""
+    return Scenario("zouhuo-compare", AccelerateThenCircle(), _zouhuo_x0(), NoDisturbance(), 0.0, 60.0)
+
+
 # name -> factory; papers add their own scenarios here
 SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "wang2019": _wang2019,
     "wang2019-nominal": _wang2019_nominal,
     "hover": _hover,
+    "zouhuo-circle": _zouhuo_circle,
+    "zouhuo-compare": _zouhuo_compare,
 }
 
 

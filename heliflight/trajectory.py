@@ -112,6 +112,31 @@ class Circle(Trajectory):
 
 
 @dataclass
+class AccelerateThenCircle(Trajectory):
+    """Seed 001, Sec. 5.2: z-up [a t^2, 0, h] for t <= t_switch, then
+    [R cos w(t - t_switch), R sin w(t - t_switch), h]; NED (x, -y, -z). The velocity jumps at
+    t_switch (from [2 a t_switch, 0, 0] to [0, R w, 0]), as in the paper's comparison case."""
+
+    accel_coeff_m_s2: float = 0.1
+    t_switch_s: float = 10.0
+    radius_m: float = 10.0
+    omega_rad_s: float = 0.2
+    height_m: float = 5.0
+    duration_s: float = 60.0
+    name: str = "accelerate-circle"
+
+    def _derivs(self, t: float):
+        z = [-self.height_m, 0.0, 0.0, 0.0, 0.0]
+        if t <= self.t_switch_s:
+            c = self.accel_coeff_m_s2
+            return [c * t * t, 2 * c * t, 2 * c, 0.0, 0.0], list(_ZERO5), z, list(_ZERO5)
+        tau = t - self.t_switch_s
+        x = _cos_derivs(self.radius_m, self.omega_rad_s, tau)
+        y = _sin_derivs(-self.radius_m, self.omega_rad_s, tau)
+        return x, y, z, list(_ZERO5)
+
+
+@dataclass
 class Shifted(Trajectory):
     """``base`` translated by ``offset_ned_m`` and its yaw offset by ``yaw_offset_rad``.
 

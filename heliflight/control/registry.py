@@ -4,10 +4,12 @@ from __future__ import annotations
 from typing import Callable
 
 from heliflight.control.bbs import BBSController
+from heliflight.control.zouhuo import ZouHuoController
 
 FACTORIES: dict[str, Callable] = {
     "bbs-gpio": BBSController.from_profile,
     "bbs-do": BBSController.from_profile,
+    "zouhuo": ZouHuoController.from_profile,
 }
 
 
