@@ -90,13 +90,18 @@ controllers:
   # Sec. 5.1: gains of the singularity-free backstepping law (26), (28), (35), (39), (43);
   # sigma, varsigma: bounds of the unmodelled dynamics (19). The command filter of Remark 2
   # (Farrell et al. 2009) has no published numbers: ESTIMATE, 30 rad/s, damping 0.9.
+  # ONE CHANGE from the paper: c_omega = 5 (paper: 15). c_omega is a torque gain, so 15 gives a
+  # roll-rate loop of c_omega/Jx = 94 rad/s, which the 0.025 s flapping lag of this plant (absent in
+  # the paper's model) and a 50 Hz loop cannot follow: bounded, but the cyclic limit-cycles between
+  # its +-0.14 rad stops (~9 Hz, saturated ~60 % of the time). With 5 (31 rad/s) the flight is clean
+  # and the tracking the same; tests/test_zouhuo_law.py flies both.
   zouhuo:
     c_p: 0.5
     c_v: 0.5
     c_r: 4.0
     b_r: 0.2
     c_psi: 1.0
-    c_omega: 15.0
+    c_omega: 5.0
     k_eta: 4.0
     l_eta: 1.0
     alpha_eta: 4.0

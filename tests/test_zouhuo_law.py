@@ -1,9 +1,14 @@
 """Zou & Huo 2016 law on its own plant: both Sec. 5 scenarios with the paper's gains.
 
-Measured (control 100 Hz, plant RK4 2 ms, tests/zouhuo_helpers.py), circle / comparison:
+The paper's gains are the profile's with c_omega = 15 (the profile ships 5, see its comment), flown
+at 100 Hz (the paper simulates in continuous time); the shipped gains are flown at 50 Hz.
+Measured (plant RK4 2 ms, tests/zouhuo_helpers.py), circle / comparison, paper gains:
 max |roll| 0.336 / 0.516 rad, max |pitch| 0.478 / 0.505 rad, min barrier margin k_R - |Rbar3e|
 0.378 / 0.381, max |position error| after 30 s [0.021, 0.044, 0.002] / [0.022, 0.045, 0.003] m,
 after the velocity jump at 10 s (comparison) [0.83, 0.67, 0.05] m, max |eta| 0.24 m.
+Shipped gains at 50 Hz: max tilt 0.468 / 0.509 rad, barrier margin 0.382 / 0.350, errors after
+30 s [0.021, 0.045, 0.003] / [0.021, 0.046, 0.004] m, after the jump [0.88, 0.70, 0.035] m, cyclic
+at its stops 0.3 % / 0.6 % of the time (paper gains at 50 Hz: ~60 %).
 """
 import math
 
@@ -17,33 +22,51 @@ from heliflight.sim import estimate_from_state, simulate
 from zouhuo_helpers import run_zouhuo
 
 
+def _variant(tmp_path_factory, old: str, new: str):
+    src = open(load_profile("raptor90_zouhuo2016").source_path).read()
+    assert old in src
+    p = tmp_path_factory.mktemp("profiles") / "variant.yaml"
+    p.write_text(src.replace(old, new))
+    return load_profile(p)
+
+
 @pytest.fixture(scope="module")
 def profile():
     return load_profile("raptor90_zouhuo2016")
 
 
 @pytest.fixture(scope="module")
-def circle(profile):
-    return run_zouhuo(profile, "zouhuo-circle", 60.0)
+def paper_profile(tmp_path_factory):
+    return _variant(tmp_path_factory, "c_omega: 5.0", "c_omega: 15.0")
 
 
 @pytest.fixture(scope="module")
-def compare(profile):
-    return run_zouhuo(profile, "zouhuo-compare", 60.0)
+def circle(paper_profile):
+    return run_zouhuo(paper_profile, "zouhuo-circle", 60.0, control_dt_s=0.01)
+
+
+@pytest.fixture(scope="module")
+def compare(paper_profile):
+    return run_zouhuo(paper_profile, "zouhuo-compare", 60.0, control_dt_s=0.01)
+
+
+@pytest.fixture(scope="module")
+def compare_shipped(profile):
+    return run_zouhuo(profile, "zouhuo-compare", 60.0, control_dt_s=0.02)
 
 
 def _err(run):
     return run.ref_ned_m - run.x[:, :3]
 
 
-def test_paper_gains_in_profile(profile):
-    g = profile.gains("zouhuo")
+def test_paper_gains(paper_profile):
+    g = paper_profile.gains("zouhuo")
     assert (g.c_p, g.c_v, g.c_r, g.b_r, g.c_psi, g.c_omega) == (0.5, 0.5, 4.0, 0.2, 1.0, 15.0)
     assert (g.k_eta, g.l_eta, g.alpha_eta, g.beta_eta, g.epsilon) == (4.0, 1.0, 4.0, 4.0, 0.1)
     assert list(g.sigma_m_s2) == [1, 1, 1] and list(g.varsigma_nm) == [0.1, 0.1, 0.1]
 
 
-@pytest.mark.parametrize("case", ["circle", "compare"])
+@pytest.mark.parametrize("case", ["circle", "compare", "compare_shipped"])
 def test_singularity_free_and_barrier_holds(case, request):
     run = request.getfixturevalue(case)
     assert np.all(np.isfinite(run.x))
@@ -70,6 +93,19 @@ def test_compare_tracking_through_velocity_jump(compare):
     assert np.all(np.abs(e[after_jump]).max(axis=0) < [1.5, 1.2, 0.2])  # measured 0.83, 0.67, 0.05
     late = compare.t_s >= 30.0
     assert np.all(np.abs(e[late]).max(axis=0) < [0.05, 0.08, 0.02])
+
+
+def test_shipped_gains_track_without_cyclic_limit_cycle(compare_shipped, profile, tmp_path_factory):
+    e = _err(compare_shipped)
+    assert np.all(np.abs(e[compare_shipped.t_s > 10.0]).max(axis=0) < [1.5, 1.2, 0.2])  # 0.88, 0.70, 0.035
+    assert np.all(np.abs(e[compare_shipped.t_s >= 30.0]).max(axis=0) < [0.05, 0.08, 0.02])
+    at_stop = np.abs(compare_shipped.u_rad[:, 1:3]) >= profile.u_max_rad[1] - 1e-9
+    assert at_stop.mean() < 0.03  # measured 0.3-0.6 %
+    # the reason for the one gain change: the paper's c_omega at 50 Hz limit-cycles the cyclic
+    paper = run_zouhuo(_variant(tmp_path_factory, "c_omega: 5.0", "c_omega: 15.0"), "zouhuo-circle", 20.0,
+                       control_dt_s=0.02)
+    late = paper.t_s > 10.0
+    assert (np.abs(paper.u_rad[late, 1:3]) >= profile.u_max_rad[1] - 1e-9).mean() > 0.3
 
 
 def test_inputs_within_limits_and_finite(profile, compare):
@@ -99,9 +135,7 @@ def test_law_opposes_attitude_errors_through_the_frame_conversion(profile, axis,
     assert base.thrust_per_mass_m_s2 == pytest.approx(-9.81, abs=1e-6)
 
 
-def test_gain_violating_eq32_is_rejected(tmp_path):
-    src = open(load_profile("raptor90_zouhuo2016").source_path).read().replace("alpha_eta: 4.0", "alpha_eta: 6.0")
-    p = tmp_path / "bad.yaml"
-    p.write_text(src)
+def test_gain_violating_eq32_is_rejected(tmp_path_factory):
+    bad = _variant(tmp_path_factory, "alpha_eta: 4.0", "alpha_eta: 6.0")
     with pytest.raises(ProfileError, match="eq. 32"):
-        make_controller("zouhuo", load_profile(p))
+        make_controller("zouhuo", bad)
