@@ -111,7 +111,7 @@ controllers:
     varsigma_nm: [0.1, 0.1, 0.1]
     filter_omega_rad_s: 30.0
     filter_zeta: 0.9
-  # Seed 000's Sec. 4 gains (X-Cell 60), checked to fly this airframe (tests/test_zouhuo_laws.py).
+  # Seed 000's Sec. 4 gains (X-Cell 60), checked to fly this airframe (tests/test_zouhuo_cross.py).
   bbs-gpio:
     k_z: 2.5
     k_w: 3.0
