@@ -13,6 +13,8 @@ import sys
 COMMAND_MODULES = [
     "heliflight.commands.sim",
     "heliflight.commands.sitl",
+    "heliflight.commands.demo",
+    "heliflight.commands.analyze",
 ]
 
 
