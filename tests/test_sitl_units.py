@@ -196,3 +196,17 @@ def test_px4_refuses_offboard_for_a_slow_stream():
         ap.position_target(1, 0b110111111000, (0, 0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0)
         run_engine(eng, 40)
     assert ap.set_mode(PX4_MODES["OFFBOARD"]) == 0 and ap.setpoint.kind == "position"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "hardware_profiles").glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_airframe_hovers_in_the_sitl(path):
+    """The SITL flies any profile's plant (sitl.plants.make_plant) with its own baseline."""
+    prof = load_profile(path)
+    eng = Engine(prof, EngineConfig(start="air", noise="none", scenario="hover"))
+    eng.x = eng.plant.initial_state([0.0, 0.0, -5.0] + [0.0] * 9)
+    eng.autopilot.hold.pos_ned_m = (0.0, 0.0, -5.0)
+    err = []
+    for k in range(int(10.0 / eng.dt_s)):
+        eng.step()
+        err.append(np.linalg.norm(np.array(eng.rigid()[:3]) - [0, 0, -5.0]))
+    assert max(err[len(err) // 2:]) < 0.2, f"{prof.name}: hover error {max(err):.2f} m"
