@@ -150,3 +150,18 @@ def test_bad_commands_are_acked_and_lose_nothing():
                           condition="HEARTBEAT.base_mode & 128")
         assert hb is not None and sim.server.error is None
         m.close()
+
+
+def test_udp_listen_replies_to_the_sender():
+    port = free_udp_port()
+    with Simulator(flavour="px4", listen=(f"udp:127.0.0.1:{port}",), noise="none") as sim:
+        assert sim.udp_ports == [port]
+        from sitl_client import mavutil
+
+        m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=191,
+                                       dialect="ardupilotmega")
+        gcs_heartbeat(m)  # the SITL learns our address from the first datagram
+        hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+        assert hb is not None and hb.autopilot == M.MAV_AUTOPILOT_PX4
+        assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        m.close()
