@@ -19,6 +19,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from heliflight.frames import euler_from_quaternion
 from sitl.apcontrol import ApController
 
 ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
@@ -98,7 +99,6 @@ class Autopilot:
     landed: bool = True
     setpoint: Setpoint | None = None
     hold: Hold | None = None
-    takeoff_alt_m: float = 0.0
     last_gcs_heartbeat_us: int | None = None
     t_us: int = 0
     _sp_times: deque = field(default_factory=lambda: deque(maxlen=8))
@@ -260,7 +260,6 @@ class Autopilot:
         if not self.ardupilot:
             self._enter(PX4_MODES["AUTO.TAKEOFF"])
         self._capture_hold()
-        self.takeoff_alt_m = alt
         h = self.hold
         self.hold = Hold((h.pos_ned_m[0], h.pos_ned_m[1], -alt), h.yaw_rad)
         self.setpoint = None
@@ -284,8 +283,6 @@ class Autopilot:
         return True
 
     def attitude_target(self, type_mask: int, q_wxyz, rates_frd, thrust: float) -> bool:
-        from heliflight.frames import euler_from_quaternion
-
         vals = list(rates_frd) + [thrust]
         att_ignored = bool(type_mask & 128)
         if not all(math.isfinite(v) for v in vals) or (not att_ignored and not all(math.isfinite(v) for v in q_wxyz)):

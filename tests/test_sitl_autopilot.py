@@ -2,7 +2,7 @@
 import time
 
 import pytest
-from sitl_client import (M, Lockstep, command, connect, gcs_heartbeat, position_setpoint, rates_setpoint, set_mode,
+from sitl_client import (M, Lockstep, command, connect, drain, gcs_heartbeat, position_setpoint, rates_setpoint, set_mode,
                          set_mode_px4, set_param, sitl_factory)  # noqa: F401 (fixture)
 
 from sitl.autopilot import ARDUPILOT_MODES, PX4_MODES
@@ -119,8 +119,7 @@ def test_gcs_heartbeat_loss_failsafe_and_pilot_hooks(sitl_factory):
     sim.inject("mode", "LOITER")
     wait_for(m, "HEARTBEAT", lambda h: h.custom_mode == ARDUPILOT_MODES["LOITER"])
     sim.inject("stop_heartbeats")
-    time.sleep(0.05)
-    m.recv_match(type="HEARTBEAT", blocking=False)
+    drain(m)  # a heartbeat may already be on its way
     assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.4) is None  # > 3 s of sim time
     sim.inject("stop_heartbeats", False)
     wait_for(m, "HEARTBEAT", timeout_s=1.0)
