@@ -78,3 +78,15 @@ controllers:
     k_r1: [10.1, 9.6]
     k_omega1: [13.2, 14.2]
     do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]   # lambda_1..6 for d1..d6
+  # seed-002 laws (Martini et al. 2010, Sec. 5 settings) flying this airframe through its linear model
+  aflc:
+    translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
+    yaw_poles_1_s: [-5.0, -5.0]
+  aadrc:
+    translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
+    yaw_poles_1_s: [-5.0, -5.0]
+    eso_bandwidth_pos_rad_s: 50.0
+    eso_bandwidth_yaw_rad_s: 25.0
+    eso_alpha: 0.5
+    eso_delta_pos_m: 0.1
+    eso_delta_yaw_rad: 0.02

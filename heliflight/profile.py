@@ -252,6 +252,30 @@ PHYSICS_SCHEMAS: dict[str, Map] = {
             "b_matrix_1_s2": Arr((3, 4), -1e5, 1e5),
         }
     ),
+    # Seed 002 (Martini, Leonard, Abba 2010) VARIO 7-DOF model: heliflight/models/vario2010.py
+    "vario2010": Map(
+        {
+            "gravity_m_s2": Num(9.7, 9.9),
+            "mass_kg": Num(0.1, 500.0),
+            "inertia_kg_m2": Arr((3,), 1e-4, 500.0),
+            "rotor_inertia_kg_m2": Num(1e-4, 100.0),
+            "air_density_kg_m3": Num(0.5, 1.5),
+            "rotor_radius_m": Num(0.05, 10.0),
+            "blade_count": Int(2, 8),
+            "blade_chord_m": Num(0.005, 1.0),
+            "blade_lift_slope_1_rad": Num(2.0, 7.0),
+            "hover_rotor_speed_rad_s": Num(10.0, 1000.0),
+            "hover_thrust_n": Num(0.1, 1e4),
+            "hover_rotor_torque_nm": Num(1e-3, 1e4),
+            "hub_stiffness_nm_rad": Arr((2,), 0.0, 1e4),
+            "hub_height_m": Num(0.0, 2.0),
+            "flap_rate_lag_s": Num(0.0, 1.0),
+            "tail_arm_m": Num(0.05, 10.0),
+            "tail_thrust_n_s2_rad": Num(1e-6, 10.0),
+            "tail_inflow_n_s_m": Num(0.0, 10.0),
+            "fuselage_drag_kg_m": Arr((3,), 0.0, 100.0),
+        }
+    ),
 }
 
 LIMITS_SCHEMA = Map(

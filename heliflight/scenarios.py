@@ -6,7 +6,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 from heliflight.trajectory import ClimbingFigureEight, Hover, Trajectory
+from heliflight.trajectory_martini import MartiniTrajectory
 from sitl.disturbances import NoDisturbance, Wang2019Disturbance
+from sitl.gusts import InducedVelocityGust
 
 
 @dataclass(frozen=True)
@@ -39,11 +41,25 @@ def _hover() -> Scenario:
     return Scenario("hover", Hover((0.0, 0.0, -5.0)), (0.0, 0.0, -5.0) + (0.0,) * 9, Wang2019Disturbance(), 0.1, 60.0)
 
 
+def _martini_gust(v_gm_m_s: float) -> Callable[[], Scenario]:
+    """Seed 002 Sec. 5: the VARIO rising through a vertical gust v_gm sin(2.1 (t - 28)), 28-33 s;
+    nominal parameters (the laws' errors are the neglected forces and the gust), 45 s."""
+
+    def make() -> Scenario:
+        traj = MartiniTrajectory()
+        x0 = tuple(traj.start_ned_m) + (0.0,) * 9
+        return Scenario(f"martini-gust-{v_gm_m_s}", traj, x0, InducedVelocityGust(v_gm_m_s), 0.0, 45.0)
+
+    return make
+
+
 # name -> factory; papers add their own scenarios here
 SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "wang2019": _wang2019,
     "wang2019-nominal": _wang2019_nominal,
     "hover": _hover,
+    "martini-gust-0.3": _martini_gust(0.3),
+    "martini-gust-0.5": _martini_gust(0.5),
 }
 
 

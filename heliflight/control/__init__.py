@@ -1,3 +1,5 @@
 """Pure control laws and observers. Every law: reset(), update(est, ref, dt_s) -> ControlCommand,
 feedback_applied(u_rad), observer_status()."""
 from heliflight.control import bbs as _bbs  # noqa: F401  (registers gain schemas)
+from heliflight.control import aadrc as _aadrc  # noqa: F401,E402
+from heliflight.control import aflc as _aflc  # noqa: F401,E402

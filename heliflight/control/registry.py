@@ -3,11 +3,15 @@ from __future__ import annotations
 
 from typing import Callable
 
+from heliflight.control.aadrc import AADRCController
+from heliflight.control.aflc import AFLCController
 from heliflight.control.bbs import BBSController
 
 FACTORIES: dict[str, Callable] = {
     "bbs-gpio": BBSController.from_profile,
     "bbs-do": BBSController.from_profile,
+    "aflc": AFLCController.from_profile,
+    "aadrc": AADRCController.from_profile,
 }
 
 

@@ -22,6 +22,7 @@ import numpy as np
 # profile.model -> module with make_plant(profile, rng, perturb_fraction, disturbance)
 PLANT_MODULES = {
     "wang2019": "sitl.plants.wang2019",
+    "vario2010": "sitl.plants.vario2010",
 }
 
 

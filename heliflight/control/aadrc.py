@@ -1,0 +1,78 @@
+"""AADRC: AFLC plus Han's nonlinear ESOs, seed 002 Sec. 3.2 (eqs. 14-24).
+
+Each position axis i in (x, y, z) is the chain Y_i'''' = f_i + v_i (eq. 21; f_i lumps the neglected
+body forces, drag, downwash, the gust H(X, u, v_raf) and model error), observed by a 5-state ESO
+(eq. 22) from the measured position; yaw psi'' = f_psi + v_psi by a 3-state ESO (eq. 23). The law
+(eq. 24) is AFLC's with the observer's Y, Y', Y'', Y''' (psi, psi') in place of the model's and the
+extended state subtracted: v = ... - f_hat. Paper settings (Sec. 5): bandwidths 50 rad/s (x, y, z),
+25 rad/s (yaw), alpha = 0.5, delta = 0.1 (x, y, z) and 0.02 (yaw). The ESO input is the virtual
+input v the law commanded (b = 1). Discretisation: heliflight/control/eso.py.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from heliflight.control.aflc import AFLC_GAINS, AFLCController, input_map_for
+from heliflight.control.eso import NonlinearESO
+from heliflight.frames import wrap_pi
+from heliflight.profile import Map, Num, register_controller_schema
+from heliflight.types import ObserverStatus
+
+register_controller_schema(
+    "aadrc",
+    Map(
+        {
+            **AFLC_GAINS,
+            "eso_bandwidth_pos_rad_s": Num(0.1, 1e4),
+            "eso_bandwidth_yaw_rad_s": Num(0.1, 1e4),
+            "eso_alpha": Num(0.01, 1.0),
+            "eso_delta_pos_m": Num(1e-6, 100.0),
+            "eso_delta_yaw_rad": Num(1e-6, 10.0),
+        }
+    ),
+)
+
+ESO_NAMES = ("f_x", "f_y", "f_z", "f_yaw")
+
+
+class AADRCController(AFLCController):
+    def __init__(self, input_map, translation_poles, yaw_poles, bw_pos: float, bw_yaw: float, alpha: float,
+                 delta_pos: float, delta_yaw: float, name: str = "aadrc"):
+        self.eso_pos = [NonlinearESO(5, bw_pos, alpha, delta_pos, name=n) for n in ESO_NAMES[:3]]
+        self.eso_yaw = NonlinearESO(3, bw_yaw, alpha, delta_yaw, name=ESO_NAMES[3])
+        super().__init__(input_map, translation_poles, yaw_poles, name=name)
+
+    @classmethod
+    def from_profile(cls, profile, name: str = "aadrc") -> "AADRCController":
+        s = profile.gains(name)
+        return cls(input_map_for(profile), s.translation_poles_1_s, s.yaw_poles_1_s, s.eso_bandwidth_pos_rad_s,
+                   s.eso_bandwidth_yaw_rad_s, s.eso_alpha, s.eso_delta_pos_m, s.eso_delta_yaw_rad, name=name)
+
+    def reset(self) -> None:
+        super().reset()
+        for e in (*self.eso_pos, self.eso_yaw):
+            e.initialized = False
+        self._v_prev = np.zeros(4)
+
+    def observer_status(self) -> ObserverStatus:
+        est = [e.f_hat for e in (*self.eso_pos, self.eso_yaw)]
+        return ObserverStatus(names=ESO_NAMES, d_hat=np.array(est), d_hat_dot=np.zeros(4))
+
+    def _derivatives(self, est, rot, dt_s):
+        (y0, y1, y2, y3), (psi, psid) = self._model_outputs(est, rot)
+        if dt_s <= 0.0:  # first step: measured Y, Y', model Y'', Y''', no disturbance yet
+            for i, e in enumerate(self.eso_pos):
+                e.reset([y0[i], y1[i], y2[i], y3[i], 0.0])
+            self.eso_yaw.reset([psi, psid, 0.0])
+        else:
+            for i, e in enumerate(self.eso_pos):
+                e.update(float(y0[i]), float(self._v_prev[i]), dt_s)
+            # unwrap the measured yaw next to the estimate
+            ey = self.eso_yaw
+            ey.update(ey.x[0] + wrap_pi(psi - ey.x[0]), float(self._v_prev[3]), dt_s)
+        ys = tuple(np.array([e.derivative(k) for e in self.eso_pos]) for k in range(4))
+        f_p = np.array([e.f_hat for e in self.eso_pos])
+        return ys, self.eso_yaw.derivative(0), self.eso_yaw.derivative(1), f_p, self.eso_yaw.f_hat
+
+    def _after_law(self, v_p, v_psi) -> None:
+        self._v_prev = np.concatenate((v_p, [v_psi]))

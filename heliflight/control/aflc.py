@@ -1,0 +1,247 @@
+"""Approximate feedback linearisation with dynamic extension (AFLC), seed 002 Sec. 3.1 (eqs. 9-13).
+
+Approximate translational model (eq. 9; small body forces, drag, downwash and gust neglected):
+    m xi'' = R(Theta) e3 TM + m g e3           (NED; TM < 0 is up, along body z)
+Dynamic extension (Sec. 3.1): two integrators on TM, the law's own states (TM, TM'), input TM''.
+Rotational input: the body angular acceleration Omega' (the paper's change of input variables
+tau_bar = M^-1(...) makes Theta'' the input; Omega' is equivalent since Theta'' = H Omega' + H' Omega,
+and is what the input maps realise). Differentiating xi twice more (R' = R S(Omega)):
+    xi'''' = (1/m) [ r3 TM'' + TM R (Omega' x e3) + 2 R (Omega x e3) TM' + R (Omega x (Omega x e3)) TM ]
+    psi''  = (sin phi q' + cos phi r') / cos theta + b_psi
+so [xi'''', psi''] = A_e(X) [TM'', p', q', r'] + b(X) (eq. 11) with A_e invertible for TM != 0,
+|phi|, |theta| < pi/2. The law w = A_e^-1 (v - b) (after eq. 12) makes the approximate system four
+chains of integrators, closed by eq. (13):
+    v_p   = Yd'''' - k3 (Y''' - Yd''') - k2 (Y'' - Yd'') - k1 (Y' - Yd') - k0 (Y - Yd)
+    v_psi = psi_d'' - c1 (psi' - psi_d') - c0 (psi - psi_d)
+with the paper's poles (4 at -10 for translation, 2 at -5 for yaw). Y'' and Y''' come from the model
+(eq. 9) with the law's TM, TM' and the measured attitude and rates.
+
+Actuator inputs: the law asks for TM and Omega'. On its own airframe (model vario2010) they are
+inverted exactly through the nominal 7-DOF model (heliflight.models.vario2010.inputs_for), with the
+main-rotor speed taken from an open-loop copy of the rotor equation I_r S' = k_mot u1 - CM driven by
+the applied inputs (no RPM sensor in StateEstimate); on any other airframe through
+heliflight.control.allocation.LinearAllocation (the profile's linear_model).
+Anti-windup: TM is clamped to the thrust the collective limits allow (then TM' = 0).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from heliflight.control.allocation import LinearAllocation
+from heliflight.frames import rotation_body_to_ned, wrap_pi
+from heliflight.models.vario2010 import Vario2010Params, hover_trim, inputs_for, main_rotor
+from heliflight.profile import Arr, Map, Num, register_controller_schema
+from heliflight.types import ControlCommand, ObserverStatus, Reference, StateEstimate
+
+AFLC_GAINS = {
+    "translation_poles_1_s": Arr((4,), -1e3, -1e-3),
+    "yaw_poles_1_s": Arr((2,), -1e3, -1e-3),
+}
+register_controller_schema("aflc", Map(dict(AFLC_GAINS)))
+
+
+def poly_from_poles(poles) -> np.ndarray:
+    """Coefficients [k0, k1, ..., k_{n-1}] of prod(s - p_i) = s^n + k_{n-1} s^{n-1} + ... + k0."""
+    c = np.real(np.poly(np.asarray(poles, dtype=float)))  # [1, k_{n-1}, ..., k0]
+    return c[1:][::-1].copy()
+
+
+class VarioInputMap:
+    """TM and Omega' -> [col, lon, lat, ped] through the nominal VARIO model (seed 002, Table 1)."""
+
+    def __init__(self, params: Vario2010Params, u_min_rad, u_max_rad):
+        self.p = params
+        self.trim = hover_trim(params)
+        self.mass_kg = params.mass_kg
+        self.g_m_s2 = params.g_m_s2
+        self.u_min = np.asarray(u_min_rad, dtype=float)
+        self.u_max = np.asarray(u_max_rad, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        self.spin_rad_s: float | None = None  # S = r + W, absolute rotor spin
+        self._u1_abs = float(self.trim.u_abs_rad[0])
+
+    def thrust_range_n(self) -> tuple[float, float]:
+        """(TM_min, TM_max) at hover inflow and trim rotor speed for the collective limits."""
+        w, th = self.trim.rotor_speed_rad_s, self.trim.u_abs_rad[0]
+        t_hi = main_rotor(self.p, w, th + self.u_max[0], 0.0)[0]
+        t_lo = main_rotor(self.p, w, th + self.u_min[0], 0.0)[0]
+        return -t_hi, -t_lo
+
+    def advance(self, est: StateEstimate, vel_frd, dt_s: float) -> None:
+        """Propagate the rotor-speed model with the input applied over the last interval."""
+        r = float(est.rates_frd_rad_s[2])
+        if self.spin_rad_s is None:
+            self.spin_rad_s = self.trim.rotor_speed_rad_s + r
+            return
+        w = self.spin_rad_s - r
+        _, cm, _ = main_rotor(self.p, w, self._u1_abs, float(vel_frd[2]))
+        self.spin_rad_s += dt_s * (self.p.k_mot_nm_rad * self._u1_abs - cm) / self.p.rotor_inertia_kg_m2
+
+    def rotor_speed_rad_s(self, est: StateEstimate) -> float:
+        return self.spin_rad_s - float(est.rates_frd_rad_s[2])
+
+    def inputs(self, tm_n: float, omega_dot_frd, est: StateEstimate, vel_frd) -> tuple[np.ndarray, np.ndarray]:
+        u_abs = inputs_for(self.p, self.rotor_speed_rad_s(est), tm_n, omega_dot_frd, vel_frd, est.rates_frd_rad_s)
+        u = self.trim.protocol_from_u_abs(u_abs)
+        return u, np.clip(u, self.u_min, self.u_max)
+
+    def applied(self, u_rad) -> None:
+        self._u1_abs = float(self.trim.u_abs_rad[0] + u_rad[0])
+
+
+class LinearInputMap:
+    """TM and Omega' -> inputs through a profile's seed-000 linear model (other airframes)."""
+
+    def __init__(self, alloc: LinearAllocation):
+        self.alloc = alloc
+        self.mass_kg = alloc.params.mass_kg
+        self.g_m_s2 = alloc.params.g_m_s2
+
+    def reset(self) -> None:
+        pass
+
+    def thrust_range_n(self) -> tuple[float, float]:
+        p, a = self.alloc.params, self.alloc
+        ends = [self.mass_kg * (-p.g_m_s2 + p.z_col_m_rad_s2 * c) for c in (a.u_min[0], a.u_max[0])]
+        return min(ends), max(ends)
+
+    def advance(self, est: StateEstimate, vel_frd, dt_s: float) -> None:
+        pass
+
+    def inputs(self, tm_n: float, omega_dot_frd, est: StateEstimate, vel_frd) -> tuple[np.ndarray, np.ndarray]:
+        return self.alloc.inputs(tm_n / self.mass_kg, omega_dot_frd, float(est.vel_ned_m_s[2]), est.rates_frd_rad_s)
+
+    def applied(self, u_rad) -> None:
+        pass
+
+
+def input_map_for(profile):
+    """The law's actuator model: exact VARIO inversion on vario2010 airframes, else linear_model."""
+    if profile.model == "vario2010":
+        return VarioInputMap(Vario2010Params.from_profile(profile), profile.u_min_rad, profile.u_max_rad)
+    return LinearInputMap(LinearAllocation.from_profile(profile))
+
+
+class AFLCController:
+    """AFLC of seed 002; ``_derivatives`` is the hook AADRC overrides with its ESO estimates."""
+
+    def __init__(self, input_map, translation_poles, yaw_poles, name: str = "aflc"):
+        self.name = name
+        self.imap = input_map
+        self.m = float(input_map.mass_kg)
+        self.g = float(input_map.g_m_s2)
+        self.k_pos = poly_from_poles(translation_poles)  # k0..k3
+        self.k_yaw = poly_from_poles(yaw_poles)  # c0, c1
+        self.tm_min, self.tm_max = input_map.thrust_range_n()
+        self.reset()
+
+    @classmethod
+    def from_profile(cls, profile, name: str = "aflc") -> "AFLCController":
+        s = profile.gains(name)
+        return cls(input_map_for(profile), s.translation_poles_1_s, s.yaw_poles_1_s, name=name)
+
+    # -- controller interface --------------------------------------------------------------
+
+    def reset(self) -> None:
+        self.imap.reset()
+        self.tm = -self.m * self.g  # the paper's initial TM = -m g (-73.5 N on the VARIO)
+        self.tm_dot = 0.0
+        self.tm_ddot = 0.0
+        self._started = False
+        self._u_prev = np.zeros(4)
+        self._h = 0.02  # last control interval, s (the first step has none)
+
+    def feedback_applied(self, u_applied_rad) -> None:
+        self._u_prev = np.asarray(u_applied_rad, dtype=float)
+        self.imap.applied(self._u_prev)
+
+    def observer_status(self) -> ObserverStatus:
+        return ObserverStatus(names=(), d_hat=np.zeros(0), d_hat_dot=np.zeros(0))
+
+    # -- internals -----------------------------------------------------------------------
+
+    def _advance_thrust(self, dt_s: float) -> None:
+        """TM'' held over the last interval (exact double integration), then the anti-windup clamp."""
+        self.tm += dt_s * self.tm_dot + 0.5 * dt_s * dt_s * self.tm_ddot
+        self.tm_dot += dt_s * self.tm_ddot
+        if self.tm < self.tm_min or self.tm > self.tm_max:
+            self.tm = min(max(self.tm, self.tm_min), self.tm_max)
+            self.tm_dot = 0.0
+
+    def _model_outputs(self, est: StateEstimate, rot: np.ndarray):
+        """Y, Y', Y'', Y''' (NED, each (3,)) of the approximate model (9) and psi, psi'."""
+        p, q, r = (float(v) for v in est.rates_frd_rad_s)
+        r3 = rot[:, 2]
+        om_x_e3 = np.array([q, -p, 0.0])
+        y2 = np.array([0.0, 0.0, self.g]) + r3 * self.tm / self.m
+        y3 = (rot @ om_x_e3 * self.tm + r3 * self.tm_dot) / self.m
+        phi, th = float(est.euler_rad[0]), float(est.euler_rad[1])
+        psi_dot = (math.sin(phi) * q + math.cos(phi) * r) / math.cos(th)
+        return (est.pos_ned_m, est.vel_ned_m_s, y2, y3), (float(est.euler_rad[2]), psi_dot)
+
+    def _derivatives(self, est, rot, dt_s):
+        """(Y0..Y3, psi, psi', f_p (3,), f_psi) used by the law; AFLC: the model's, no compensation."""
+        ys, (psi, psid) = self._model_outputs(est, rot)
+        return ys, psi, psid, np.zeros(3), 0.0
+
+    def _after_law(self, v_p: np.ndarray, v_psi: float) -> None:
+        """Hook: the virtual inputs actually commanded (AADRC feeds them to its ESOs)."""
+
+    def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
+        rot = rotation_body_to_ned(*(float(v) for v in est.euler_rad))
+        vel_frd = rot.T @ est.vel_ned_m_s
+        if self._started:
+            self._advance_thrust(dt_s)
+        self.imap.advance(est, vel_frd, dt_s)
+        (y0, y1, y2, y3), psi, psid, f_p, f_psi = self._derivatives(est, rot, dt_s if self._started else 0.0)
+        self._started = True
+        P = ref.pos_ned_m
+        k0, k1, k2, k3 = self.k_pos
+        v_p = P[4] - k3 * (y3 - P[3]) - k2 * (y2 - P[2]) - k1 * (y1 - P[1]) - k0 * (y0 - P[0]) - f_p
+        c0, c1 = self.k_yaw
+        yr = ref.yaw_rad
+        v_psi = float(yr[2] - c1 * (psid - yr[1]) - c0 * wrap_pi(psi - float(yr[0])) - f_psi)
+        self._after_law(v_p, v_psi)
+        # decoupling (eq. 11): [xi'''', psi''] = A_e [TM'', p', q', r'] + b
+        p, q, r = (float(v) for v in est.rates_frd_rad_s)
+        phi, th = float(est.euler_rad[0]), float(est.euler_rad[1])
+        sf, cf, ct, tt = math.sin(phi), math.cos(phi), math.cos(th), math.tan(th)
+        tm, m = self.tm, self.m
+        a_e = np.zeros((4, 4))
+        a_e[0:3, 0] = rot[:, 2] / m
+        a_e[0:3, 1] = -tm * rot[:, 1] / m
+        a_e[0:3, 2] = tm * rot[:, 0] / m
+        a_e[3, 2] = sf / ct
+        a_e[3, 3] = cf / ct
+        b_p = (rot @ np.array([r * p, r * q, -(p * p + q * q)]) * tm + 2.0 * rot @ np.array([q, -p, 0.0]) * self.tm_dot) / m
+        phid = p + sf * tt * q + cf * tt * r
+        thd = cf * q - sf * r
+        b_psi = phid * (cf * q - sf * r) / ct + thd * tt * psid
+        w = np.linalg.solve(a_e, np.concatenate((v_p - b_p, [v_psi - b_psi])))
+        self.tm_ddot = float(w[0])
+        omega_dot = w[1:4]
+        # Held inputs over the coming interval h (ZOH): realise the interval means of the model's
+        # thrust ramp and of Omega' at the mid-interval rates (otherwise the sampled plant lags the
+        # continuous chain by ~h/2, which the ESOs would read as a fast disturbance).
+        if dt_s > 0.0:
+            self._h = dt_s
+        h = self._h
+        tm_mean = self.tm + 0.5 * h * self.tm_dot + h * h * self.tm_ddot / 6.0
+        tm_mean = min(max(tm_mean, self.tm_min), self.tm_max)
+        est_mid = replace(est, rates_frd_rad_s=est.rates_frd_rad_s + 0.5 * h * omega_dot)
+        u_unsat, u = self.imap.inputs(tm_mean, omega_dot, est_mid, vel_frd)
+        if not np.all(np.isfinite(u)):
+            raise FloatingPointError(f"{self.name}: non-finite actuator command {u}")
+        self.feedback_applied(u)
+        return ControlCommand(
+            u_rad=u,
+            u_unsat_rad=u_unsat,
+            rates_sp_frd_rad_s=est.rates_frd_rad_s + omega_dot * max(dt_s, 0.0),
+            thrust_per_mass_m_s2=self.tm / m,
+            saturated=tuple(bool(v) for v in (u != u_unsat)),
+        )
