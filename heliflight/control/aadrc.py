@@ -7,6 +7,14 @@ body forces, drag, downwash, the gust H(X, u, v_raf) and model error), observed 
 extended state subtracted: v = ... - f_hat. Paper settings (Sec. 5): bandwidths 50 rad/s (x, y, z),
 25 rad/s (yaw), alpha = 0.5, delta = 0.1 (x, y, z) and 0.02 (yaw). The ESO input is the virtual
 input v the law commanded (b = 1). Discretisation: heliflight/control/eso.py.
+
+Model-assisted ESO (our addition, stated): the flapping part of Table 1's 'small body forces'
+(fxc = TM a1s, fyc = -TM b1s), which the approximate model (9) neglects, is known to the law from its
+own cyclic and enters each position ESO as a known y'' term (the tail thrust TT stays in f and is
+rejected). Without this the ESO would put the flapping force into f and the law would cancel it,
+i.e. invert the true system's undamped zeros at
++-j sqrt(g / (g J / k_eff)) (~ 10-17 rad/s on the VARIO: Koo & Sastry 1998, the paper's 'periodic
+orbits' of the zero dynamics), which we measured to diverge within 3 s at every step 0.005-0.02 s.
 """
 from __future__ import annotations
 
@@ -65,8 +73,9 @@ class AADRCController(AFLCController):
                 e.reset([y0[i], y1[i], y2[i], y3[i], 0.0])
             self.eso_yaw.reset([psi, psid, 0.0])
         else:
+            a_bf = self.imap.body_force_accel_ned(est, rot, rot.T @ est.vel_ned_m_s, self._tm_held, self._u_prev)
             for i, e in enumerate(self.eso_pos):
-                e.update(float(y0[i]), float(self._v_prev[i]), dt_s)
+                e.update(float(y0[i]), float(self._v_prev[i]), dt_s, known_accel=float(a_bf[i]))
             # unwrap the measured yaw next to the estimate
             ey = self.eso_yaw
             ey.update(ey.x[0] + wrap_pi(psi - ey.x[0]), float(self._v_prev[3]), dt_s)

@@ -93,6 +93,15 @@ class VarioInputMap:
     def applied(self, u_rad) -> None:
         self._u1_abs = float(self.trim.u_abs_rad[0] + u_rad[0])
 
+    def body_force_accel_ned(self, est: StateEstimate, rot: np.ndarray, vel_frd, tm_n: float, u_rad) -> np.ndarray:
+        """NED acceleration of the flapping part of the 'small body forces', fxc = TM a1s and
+        fyc = -TM b1s (Table 1), which the approximate model (9) neglects, for inputs ``u_rad``."""
+        _, _, u3, u4 = self.trim.u_abs_from_protocol(u_rad)
+        p, q, _ = (float(v) for v in est.rates_frd_rad_s)
+        tau = self.p.flap_rate_lag_s
+        f = np.array([tm_n * (u3 - tau * q), -tm_n * (u4 - tau * p), 0.0])
+        return rot @ f / self.mass_kg
+
 
 class LinearInputMap:
     """TM and Omega' -> inputs through a profile's seed-000 linear model (other airframes)."""
@@ -118,6 +127,10 @@ class LinearInputMap:
 
     def applied(self, u_rad) -> None:
         pass
+
+    def body_force_accel_ned(self, est, rot, vel_frd, tm_n, u_rad) -> np.ndarray:
+        """The seed-000 model has thrust along body z only: no neglected body forces."""
+        return np.zeros(3)
 
 
 def input_map_for(profile):
@@ -155,6 +168,7 @@ class AFLCController:
         self._started = False
         self._u_prev = np.zeros(4)
         self._h = 0.02  # last control interval, s (the first step has none)
+        self._tm_held = self.tm
 
     def feedback_applied(self, u_applied_rad) -> None:
         self._u_prev = np.asarray(u_applied_rad, dtype=float)
@@ -238,6 +252,7 @@ class AFLCController:
         if not np.all(np.isfinite(u)):
             raise FloatingPointError(f"{self.name}: non-finite actuator command {u}")
         self.feedback_applied(u)
+        self._tm_held = tm_mean
         return ControlCommand(
             u_rad=u,
             u_unsat_rad=u_unsat,

@@ -63,13 +63,19 @@ class NonlinearESO:
     def g(self, e: float) -> float:
         return self._scale * fal(e, self.alpha, self.delta)
 
-    def update(self, measurement: float, input: float, dt_s: float) -> np.ndarray:
-        """Advance to the new measurement of y; ``input`` is u applied over the elapsed interval."""
+    def update(self, measurement: float, input: float, dt_s: float, known_accel: float = 0.0) -> np.ndarray:
+        """Advance to the new measurement of y; ``input`` is u applied over the elapsed interval.
+
+        ``known_accel`` (n >= 4 only) is a known term of y'' held over the interval (model-assisted
+        ESO, Han 1999 / Gao: x2' = x3 + a): it keeps modelled couplings out of the estimated f."""
         if not self.initialized:
             self.reset([measurement])
             return self.x
-        phi, gamma, ell = _gpio_design(self.n, self.n - 2, self.gains, _dt_key(dt_s))
+        key = _dt_key(dt_s)
+        phi, gamma, ell = _gpio_design(self.n, self.n - 2, self.gains, key)
         xm = phi @ self.x + gamma * (self.b * input)
+        if known_accel:
+            xm = xm + _gpio_design(self.n, 1, self.gains, key)[1] * known_accel
         self.x = xm + ell * self.g(measurement - xm[0])
         return self.x
 
