@@ -15,6 +15,12 @@ rejected). Without this the ESO would put the flapping force into f and the law 
 i.e. invert the true system's undamped zeros at
 +-j sqrt(g / (g J / k_eff)) (~ 10-17 rad/s on the VARIO: Koo & Sastry 1998, the paper's 'periodic
 orbits' of the zero dynamics), which we measured to diverge within 3 s at every step 0.005-0.02 s.
+
+Known limit (measured, not hidden): at the paper's bandwidths the cancellation is sensitive to the
+thrust gain. With +-10 % parameter uncertainty on the VARIO (seeded, gust 0.5 m/s) AADRC diverged in
+3 of 6 seeds at 0.02 s (2 of 6 at 0.01 s), always when the true thrust per command exceeds the
+nominal (mass -10 %, k_thrust or k_mot +10 %, v_h -10 %); AFLC flew all six. A b0 > 1 input gain
+did not cure it. The safety layer must watch this law on an uncertain airframe.
 """
 from __future__ import annotations
 
