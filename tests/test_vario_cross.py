@@ -29,3 +29,18 @@ def test_bbs_gpio_flies_the_vario():
     assert not res.diverged
     assert rms(res) < 0.2
     assert np.max(np.abs(res.x[:, 6:8])) < 0.2
+
+
+@pytest.mark.parametrize("law", ["aflc", "aadrc"])
+def test_nan_telemetry_never_becomes_an_actuator_command(law):
+    from heliflight.control.registry import make_controller
+    from heliflight.trajectory import Hover
+    from heliflight.types import StateEstimate
+
+    ctrl = make_controller(law, load_profile("vario_martini2010"))
+    ref = Hover((0.0, 0.0, -2.0))(0.0)
+    good = StateEstimate(0.0, np.array([0.0, 0.0, -2.0]), np.zeros(3), np.zeros(3), np.zeros(3))
+    assert np.all(np.isfinite(ctrl.update(good, ref, 0.02).u_rad))
+    bad = StateEstimate(0.02, np.array([0.0, np.nan, -2.0]), np.zeros(3), np.zeros(3), np.zeros(3))
+    with pytest.raises((FloatingPointError, np.linalg.LinAlgError)):
+        ctrl.update(bad, ref, 0.02)
