@@ -56,3 +56,26 @@ def test_aadrc_at_a_fast_control_step():
     assert not res.diverged
     e = np.linalg.norm(res.x[:, 0:3] - res.ref_pos_ned_m, axis=1)
     assert float(np.sqrt(np.mean(e**2))) < 0.002
+
+
+def test_aadrc_with_a_20_rad_s_eso_survives_parameter_uncertainty(tmp_path):
+    """At the paper's 50 rad/s AADRC diverged in 3 of 6 seeded +-10 % VARIO variants (the ESO then
+    cancels the flapping force's lightly damped zeros, see heliflight/control/aadrc.py); with the
+    position ESO at 20 rad/s every seed we tried flies, and still beats AFLC by an order of magnitude."""
+    import dataclasses
+
+    from heliflight.profile import PROFILE_DIR
+
+    text = (PROFILE_DIR / "vario_martini2010.yaml").read_text()
+    text = text.replace("eso_bandwidth_pos_rad_s: 50.0", "eso_bandwidth_pos_rad_s: 20.0")
+    text = text.replace("eso_bandwidth_yaw_rad_s: 25.0", "eso_bandwidth_yaw_rad_s: 10.0")
+    path = tmp_path / "vario_eso20.yaml"
+    path.write_text(text)
+    prof = load_profile(path)
+    sc = dataclasses.replace(make_scenario("martini-gust-0.5"), perturb_fraction=0.1)
+    for seed in (2, 3, 4):  # the seeds that diverge at 50 rad/s
+        res_adrc = simulate(prof, "aadrc", sc, seed=seed)
+        res_aflc = simulate(prof, "aflc", sc, seed=seed)
+        assert not res_adrc.diverged and not res_aflc.diverged
+        assert errors(res_adrc)[0] < 0.01
+        assert errors(res_adrc)[0] < 0.1 * errors(res_aflc)[0]

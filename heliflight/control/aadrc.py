@@ -20,7 +20,9 @@ Known limit (measured, not hidden): at the paper's bandwidths the cancellation i
 thrust gain. With +-10 % parameter uncertainty on the VARIO (seeded, gust 0.5 m/s) AADRC diverged in
 3 of 6 seeds at 0.02 s (2 of 6 at 0.01 s), always when the true thrust per command exceeds the
 nominal (mass -10 %, k_thrust or k_mot +10 %, v_h -10 %); AFLC flew all six. A b0 > 1 input gain
-did not cure it. The safety layer must watch this law on an uncertain airframe.
+did not cure it; a slower position ESO does: at 20 rad/s (yaw 10) all six seeds fly with RMS
+errors 1.5-3.6 mm (tests/test_vario_gust.py), at 100 rad/s even the nominal case diverges. The
+profile keeps the paper's 50 rad/s (the reproduction); lower it for an uncertain airframe.
 """
 from __future__ import annotations
 
