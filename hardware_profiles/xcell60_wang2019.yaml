@@ -90,3 +90,21 @@ controllers:
     eso_alpha: 0.5
     eso_delta_pos_m: 0.1
     eso_delta_yaw_rad: 0.02
+  # Zou & Huo 2016 (seed 001) Sec. 5 gains, unchanged; model knowledge from this profile's physics
+  # (m, J) and allocation through eq. (7) (heliflight.control.allocation); filter: estimate.
+  zouhuo:
+    c_p: 0.5
+    c_v: 0.5
+    c_r: 4.0
+    b_r: 0.2
+    c_psi: 1.0
+    c_omega: 15.0
+    k_eta: 4.0
+    l_eta: 1.0
+    alpha_eta: 4.0
+    beta_eta: 4.0
+    epsilon: 0.1
+    sigma_m_s2: [1.0, 1.0, 1.0]
+    varsigma_nm: [0.1, 0.1, 0.1]
+    filter_omega_rad_s: 30.0
+    filter_zeta: 0.9

@@ -12,6 +12,8 @@ import sys
 # one module per command; each has register(subparsers)
 COMMAND_MODULES = [
     "heliflight.commands.sim",
+    "heliflight.commands.demo",
+    "heliflight.commands.analyze",
 ]
 
 

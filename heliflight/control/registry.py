@@ -6,12 +6,14 @@ from typing import Callable
 from heliflight.control.aadrc import AADRCController
 from heliflight.control.aflc import AFLCController
 from heliflight.control.bbs import BBSController
+from heliflight.control.zouhuo import ZouHuoController
 
 FACTORIES: dict[str, Callable] = {
     "bbs-gpio": BBSController.from_profile,
     "bbs-do": BBSController.from_profile,
     "aflc": AFLCController.from_profile,
     "aadrc": AADRCController.from_profile,
+    "zouhuo": ZouHuoController.from_profile,
 }
 
 

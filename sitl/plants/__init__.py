@@ -23,6 +23,7 @@ import numpy as np
 PLANT_MODULES = {
     "wang2019": "sitl.plants.wang2019",
     "vario2010": "sitl.plants.vario2010",
+    "zouhuo2016": "sitl.plants.zouhuo2016",
 }
 
 
