@@ -138,3 +138,18 @@ controllers:
     k_r1: [10.1, 9.6]
     k_omega1: [13.2, 14.2]
     do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]
+  # seed-002 laws (Martini et al. 2010, Sec. 5 settings) through this profile's linear_model.
+  # Measured: AFLC flies wang2019 (RMS 55 mm) and martini-gust-0.5 (29 mm) but not the zouhuo
+  # scenarios' 7 m initial offset; AADRC at these bandwidths diverges on this plant (its ESO cancels
+  # the unmodelled flapping lag and force), see heliflight/control/aadrc.py.
+  aflc:
+    translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
+    yaw_poles_1_s: [-5.0, -5.0]
+  aadrc:
+    translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
+    yaw_poles_1_s: [-5.0, -5.0]
+    eso_bandwidth_pos_rad_s: 50.0
+    eso_bandwidth_yaw_rad_s: 25.0
+    eso_alpha: 0.5
+    eso_delta_pos_m: 0.1
+    eso_delta_yaw_rad: 0.02

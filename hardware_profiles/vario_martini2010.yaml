@@ -82,8 +82,8 @@ controllers:
     translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
     yaw_poles_1_s: [-5.0, -5.0]
   # [M2010] Sec. 5: AADRC = the same poles + ESO bandwidths 50 rad/s (x, y, z) and 25 rad/s (yaw),
-  # alpha = 0.5, delta = 0.1 (x, y, z) and 0.02 (yaw). Measured: not robust to +-10 % thrust-gain
-  # error at 50 rad/s (3 of 6 seeds diverge); 20 / 10 rad/s flies all of them (heliflight/control/aadrc.py).
+  # alpha = 0.5, delta = 0.1 (x, y, z) and 0.02 (yaw). Measured: with +-10 % parameter error 1 of 6
+  # seeds diverges at 50 rad/s; 20 / 10 rad/s flies them (heliflight/control/aadrc.py).
   aadrc:
     translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
     yaw_poles_1_s: [-5.0, -5.0]

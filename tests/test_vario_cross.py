@@ -44,3 +44,12 @@ def test_nan_telemetry_never_becomes_an_actuator_command(law):
     bad = StateEstimate(0.02, np.array([0.0, np.nan, -2.0]), np.zeros(3), np.zeros(3), np.zeros(3))
     with pytest.raises((FloatingPointError, np.linalg.LinAlgError)):
         ctrl.update(bad, ref, 0.02)
+
+
+def test_aadrc_survives_cyclic_saturation_on_the_vario_figure_eight():
+    """The figure eight's jump in d2x/dt2 at 7 s saturates the cyclic; the ESOs are fed the realised
+    virtual input (anti-windup). Measured: RMS 23 mm, max tilt 0.57 rad (without: divergence at 8.1 s)."""
+    res = simulate(load_profile("vario_martini2010"), "aadrc", make_scenario("wang2019"))
+    assert not res.diverged
+    assert np.any(res.u_sat)  # the case really exercises saturation
+    assert rms(res) < 0.05

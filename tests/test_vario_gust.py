@@ -59,9 +59,9 @@ def test_aadrc_at_a_fast_control_step():
 
 
 def test_aadrc_with_a_20_rad_s_eso_survives_parameter_uncertainty(tmp_path):
-    """At the paper's 50 rad/s AADRC diverged in 3 of 6 seeded +-10 % VARIO variants (the ESO then
-    cancels the flapping force's lightly damped zeros, see heliflight/control/aadrc.py); with the
-    position ESO at 20 rad/s every seed we tried flies, and still beats AFLC by an order of magnitude."""
+    """At the paper's 50 rad/s AADRC diverged in seed 3 of six seeded +-10 % VARIO variants (see
+    heliflight/control/aadrc.py); with the position ESO at 20 rad/s these seeds fly, and AADRC
+    still beats AFLC by an order of magnitude."""
     import dataclasses
 
     from heliflight.profile import PROFILE_DIR

@@ -16,13 +16,18 @@ i.e. invert the true system's undamped zeros at
 +-j sqrt(g / (g J / k_eff)) (~ 10-17 rad/s on the VARIO: Koo & Sastry 1998, the paper's 'periodic
 orbits' of the zero dynamics), which we measured to diverge within 3 s at every step 0.005-0.02 s.
 
-Known limit (measured, not hidden): at the paper's bandwidths the cancellation is sensitive to the
-thrust gain. With +-10 % parameter uncertainty on the VARIO (seeded, gust 0.5 m/s) AADRC diverged in
-3 of 6 seeds at 0.02 s (2 of 6 at 0.01 s), always when the true thrust per command exceeds the
-nominal (mass -10 %, k_thrust or k_mot +10 %, v_h -10 %); AFLC flew all six. A b0 > 1 input gain
-did not cure it; a slower position ESO does: at 20 rad/s (yaw 10) all six seeds fly with RMS
-errors 1.5-3.6 mm (tests/test_vario_gust.py), at 100 rad/s even the nominal case diverges. The
-profile keeps the paper's 50 rad/s (the reproduction); lower it for an uncertain airframe.
+Anti-windup (ours): when an actuator saturates, the ESOs are fed the virtual input the saturated
+inputs realise (nominal forward model), not the commanded one; without it the figure eight's
+reference jump at 7 s saturated the cyclic and AADRC diverged within 1.2 s on the VARIO.
+
+Known limits (measured, not hidden): at the paper's bandwidths the cancellation is sensitive to
+unmodelled fast dynamics. With +-10 % parameter uncertainty on the VARIO (seeded, gust 0.5 m/s)
+AADRC diverged in 1 of 6 seeds (thrust per command above nominal); AFLC flew all six. A slower
+position ESO is robust: at 20 rad/s (yaw 10) the seeds fly with RMS 1.5-3.6 mm
+(tests/test_vario_gust.py); at 100 rad/s even the nominal case diverges. On the Raptor-90 plant of
+seed 001 (first-order flapping lag and hub forces that its linear_model lacks) AADRC diverges within
+3 s at 50 rad/s. The profiles keep the paper's 50 rad/s (the reproduction); lower it for an
+uncertain airframe, and let the safety layer watch this law.
 """
 from __future__ import annotations
 

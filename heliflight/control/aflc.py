@@ -32,7 +32,7 @@ import numpy as np
 
 from heliflight.control.allocation import LinearAllocation
 from heliflight.frames import rotation_body_to_ned, wrap_pi
-from heliflight.models.vario2010 import Vario2010Params, hover_trim, inputs_for, main_rotor
+from heliflight.models.vario2010 import Vario2010Params, derivatives, hover_trim, inputs_for, main_rotor
 from heliflight.profile import Arr, Map, Num, register_controller_schema
 from heliflight.types import ControlCommand, ObserverStatus, Reference, StateEstimate
 
@@ -93,6 +93,12 @@ class VarioInputMap:
     def applied(self, u_rad) -> None:
         self._u1_abs = float(self.trim.u_abs_rad[0] + u_rad[0])
 
+    def omega_dot_for(self, u_rad, est: StateEstimate, rot: np.ndarray) -> np.ndarray:
+        """Body angular acceleration of the nominal model for inputs ``u_rad`` (forward model)."""
+        x = [0.0, 0.0, 0.0, *est.vel_ned_m_s.tolist(), *est.euler_rad.tolist(), *est.rates_frd_rad_s.tolist(),
+             self.rotor_speed_rad_s(est)]
+        return np.array(derivatives(self.p, x, self.trim.u_abs_from_protocol(u_rad))[9:12])
+
     def body_force_accel_ned(self, est: StateEstimate, rot: np.ndarray, vel_frd, tm_n: float, u_rad) -> np.ndarray:
         """NED acceleration of the flapping part of the 'small body forces', fxc = TM a1s and
         fyc = -TM b1s (Table 1), which the approximate model (9) neglects, for inputs ``u_rad``."""
@@ -127,6 +133,10 @@ class LinearInputMap:
 
     def applied(self, u_rad) -> None:
         pass
+
+    def omega_dot_for(self, u_rad, est: StateEstimate, rot: np.ndarray) -> np.ndarray:
+        """Omega' = -J^-1 (Omega x J Omega) + A Omega + B U of the linear model (seed 000, eq. 7)."""
+        return self.alloc.omega_dot(u_rad, est.rates_frd_rad_s)
 
     def body_force_accel_ned(self, est, rot, vel_frd, tm_n, u_rad) -> np.ndarray:
         """The seed-000 model has thrust along body z only: no neglected body forces."""
@@ -204,7 +214,8 @@ class AFLCController:
         return ys, psi, psid, np.zeros(3), 0.0
 
     def _after_law(self, v_p: np.ndarray, v_psi: float) -> None:
-        """Hook: the virtual inputs actually commanded (AADRC feeds them to its ESOs)."""
+        """Hook: the virtual inputs actually realised (AADRC feeds them to its ESOs); when an
+        actuator saturates they are recomputed from the saturated inputs through the nominal model."""
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         rot = rotation_body_to_ned(*(float(v) for v in est.euler_rad))
@@ -220,7 +231,6 @@ class AFLCController:
         c0, c1 = self.k_yaw
         yr = ref.yaw_rad
         v_psi = float(yr[2] - c1 * (psid - yr[1]) - c0 * wrap_pi(psi - float(yr[0])) - f_psi)
-        self._after_law(v_p, v_psi)
         # decoupling (eq. 11): [xi'''', psi''] = A_e [TM'', p', q', r'] + b
         p, q, r = (float(v) for v in est.rates_frd_rad_s)
         phi, th = float(est.euler_rad[0]), float(est.euler_rad[1])
@@ -253,6 +263,12 @@ class AFLCController:
             raise FloatingPointError(f"{self.name}: non-finite actuator command {u}")
         self.feedback_applied(u)
         self._tm_held = tm_mean
+        if np.any(u != u_unsat):  # anti-windup: the virtual input the saturated inputs realise
+            w_real = np.concatenate(([self.tm_ddot], self.imap.omega_dot_for(u, est_mid, rot)))
+            v_real = a_e @ w_real + np.concatenate((b_p, [b_psi]))
+            self._after_law(v_real[0:3], float(v_real[3]))
+        else:
+            self._after_law(v_p, v_psi)
         return ControlCommand(
             u_rad=u,
             u_unsat_rad=u_unsat,

@@ -43,3 +43,8 @@ class LinearAllocation:
         rest = np.linalg.solve(self._b_cyc_ped, rhs)
         u = np.concatenate(([dcol], rest))
         return u, np.clip(u, self.u_min, self.u_max)
+
+    def omega_dot(self, u_rad, rates_frd_rad_s) -> np.ndarray:
+        """Forward model: Omega' of eq. (7) for inputs U (e.g. saturated ones) at the current rates."""
+        om = np.asarray(rates_frd_rad_s, dtype=float)
+        return -np.cross(om, self._j * om) / self._j + self._a @ om + self._b @ np.asarray(u_rad, dtype=float)
