@@ -119,3 +119,21 @@ controllers:
     k_r1: [10.1, 9.6]
     k_omega1: [13.2, 14.2]
     do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]
+  # seed-001 law (Zou & Huo 2016) with its Sec. 5 gains, unchanged (as on the X-Cell profile);
+  # measured on this plant: martini-gust-0.5 RMS 86 mm, wang2019 186 mm.
+  zouhuo:
+    c_p: 0.5
+    c_v: 0.5
+    c_r: 4.0
+    b_r: 0.2
+    c_psi: 1.0
+    c_omega: 15.0
+    k_eta: 4.0
+    l_eta: 1.0
+    alpha_eta: 4.0
+    beta_eta: 4.0
+    epsilon: 0.1
+    sigma_m_s2: [1.0, 1.0, 1.0]
+    varsigma_nm: [0.1, 0.1, 0.1]
+    filter_omega_rad_s: 30.0
+    filter_zeta: 0.9

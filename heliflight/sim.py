@@ -94,7 +94,12 @@ def simulate(
         ref = scenario.trajectory(t)
         rigid = plant.rigid_state(xs)
         est = estimate_from_state(t, rigid)
-        cmd = ctrl.update(est, ref, control_dt_s)
+        try:
+            cmd = ctrl.update(est, ref, control_dt_s)
+        except (FloatingPointError, np.linalg.LinAlgError):  # a law refusing a non-finite command
+            diverged = True
+            k_end = k
+            break
         u = cmd.u_rad.tolist()
         T[k], X[k], RP[k], RY[k], U[k], US[k] = t, rigid, ref.pos_ned_m[0], ref.yaw_rad[0], u, cmd.saturated
         DH[k] = observer_d_hat(ctrl)
