@@ -53,3 +53,26 @@ def test_aadrc_survives_cyclic_saturation_on_the_vario_figure_eight():
     assert not res.diverged
     assert np.any(res.u_sat)  # the case really exercises saturation
     assert rms(res) < 0.05
+
+
+def test_sim_counts_a_law_refusing_a_command_as_divergence(monkeypatch):
+    from heliflight.control import registry
+
+    class Refuses:
+        def __init__(self):
+            self.law = registry.make_controller("aflc", load_profile("vario_martini2010"))
+
+        def reset(self):
+            self.law.reset()
+
+        def update(self, est, ref, dt_s):
+            if est.t_s > 0.5:
+                raise FloatingPointError("non-finite actuator command")
+            return self.law.update(est, ref, dt_s)
+
+        def observer_status(self):
+            return None
+
+    monkeypatch.setitem(registry.FACTORIES, "refuses", lambda profile, name: Refuses())
+    res = simulate(load_profile("vario_martini2010"), "refuses", make_scenario("martini-gust-0.3"), duration_s=2.0)
+    assert res.diverged and res.duration_s == pytest.approx(0.5)
