@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     prof = load_profile("xcell60_wang2019")
     print(f"{'law':10s} {'update p50 [us]':>16s} {'update p99 [us]':>16s} {'sim speed [x real time]':>24s}")
-    for name in ("bbs-gpio", "bbs-do"):
+    for name in ("bbs-gpio", "bbs-do", "aflc", "aadrc"):
         med, p99, speeds = [], [], []
         for _ in range(args.repeats):
             us = update_times_us(prof, name)
