@@ -33,7 +33,7 @@ import numpy as np
 from heliflight.control.allocation import LinearAllocation
 from heliflight.frames import rotation_body_to_ned, wrap_pi
 from heliflight.models.vario2010 import Vario2010Params, derivatives, hover_trim, inputs_for, main_rotor
-from heliflight.profile import Arr, Map, Num, register_controller_schema
+from heliflight.profile import Arr, Map, register_controller_schema
 from heliflight.types import ControlCommand, ObserverStatus, Reference, StateEstimate
 
 AFLC_GAINS = {
@@ -272,7 +272,7 @@ class AFLCController:
         return ControlCommand(
             u_rad=u,
             u_unsat_rad=u_unsat,
-            rates_sp_frd_rad_s=est.rates_frd_rad_s + omega_dot * max(dt_s, 0.0),
+            rates_sp_frd_rad_s=est.rates_frd_rad_s + omega_dot * h,  # rates reached over the step
             thrust_per_mass_m_s2=self.tm / m,
             saturated=tuple(bool(v) for v in (u != u_unsat)),
         )
