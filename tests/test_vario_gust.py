@@ -1,8 +1,8 @@
 """Seed 002 Sec. 5 reproduced: the VARIO rising through the vertical gust (0.3 and 0.5 m/s).
 
 Paper claim: AADRC's tracking error is lower than AFLC's under the gust. Measured (45 s, 0.02 s
-control step, RK4 2 ms; 3-D position error norm): gust 0.3 m/s: RMS AFLC 42.8 mm, AADRC 0.2 mm;
-gust 0.5 m/s: RMS AFLC 46.2 mm, AADRC 0.5 mm (gust window 28-38 s: 63.1 vs 1.1 mm).
+control step, RK4 2 ms; 3-D position error norm): gust 0.3 m/s: RMS AFLC 42.8 mm, AADRC 0.30 mm;
+gust 0.5 m/s: RMS AFLC 46.2 mm, AADRC 0.45 mm (gust window 28-38 s: 63.1 vs 0.84 mm).
 """
 import numpy as np
 import pytest
