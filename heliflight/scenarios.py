@@ -5,9 +5,12 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from heliflight.trajectory import ClimbingFigureEight, Hover, Trajectory
+from heliflight.frames import ned_from_zup
+from heliflight.trajectory import AccelerateThenCircle, Circle, ClimbingFigureEight, Hover, Trajectory
+from heliflight.trajectory_martini import MartiniTrajectory
 from sitl.disturbance_scaling import ScaledDisturbance
 from sitl.disturbances import NoDisturbance, Wang2019Disturbance
+from sitl.gusts import InducedVelocityGust
 
 
 @dataclass(frozen=True)
@@ -40,6 +43,33 @@ def _hover() -> Scenario:
     return Scenario("hover", Hover((0.0, 0.0, -5.0)), (0.0, 0.0, -5.0) + (0.0,) * 9, Wang2019Disturbance(), 0.1, 60.0)
 
 
+def _martini_gust(v_gm_m_s: float) -> Callable[[], Scenario]:
+    """Seed 002 Sec. 5: the VARIO rising through a vertical gust v_gm sin(2.1 (t - 28)), 28-33 s;
+    nominal parameters (the laws' errors are the neglected forces and the gust), 45 s."""
+
+    def make() -> Scenario:
+        traj = MartiniTrajectory()
+        x0 = tuple(traj.start_ned_m) + (0.0,) * 9
+        return Scenario(f"martini-gust-{v_gm_m_s}", traj, x0, InducedVelocityGust(v_gm_m_s), 0.0, 45.0)
+
+    return make
+
+
+def _zouhuo_x0() -> tuple[float, ...]:
+    """Seed 001 Sec. 5.1: 'initially still at p(0) = [0, 5, 0] m (z-up) with psi(0) = 0', level."""
+    return tuple(ned_from_zup([0.0, 5.0, 0.0]).tolist()) + (0.0,) * 9
+
+
+def _zouhuo_circle() -> Scenario:
+    """Seed 001 Sec. 5.1: circle [5 cos 0.2t, 5 sin 0.2t, 5] m (z-up), psi_r = 0, no disturbance."""
+    return Scenario("zouhuo-circle", Circle(5.0, 0.2, 5.0, duration_s=60.0), _zouhuo_x0(), NoDisturbance(), 0.0, 60.0)
+
+
+def _zouhuo_compare() -> Scenario:
+    """Seed 001 Sec. 5.2: [0.1 t^2, 0, 5] for t <= 10 s, then a 10 m circle at 0.2 rad/s (z-up)."""
+    return Scenario("zouhuo-compare", AccelerateThenCircle(), _zouhuo_x0(), NoDisturbance(), 0.0, 60.0)
+
+
 def _trex_figure8() -> Scenario:
     """Seed 003 airframe (T-REX 250): seed 000's climbing figure eight scaled by the rotor-diameter
     ratio 0.3 (x 3 m, y 1.8 m, climb 2 m), psi(0) = pi/12, +-10 % parameters, and seed 000's
@@ -55,6 +85,10 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "wang2019": _wang2019,
     "wang2019-nominal": _wang2019_nominal,
     "hover": _hover,
+    "martini-gust-0.3": _martini_gust(0.3),
+    "martini-gust-0.5": _martini_gust(0.5),
+    "zouhuo-circle": _zouhuo_circle,
+    "zouhuo-compare": _zouhuo_compare,
     "trex-figure8": _trex_figure8,
 }
 

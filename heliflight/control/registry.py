@@ -3,12 +3,18 @@ from __future__ import annotations
 
 from typing import Callable
 
+from heliflight.control.aadrc import AADRCController
+from heliflight.control.aflc import AFLCController
 from heliflight.control.bbs import BBSController
+from heliflight.control.zouhuo import ZouHuoController
 from heliflight.control.ppc import PPCController
 
 FACTORIES: dict[str, Callable] = {
     "bbs-gpio": BBSController.from_profile,
     "bbs-do": BBSController.from_profile,
+    "aflc": AFLCController.from_profile,
+    "aadrc": AADRCController.from_profile,
+    "zouhuo": ZouHuoController.from_profile,
     "ppc": PPCController.from_profile,
 }
 
