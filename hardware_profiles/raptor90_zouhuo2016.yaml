@@ -153,3 +153,32 @@ controllers:
     eso_alpha: 0.5
     eso_delta_pos_m: 0.1
     eso_delta_yaw_rad: 0.02
+  # Seed 003 law (heliflight/control/ppc.py) through this profile's linear_model. From the X-Cell's
+  # ppc gains: a wider envelope (rho0 3 m, rho_inf 1 m), rate gain 8 (the flapping lag of this plant,
+  # as for zouhuo's c_omega above), tilt/rate commands 0.35 rad / 1 rad/s and c_zeta_g 5: with the
+  # X-Cell's gains the 2.8 m/s reference velocity step of zouhuo-compare at 10 s diverges. Measured:
+  # zouhuo-compare max |e|/rho 0.97 (rho0 widened to the 7 m initial offset), tilt 32 deg; wang2019 RMS 43 mm.
+  ppc:
+    rho0_m: [3.0, 3.0, 3.0]
+    rho_inf_m: [1.0, 1.0, 1.0]
+    rho_decay_1_s: 0.3
+    rho0_yaw_rad: 0.5
+    rho_inf_yaw_rad: 0.15
+    k_p_1_s: [1.0, 1.0, 1.2]
+    k_v_1_s: [2.0, 2.0, 3.0]
+    k_zeta_1_s: [6.0, 6.0]
+    k_psi_1_s: 1.5
+    k_omega_1_s: [8.0, 8.0, 6.0]
+    rbf_nodes: 7
+    rbf_span: 2.0
+    rbf_width: 2.0
+    rbf_gamma_v: 2.0
+    rbf_sigma_v: 0.1
+    rbf_gamma_omega: 0.5
+    rbf_sigma_omega: 0.1
+    do_lambda_v_1_s: [2.0, 2.0, 2.0]
+    do_lambda_omega_1_s: [2.0, 2.0, 2.0]
+    filter_omega_rad_s: 30.0
+    max_tilt_rad: 0.35
+    max_rate_rad_s: 1.0
+    c_zeta_g: 5.0

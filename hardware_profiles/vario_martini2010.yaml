@@ -137,3 +137,28 @@ controllers:
     varsigma_nm: [0.1, 0.1, 0.1]
     filter_omega_rad_s: 30.0
     filter_zeta: 0.9
+  # Seed 003 law (heliflight/control/ppc.py) through this profile's linear_model: the X-Cell's ppc
+  # gains, unchanged. Measured on martini-gust-0.5: RMS 26 mm, max |e|/rho 0.20, no saturation.
+  ppc:
+    rho0_m: [2.0, 2.0, 2.0]
+    rho_inf_m: [0.6, 0.6, 0.6]
+    rho_decay_1_s: 0.3
+    rho0_yaw_rad: 0.5
+    rho_inf_yaw_rad: 0.15
+    k_p_1_s: [1.0, 1.0, 1.2]
+    k_v_1_s: [2.0, 2.0, 3.0]
+    k_zeta_1_s: [6.0, 6.0]
+    k_psi_1_s: 1.5
+    k_omega_1_s: [15.0, 15.0, 8.0]
+    rbf_nodes: 7
+    rbf_span: 2.0
+    rbf_width: 2.0
+    rbf_gamma_v: 2.0
+    rbf_sigma_v: 0.1
+    rbf_gamma_omega: 0.5
+    rbf_sigma_omega: 0.1
+    do_lambda_v_1_s: [2.0, 2.0, 2.0]
+    do_lambda_omega_1_s: [2.0, 2.0, 2.0]
+    filter_omega_rad_s: 30.0
+    max_tilt_rad: 0.5
+    max_rate_rad_s: 2.0

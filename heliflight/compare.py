@@ -40,6 +40,8 @@ METRICS = (
 # Paper scenario of each airframe; any other profile flies the figure eight scaled to it.
 PAPER_SCENARIOS = {
     "xcell60_wang2019": "wang2019",
+    "raptor90_zouhuo2016": "zouhuo-compare",
+    "vario_martini2010": "martini-gust-0.5",
     "trex250_ppc": "trex-figure8",
 }
 SCALED_FIGURE8 = "figure8-scaled"
