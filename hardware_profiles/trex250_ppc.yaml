@@ -125,3 +125,36 @@ controllers:
     k_r1: [10.1, 9.6]
     k_omega1: [40.0, 40.0]
     do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]
+  # seed-002 laws (Martini et al. 2010, Sec. 5 settings), as on the X-Cell, through this profile's own
+  # linear model. Measured on trex-figure8 (seed 0): RMS 3-D error AFLC 29 mm, AADRC 4 mm.
+  aflc:
+    translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
+    yaw_poles_1_s: [-5.0, -5.0]
+  aadrc:
+    translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
+    yaw_poles_1_s: [-5.0, -5.0]
+    eso_bandwidth_pos_rad_s: 50.0
+    eso_bandwidth_yaw_rad_s: 25.0
+    eso_alpha: 0.5
+    eso_delta_pos_m: 0.1
+    eso_delta_yaw_rad: 0.02
+  # Zou & Huo 2016 (seed 001) Sec. 5 gains except the torque-valued ones, scaled by the inertia ratio
+  # J_trex / J_xcell = 0.0039 so the loops keep the X-Cell's bandwidths: c_omega 15 -> 0.06 N m s/rad,
+  # varsigma 0.1 -> 4e-4 N m. Measured on trex-figure8: RMS 86 mm; its roll-rate peak at the reference's
+  # velocity step at 7 s is 7.4 rad/s, above the 6 rad/s envelope (c_omega 0.03/0.015 do not help).
+  zouhuo:
+    c_p: 0.5
+    c_v: 0.5
+    c_r: 4.0
+    b_r: 0.2
+    c_psi: 1.0
+    c_omega: 0.06
+    k_eta: 4.0
+    l_eta: 1.0
+    alpha_eta: 4.0
+    beta_eta: 4.0
+    epsilon: 0.1
+    sigma_m_s2: [1.0, 1.0, 1.0]
+    varsigma_nm: [4.0e-4, 4.0e-4, 4.0e-4]
+    filter_omega_rad_s: 30.0
+    filter_zeta: 0.9
