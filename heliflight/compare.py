@@ -216,14 +216,19 @@ def write_markdown(rows: list[dict], path: Path, title: str = "heliflight compar
         lines.append("| " + " | ".join(_fmt(r[c]) for c in cols) + " |")
     laws = sorted({r["law"] for r in rows})
     plants = sorted({r["plant"] for r in rows})
-    lines += ["", "## RMS position error [m] (law x plant; '-' = not flown)", "",
+    lines += ["", "## RMS position error [m] over the non-diverged runs (law x plant)", "",
               "| law | " + " | ".join(plants) + " |", "|" + "---|" * (len(plants) + 1)]
     by = {(r["law"], r["plant"]): r for r in rows}
     for law in laws:
         cells = []
         for p in plants:
             r = by.get((law, p))
-            cells.append("-" if r is None else (r["status"] if r["runs"] == 0 else _fmt(r["rms_err_m"])))
+            if r is None:
+                cells.append("-")
+            elif r["runs"] == 0 or r["ok"] == 0:
+                cells.append(r["status"])
+            else:
+                cells.append(_fmt(r["rms_err_m"]) + (f" ({_fmt(r['divergence_rate'])} div.)" if r["divergence_rate"] else ""))
         lines.append(f"| {law} | " + " | ".join(cells) + " |")
     path.write_text("\n".join(lines) + "\n")
 
