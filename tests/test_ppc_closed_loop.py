@@ -112,3 +112,22 @@ def test_selectable_in_heliflight_sim(tmp_path, capsys):
     m = m[0] if isinstance(m, list) else m
     assert m["controller"] == "ppc" and not m["diverged"]
     assert max(m["max_error_m"].values()) < 0.2
+
+
+@pytest.mark.parametrize(
+    "profile, scenario, bound",
+    [
+        # VARIO, 0.5 m/s vertical gust (seed 002): measured max |e|/rho 0.01, 0.02, 0.20
+        ("vario_martini2010", "martini-gust-0.5", 0.3),
+        # Raptor 90, 7 m initial offset and a 90-deg turn of the 2 m/s reference at 10 s (seed 001):
+        # rho0 is widened to the offset; measured max |e|/rho 0.91, 0.97, 0.91, max tilt 0.44 rad
+        ("raptor90_zouhuo2016", "zouhuo-compare", 1.0),
+    ],
+)
+def test_ppc_flies_the_other_papers_plants_inside_its_envelope(profile, scenario, bound):
+    prof, res, rho, rho_yaw, _ = fly(profile, make_scenario(scenario), 0)
+    assert not res.diverged
+    e, _ = errors(res)
+    assert np.all(e < bound * rho), (e / rho).max(axis=0)
+    assert_inside_limits(prof, res)
+    assert np.abs(res.x[:, 6:8]).max() < 0.6
