@@ -1,0 +1,389 @@
+"""MAVLink link layer: the ONLY module of ``heliflight`` importing pymavlink.
+
+Connection strings are pymavlink's (``udpin:0.0.0.0:14550``, ``udpout:HOST:PORT``, ``udp:``,
+``tcp:HOST:PORT``, ``tcpin:``, or a serial device path such as ``/dev/ttyACM0`` with ``baud``).
+Serial devices (and the SITL's pseudo-terminal) are opened with termios, so no pyserial is needed.
+Received messages are converted to the frozen dataclasses below; no MAVLink object leaks out.
+Values are passed on as received (NaN included): validation is the estimator's job.
+We are sysid 255, compid 191 (MAV_COMP_ID_ONBOARD_COMPUTER) and send HEARTBEAT as MAV_TYPE_GCS.
+"""
+from __future__ import annotations
+
+import math
+import os
+import select
+import termios
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+mavlink = mavutil.mavlink
+
+OUR_SYSID = 255
+OUR_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+DEFAULT_BAUD = 921600
+
+ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+# PX4 custom_mode = (main << 16) | (sub << 24)
+PX4_MODES = {
+    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "AUTO.TAKEOFF": (4, 2), "AUTO.LOITER": (4, 3),
+    "AUTO.LAND": (4, 6), "ACRO": (5, 0), "OFFBOARD": (6, 0), "STABILIZED": (7, 0),
+}
+MODE_ALIASES = {"HOLD": "AUTO.LOITER", "LOITER": "AUTO.LOITER", "LAND": "AUTO.LAND"}  # PX4 names of fallbacks
+
+MESSAGE_IDS = {
+    "ATTITUDE": mavlink.MAVLINK_MSG_ID_ATTITUDE,
+    "ATTITUDE_QUATERNION": mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    "LOCAL_POSITION_NED": mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    "GLOBAL_POSITION_INT": mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    "SERVO_OUTPUT_RAW": mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
+    "SYS_STATUS": mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+    "HIGHRES_IMU": mavlink.MAVLINK_MSG_ID_HIGHRES_IMU,
+}
+
+
+class LinkError(RuntimeError):
+    """The connection could not be opened or used; the message says why."""
+
+
+# --- typed messages ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    sysid: int
+    compid: int
+    flavour: str  # "ardupilot" | "px4" | "other"
+    vehicle_type: int
+    is_gcs: bool
+    base_mode: int
+    custom_mode: int
+    armed: bool
+    mode: str  # decoded mode name ("GUIDED", "OFFBOARD", "AUTO.LOITER", ...) or "MODE(n)"
+
+
+@dataclass(frozen=True, slots=True)
+class Attitude:
+    time_boot_ms: int
+    euler_rad: tuple[float, float, float]
+    rates_frd_rad_s: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeQuaternion:
+    time_boot_ms: int
+    q_wxyz: tuple[float, float, float, float]
+    rates_frd_rad_s: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class LocalPosition:
+    time_boot_ms: int
+    pos_ned_m: tuple[float, float, float]
+    vel_ned_m_s: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAck:
+    command: int
+    result: int
+
+    @property
+    def accepted(self) -> bool:
+        return self.result == mavlink.MAV_RESULT_ACCEPTED
+
+
+@dataclass(frozen=True, slots=True)
+class ParamValue:
+    name: str
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class Other:
+    """Any other message, by name only (counted for rate checks)."""
+
+    name: str
+
+
+Message = Heartbeat | Attitude | AttitudeQuaternion | LocalPosition | StatusText | CommandAck | ParamValue | Other
+
+
+def decode_mode(flavour: str, custom_mode: int) -> str:
+    if flavour == "ardupilot":
+        for name, num in ARDUPILOT_MODES.items():
+            if num == custom_mode:
+                return name
+    elif flavour == "px4":
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        for name, (m, s) in PX4_MODES.items():
+            if m == main and (s == sub or (s == 0 and m != 4)):
+                return name
+    return f"MODE({custom_mode})"
+
+
+def mode_number(flavour: str, name: str) -> tuple[int, int]:
+    """(custom_mode for ArduPilot | main_mode for PX4, sub_mode) of a mode name."""
+    name = name.upper()
+    if flavour == "ardupilot":
+        if name not in ARDUPILOT_MODES:
+            raise ValueError(f"unknown ArduPilot mode '{name}'; known: {sorted(ARDUPILOT_MODES)}")
+        return ARDUPILOT_MODES[name], 0
+    name = MODE_ALIASES.get(name, name)
+    if name not in PX4_MODES:
+        raise ValueError(f"unknown PX4 mode '{name}'; known: {sorted(PX4_MODES)}")
+    return PX4_MODES[name]
+
+
+def canonical_mode(flavour: str, name: str) -> str:
+    name = name.upper()
+    return MODE_ALIASES.get(name, name) if flavour == "px4" else name
+
+
+def _flavour(autopilot: int) -> str:
+    if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return "ardupilot"
+    if autopilot == mavlink.MAV_AUTOPILOT_PX4:
+        return "px4"
+    return "other"
+
+
+def convert(msg) -> Message | None:
+    """A pymavlink message -> one of our dataclasses (None for BAD_DATA)."""
+    name = msg.get_type()
+    if name == "HEARTBEAT":
+        fl = _flavour(msg.autopilot)
+        return Heartbeat(
+            sysid=msg.get_srcSystem(), compid=msg.get_srcComponent(), flavour=fl, vehicle_type=msg.type,
+            is_gcs=msg.type == mavlink.MAV_TYPE_GCS, base_mode=msg.base_mode, custom_mode=msg.custom_mode,
+            armed=bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), mode=decode_mode(fl, msg.custom_mode),
+        )
+    if name == "ATTITUDE":
+        return Attitude(msg.time_boot_ms, (msg.roll, msg.pitch, msg.yaw), (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+    if name == "ATTITUDE_QUATERNION":
+        return AttitudeQuaternion(msg.time_boot_ms, (msg.q1, msg.q2, msg.q3, msg.q4),
+                                  (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+    if name == "LOCAL_POSITION_NED":
+        return LocalPosition(msg.time_boot_ms, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+    if name == "STATUSTEXT":
+        return StatusText(msg.severity, msg.text)
+    if name == "COMMAND_ACK":
+        return CommandAck(msg.command, msg.result)
+    if name == "PARAM_VALUE":
+        pid = msg.param_id
+        if isinstance(pid, bytes):
+            pid = pid.decode(errors="replace")
+        return ParamValue(pid.rstrip("\x00"), float(msg.param_value))
+    if name == "BAD_DATA":
+        return None
+    return Other(name)
+
+
+# --- serial without pyserial ------------------------------------------------------------------
+
+
+class _TermiosSerial(mavutil.mavfile):
+    """A serial device or pseudo-terminal opened raw with termios (Linux/macOS)."""
+
+    def __init__(self, device: str, baud: int, source_system: int, source_component: int):
+        try:
+            fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError as exc:
+            raise LinkError(f"cannot open serial device {device}: {exc.strerror}") from None
+        try:
+            attrs = termios.tcgetattr(fd)
+            attrs[0] = 0  # iflag: raw
+            attrs[1] = 0  # oflag
+            attrs[2] = termios.CS8 | termios.CREAD | termios.CLOCAL
+            attrs[3] = 0  # lflag: no echo, non-canonical
+            speed = getattr(termios, f"B{int(baud)}", None)
+            if speed is None:
+                raise LinkError(f"unsupported baud rate {baud} for {device}")
+            attrs[4] = attrs[5] = speed
+            attrs[6][termios.VMIN] = 0
+            attrs[6][termios.VTIME] = 0
+            termios.tcsetattr(fd, termios.TCSANOW, attrs)
+        except termios.error as exc:
+            os.close(fd)
+            raise LinkError(f"{device} is not a serial device: {exc}") from None
+        self.device = device
+        self.baud = baud
+        mavutil.mavfile.__init__(self, fd, device, source_system=source_system, source_component=source_component)
+
+    def recv(self, n=None):
+        try:
+            return os.read(self.fd, 4096)
+        except BlockingIOError:
+            return b""
+        except OSError:
+            return b""
+
+    def write(self, buf):
+        data = bytes(buf)
+        off = 0
+        deadline = time.monotonic() + 0.05
+        while off < len(data):
+            try:
+                off += os.write(self.fd, data[off:])
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    return off
+                select.select([], [self.fd], [], 0.005)
+            except OSError:
+                return -1
+        return off
+
+    def close(self):
+        try:
+            os.close(self.fd)
+        except OSError:
+            pass
+
+
+_NET_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
+
+
+def open_connection(conn: str, baud: int = DEFAULT_BAUD):
+    """pymavlink connection for ``conn``; raises LinkError with a clear message."""
+    if conn.startswith(_NET_PREFIXES):
+        parts = conn.split(":")
+        if len(parts) != 3 or not parts[2].isdigit():
+            raise LinkError(f"connection '{conn}': expected PREFIX:HOST:PORT, e.g. udpin:0.0.0.0:14550 or tcp:127.0.0.1:5760")
+        try:
+            return mavutil.mavlink_connection(conn, source_system=OUR_SYSID, source_component=OUR_COMPID,
+                                              dialect="ardupilotmega", autoreconnect=False, retries=0)
+        except OSError as exc:
+            raise LinkError(f"connection '{conn}': {exc.strerror or exc}") from None
+    if conn.startswith("serial:"):
+        conn = conn[len("serial:"):]
+    if conn.startswith("/dev/") or conn.startswith("/tmp/") or os.path.exists(conn):
+        return _TermiosSerial(conn, baud, OUR_SYSID, OUR_COMPID)
+    raise LinkError(
+        f"connection '{conn}' not understood: use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device path"
+    )
+
+
+# --- the link ---------------------------------------------------------------------------------
+
+
+class Link:
+    """One MAVLink connection to one autopilot (target sysid/compid set from its heartbeat)."""
+
+    def __init__(self, conn: str, baud: int = DEFAULT_BAUD, clock: Callable[[], float] = time.monotonic):
+        self.conn_str = conn
+        self._m = open_connection(conn, baud)
+        self._clock = clock
+        self.target_system = 1
+        self.target_component = 1
+        self._hb_last = -math.inf
+        self.sent = 0
+
+    # -- receiving --
+    def recv(self, timeout_s: float = 0.0) -> Message | None:
+        """Next message, waiting up to ``timeout_s``; None on timeout."""
+        deadline = self._clock() + timeout_s
+        while True:
+            try:
+                msg = self._m.recv_msg()
+            except (OSError, ConnectionError) as exc:
+                raise LinkError(f"{self.conn_str}: connection lost ({exc})") from None
+            if msg is not None:
+                out = convert(msg)
+                if out is not None:
+                    return out
+                continue
+            remaining = deadline - self._clock()
+            if remaining <= 0:
+                return None
+            self._m.select(min(remaining, 0.05))
+
+    def set_target(self, sysid: int, compid: int) -> None:
+        self.target_system, self.target_component = sysid, compid
+
+    # -- sending --
+    def heartbeat_due(self, period_s: float = 1.0) -> bool:
+        return self._clock() - self._hb_last >= period_s
+
+    def send_heartbeat(self) -> None:
+        """Our 1 Hz GCS heartbeat (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID)."""
+        self._hb_last = self._clock()
+        self._m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
+
+    def command_long(self, command: int, *params: float) -> None:
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        self._m.mav.command_long_send(self.target_system, self.target_component, command, 0, *p)
+
+    def request_message_interval(self, name: str, rate_hz: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL (511): param1 message id, param2 interval in us."""
+        self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MESSAGE_IDS[name], 1e6 / rate_hz)
+
+    def request_param(self, name: str) -> None:
+        self._m.mav.param_request_read_send(self.target_system, self.target_component, name.encode(), -1)
+
+    def set_mode(self, flavour: str, name: str) -> None:
+        """MAV_CMD_DO_SET_MODE (176) with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED."""
+        main, sub = mode_number(flavour, name)
+        self.command_long(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+
+    def arm(self, arm: bool = True) -> None:
+        self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0)
+
+    def takeoff(self, alt_m: float) -> None:
+        self.command_long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_m)
+
+    def send_rates(self, time_boot_ms: int, rates_frd_rad_s, thrust01: float) -> None:
+        """SET_ATTITUDE_TARGET, type_mask 128 (ATTITUDE_IGNORE), body rates FRD rad/s, thrust 0..1."""
+        p, q, r = (float(v) for v in rates_frd_rad_s)
+        self._m.mav.set_attitude_target_send(
+            int(time_boot_ms) & 0xFFFFFFFF, self.target_system, self.target_component,
+            mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], p, q, r, float(thrust01),
+        )
+        self.sent += 1
+
+    def send_rc_override(self, pwm_us: dict[int, int]) -> None:
+        """RC_CHANNELS_OVERRIDE: our channels set, others ignored (UINT16_MAX on 1-8, 0 on 9-18)."""
+        chans = [65535] * 8 + [0] * 10
+        for ch, v in pwm_us.items():
+            chans[int(ch) - 1] = int(v)
+        self._m.mav.rc_channels_override_send(self.target_system, self.target_component, *chans)
+        self.sent += 1
+
+    def release_rc_override(self, channels) -> None:
+        """Hand our override channels back to the RC radio (value 0 = release)."""
+        chans = [65535] * 8 + [0] * 10
+        for ch in channels:
+            chans[int(ch) - 1] = 0
+        self._m.mav.rc_channels_override_send(self.target_system, self.target_component, *chans)
+
+    def send_actuators_px4(self, servo_norm) -> None:
+        """MAV_CMD_DO_SET_ACTUATOR (187): param1..4 = swash1, swash2, swash3, tail in [-1, 1], index 0."""
+        v = [float(x) for x in servo_norm]
+        self.command_long(mavlink.MAV_CMD_DO_SET_ACTUATOR, v[0], v[1], v[2], v[3], math.nan, math.nan, 0.0)
+        self.sent += 1
+
+    def send_position_target(self, time_boot_ms: int, pos_ned_m, vel_ned_m_s, acc_ned_m_s2, yaw_rad: float,
+                             yaw_rate_rad_s: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED): position, velocity, acceleration, yaw."""
+        x, y, z = (float(v) for v in pos_ned_m)
+        vx, vy, vz = (float(v) for v in vel_ned_m_s)
+        ax, ay, az = (float(v) for v in acc_ned_m_s2)
+        self._m.mav.set_position_target_local_ned_send(
+            int(time_boot_ms) & 0xFFFFFFFF, self.target_system, self.target_component,
+            mavlink.MAV_FRAME_LOCAL_NED, 0, x, y, z, vx, vy, vz, ax, ay, az, float(yaw_rad), float(yaw_rate_rad_s),
+        )
+        self.sent += 1
+
+    def close(self) -> None:
+        try:
+            self._m.close()
+        except OSError:
+            pass

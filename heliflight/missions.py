@@ -1,0 +1,206 @@
+"""Missions for the bridge: hover, the climbing figure eight (seed 000), the circle (seed 001) and
+waypoint lists (YAML/CSV). Every mission starts at the vehicle's current position and gives
+position and yaw with analytic derivatives up to 4th order; ``check_envelope`` runs before take-over.
+
+Waypoint trajectory: rest-to-rest segments s(tau) = 126 tau^5 - 420 tau^6 + 540 tau^7 - 315 tau^8
++ 70 tau^9 (the degree-9 polynomial with s' ... s'''' = 0 at both ends), so position is C^4
+across waypoints; segment time T = 2.4609 L / v (peak of s' is 315/128 = 2.4609) for cruise
+speed v. Yaw follows the same profile (shortest turn) on each segment.
+
+Waypoint files (coordinates relative to the start position, up positive)::
+
+    # YAML                                  # CSV (header required; yaw_deg, hold_s optional)
+    speed_m_s: 2.0                          north_m,east_m,up_m,yaw_deg,hold_s
+    waypoints:                              0,0,5,0,2
+      - {north_m: 0, east_m: 0, up_m: 5, yaw_deg: 0, hold_s: 2}
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from heliflight.frames import wrap_pi
+from heliflight.safety import Envelope
+from heliflight.trajectory import Circle, ClimbingFigureEight, Hover, Trajectory, starting_at
+
+BUILTIN = ("hover", "figure8", "circle")
+_S_PEAK = 315.0 / 128.0
+_S_COEF = (0.0, 0.0, 0.0, 0.0, 0.0, 126.0, -420.0, 540.0, -315.0, 70.0)
+
+
+class MissionError(ValueError):
+    """A mission could not be built or does not fit the envelope; the message says why."""
+
+
+def _smooth(tau: float) -> list[float]:
+    """s(tau) and d^k s / d tau^k, k = 1..4, of the rest-to-rest degree-9 polynomial."""
+    tau = min(max(tau, 0.0), 1.0)
+    out = []
+    coef = list(_S_COEF)
+    for _ in range(5):
+        out.append(sum(c * tau**i for i, c in enumerate(coef)))
+        coef = [i * c for i, c in enumerate(coef)][1:]
+    return out
+
+
+@dataclass
+class Waypoints(Trajectory):
+    """Piecewise rest-to-rest trajectory through ``points_ned_m`` (absolute) with yaw per point."""
+
+    points_ned_m: tuple = ()
+    yaws_rad: tuple = ()
+    holds_s: tuple = ()
+    speed_m_s: float = 2.0
+    name: str = "waypoints"
+
+    def __post_init__(self):
+        pts = np.asarray(self.points_ned_m, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+            raise MissionError("a waypoint trajectory needs a start and at least one waypoint")
+        if not self.speed_m_s > 0:
+            raise MissionError(f"speed_m_s must be positive, got {self.speed_m_s}")
+        self._segs = []  # (t0, T, p0, p1, yaw0, dyaw, hold)
+        t = 0.0
+        for i in range(len(pts) - 1):
+            length = float(np.linalg.norm(pts[i + 1] - pts[i]))
+            dyaw = wrap_pi(self.yaws_rad[i + 1] - self.yaws_rad[i])
+            T = max(_S_PEAK * length / self.speed_m_s, abs(dyaw) * _S_PEAK / 0.5, 1.0)
+            self._segs.append((t, T, pts[i], pts[i + 1], self.yaws_rad[i], dyaw))
+            t += T + self.holds_s[i + 1]
+        self.duration_s = t
+
+    def _derivs(self, t: float):
+        seg = self._segs[-1]
+        for s in self._segs:
+            if t < s[0] + s[1]:
+                seg = s
+                break
+        t0, T, p0, p1, y0, dy = seg
+        s = _smooth((t - t0) / T)
+        scale = [1.0] + [T**-k for k in range(1, 5)]
+        d = p1 - p0
+        x = [p0[0] * (k == 0) + d[0] * s[k] * scale[k] for k in range(5)]
+        y = [p0[1] * (k == 0) + d[1] * s[k] * scale[k] for k in range(5)]
+        z = [p0[2] * (k == 0) + d[2] * s[k] * scale[k] for k in range(5)]
+        yaw = [y0 * (k == 0) + dy * s[k] * scale[k] for k in range(5)]
+        return x, y, z, yaw
+
+
+def load_waypoints(path: str | Path, start_ned_m, start_yaw_rad: float) -> Waypoints:
+    """Waypoints from a YAML or CSV file, relative to the start position (see module docstring)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise MissionError(f"{p}: cannot read waypoint file: {exc.strerror or exc}") from None
+    speed = 2.0
+    if p.suffix.lower() == ".csv":
+        rows = list(csv.DictReader(text.splitlines()))
+    elif p.suffix.lower() in (".yaml", ".yml"):
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise MissionError(f"{p}: not valid YAML: {exc}") from None
+        if not isinstance(doc, dict) or not isinstance(doc.get("waypoints"), list):
+            raise MissionError(f"{p}: expected a mapping with a 'waypoints' list")
+        rows = doc["waypoints"]
+        speed = doc.get("speed_m_s", speed)
+        if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not 0 < speed <= 50:
+            raise MissionError(f"{p}: key 'speed_m_s': expected a number in (0, 50], got {speed!r}")
+    else:
+        raise MissionError(f"{p}: waypoint files must end in .yaml, .yml or .csv")
+    if not rows:
+        raise MissionError(f"{p}: no waypoints")
+    start = np.asarray(start_ned_m, dtype=float)
+    pts, yaws, holds = [start], [float(start_yaw_rad)], [0.0]
+    for i, row in enumerate(rows):
+        where = f"{p}: waypoint {i + 1}"
+        if not isinstance(row, dict):
+            raise MissionError(f"{where}: expected a mapping with north_m, east_m, up_m")
+        unknown = set(row) - {"north_m", "east_m", "up_m", "yaw_deg", "hold_s"}
+        if unknown:
+            raise MissionError(f"{where}: unknown key '{sorted(unknown)[0]}'; allowed: north_m, east_m, up_m, yaw_deg, hold_s")
+        vals = {}
+        for key, default in (("north_m", None), ("east_m", None), ("up_m", None), ("yaw_deg", math.degrees(yaws[-1])), ("hold_s", 0.0)):
+            raw = row.get(key, default)
+            if raw in (None, ""):
+                if default is None:
+                    raise MissionError(f"{where}: missing '{key}'")
+                raw = default
+            try:
+                v = float(raw)
+            except (TypeError, ValueError):
+                raise MissionError(f"{where}: '{key}' must be a number, got {raw!r}") from None
+            if not math.isfinite(v) or (key == "hold_s" and v < 0):
+                raise MissionError(f"{where}: '{key}' must be a finite{' non-negative' if key == 'hold_s' else ''} number, got {raw!r}")
+            vals[key] = v
+        pts.append(start + np.array([vals["north_m"], vals["east_m"], -vals["up_m"]]))
+        yaws.append(math.radians(vals["yaw_deg"]))
+        holds.append(vals["hold_s"])
+    return Waypoints(points_ned_m=tuple(map(tuple, pts)), yaws_rad=tuple(yaws), holds_s=tuple(holds),
+                     speed_m_s=float(speed), name=p.stem)
+
+
+@dataclass(frozen=True)
+class Mission:
+    name: str
+    trajectory: Trajectory
+    duration_s: float
+
+
+def make_mission(name: str, start_ned_m, start_yaw_rad: float, duration_s: float | None = None,
+                 yaw: str = "auto") -> Mission:
+    """Mission ``name`` (hover | figure8 | circle | a waypoint file) starting at ``start_ned_m``.
+
+    yaw: "current" holds the current heading as the yaw reference origin, "mission" keeps the
+    mission's own yaw (the paper's figure eight: yaw 0 = north); "auto" = mission for figure8,
+    current otherwise.
+    """
+    start = np.asarray(start_ned_m, dtype=float)
+    if name in BUILTIN:
+        keep_mission_yaw = yaw == "mission" or (yaw == "auto" and name == "figure8")
+        base = {"hover": Hover(), "figure8": ClimbingFigureEight(), "circle": Circle()}[name]
+        traj = starting_at(base, start, None if keep_mission_yaw else start_yaw_rad)
+    elif Path(name).suffix.lower() in (".yaml", ".yml", ".csv"):
+        traj = load_waypoints(name, start, start_yaw_rad)
+    else:
+        raise MissionError(f"unknown mission '{name}': use one of {list(BUILTIN)} or a waypoint file (.yaml/.csv)")
+    dur = traj.duration_s if duration_s is None else float(duration_s)
+    if not (math.isfinite(dur) and dur > 0):
+        raise MissionError(f"mission duration must be positive and finite, got {dur}")
+    return Mission(traj.name, traj, dur)
+
+
+def check_envelope(mission: Mission, env: Envelope, g_m_s2: float = 9.81, dt_s: float = 0.05) -> list[str]:
+    """Problems of the reference against the envelope (geofence, altitude, speed, tilt); [] if it fits.
+
+    The tilt a trajectory needs is that of its thrust vector, acos(g - a_z) / |g e3 - a|.
+    """
+    ts = np.arange(0.0, mission.duration_s + 1e-9, dt_s)
+    out = {"north": None, "east": None, "alt": None}
+    speed = tilt = 0.0
+    for t in ts:
+        ref = mission.trajectory(float(t))
+        n, e, d = (float(v) for v in ref.pos_ned_m[0])
+        a = ref.pos_ned_m[2]
+        f = np.array([-a[0], -a[1], g_m_s2 - a[2]])
+        speed = max(speed, float(np.linalg.norm(ref.pos_ned_m[1])))
+        tilt = max(tilt, math.acos(min(1.0, max(-1.0, f[2] / max(float(np.linalg.norm(f)), 1e-9)))))
+        for key, val, (lo, hi) in (("north", n, env.north_m), ("east", e, env.east_m), ("alt", -d, env.altitude_m)):
+            if not lo <= val <= hi and (out[key] is None or abs(val) > abs(out[key])):
+                out[key] = val
+    problems = []
+    for key, label, rng in (("north", "geofence north range", env.north_m), ("east", "geofence east range", env.east_m),
+                            ("alt", "altitude range (up, above home)", env.altitude_m)):
+        if out[key] is not None:
+            problems.append(f"leaves the {label} {tuple(rng)} m (reaches {out[key]:.1f} m)")
+    if speed > env.max_speed_m_s:
+        problems.append(f"needs {speed:.1f} m/s > max_speed_m_s {env.max_speed_m_s}")
+    if tilt > env.max_tilt_rad:
+        problems.append(f"needs tilt {tilt:.2f} rad > max_tilt_rad {env.max_tilt_rad}")
+    return problems

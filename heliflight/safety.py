@@ -1,0 +1,167 @@
+"""Safety layer: envelope, staleness, non-finite checks, saturation/slew limits, failsafe state machine.
+
+Pure: every function returns a decision and does no I/O; the bridge acts on it. Failsafe policy
+(issue 4, item 5): any trigger stops our setpoint stream at once; the bridge then requests the
+profile's fallback mode and confirms it. If the pilot or the autopilot left our mode, we only stop
+(the pilot's choice wins, nothing is requested).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from heliflight.types import StateEstimate
+
+DEFAULT_TELEMETRY_TIMEOUT_S = 0.1
+DEFAULT_HEARTBEAT_TIMEOUT_S = 1.5
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Flight envelope of a profile's ``envelope`` section (altitude = height above home, up positive)."""
+
+    max_tilt_rad: float = 0.6
+    max_rate_rad_s: float = 3.0
+    max_speed_m_s: float = 8.0
+    north_m: tuple[float, float] = (-100.0, 100.0)
+    east_m: tuple[float, float] = (-100.0, 100.0)
+    altitude_m: tuple[float, float] = (-1.0, 50.0)
+
+    @classmethod
+    def from_profile(cls, profile) -> "Envelope":
+        e = profile.envelope
+        if e is None:
+            return cls()
+        return cls(e.max_tilt_rad, e.max_rate_rad_s, e.max_speed_m_s, tuple(e.geofence_north_m),
+                   tuple(e.geofence_east_m), tuple(e.altitude_m))
+
+    def violation(self, est: StateEstimate) -> str | None:
+        """Reason the state is outside the envelope, or None."""
+        n, e, d = (float(v) for v in est.pos_ned_m)
+        roll, pitch = float(est.euler_rad[0]), float(est.euler_rad[1])
+        tilt = math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch))))
+        if tilt > self.max_tilt_rad:
+            return f"tilt {tilt:.2f} rad > max_tilt_rad {self.max_tilt_rad:.2f}"
+        rate = float(np.max(np.abs(est.rates_frd_rad_s)))
+        if rate > self.max_rate_rad_s:
+            return f"body rate {rate:.2f} rad/s > max_rate_rad_s {self.max_rate_rad_s:.2f}"
+        speed = float(np.linalg.norm(est.vel_ned_m_s))
+        if speed > self.max_speed_m_s:
+            return f"speed {speed:.1f} m/s > max_speed_m_s {self.max_speed_m_s:.1f}"
+        if not self.north_m[0] <= n <= self.north_m[1] or not self.east_m[0] <= e <= self.east_m[1]:
+            return f"outside geofence: north {n:.1f} m, east {e:.1f} m (box {self.north_m} x {self.east_m})"
+        if not self.altitude_m[0] <= -d <= self.altitude_m[1]:
+            return f"altitude {-d:.1f} m outside {self.altitude_m}"
+        return None
+
+
+@dataclass
+class OutputLimiter:
+    """Saturation to [lo, hi] and slew limit (units per second) of an output vector.
+
+    ``limit(v, dt_s)`` returns (limited, saturated flags). Non-finite input raises ValueError:
+    it must never be turned into an actuator value.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    slew_per_s: np.ndarray
+    _prev: np.ndarray | None = None
+
+    def reset(self, value=None) -> None:
+        self._prev = None if value is None else np.asarray(value, dtype=float).copy()
+
+    def limit(self, v, dt_s: float) -> tuple[np.ndarray, tuple[bool, ...]]:
+        v = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"non-finite output {v.tolist()}")
+        out = np.clip(v, self.lo, self.hi)
+        if self._prev is not None and dt_s > 0:
+            step = self.slew_per_s * dt_s
+            out = np.clip(out, self._prev - step, self._prev + step)
+        self._prev = out.copy()
+        return out, tuple(bool(abs(a - b) > 1e-12) for a, b in zip(out, v))
+
+
+def input_limiter(profile, full_travel_s: float = 0.1) -> OutputLimiter:
+    """Limits of u_rad = [dcol, dlon, dlat, dped]: the profile's limits, full travel in ``full_travel_s``."""
+    lo, hi = np.asarray(profile.u_min_rad, dtype=float), np.asarray(profile.u_max_rad, dtype=float)
+    return OutputLimiter(lo, hi, (hi - lo) / full_travel_s)
+
+
+def rates_limiter(envelope: Envelope, full_travel_s: float = 0.1) -> OutputLimiter:
+    """Limits of [p*, q*, r*, thrust01]: +-max_rate, thrust 0..1; slew: full range in ``full_travel_s``."""
+    r = envelope.max_rate_rad_s
+    lo, hi = np.array([-r, -r, -r, 0.0]), np.array([r, r, r, 1.0])
+    return OutputLimiter(lo, hi, (hi - lo) / full_travel_s)
+
+
+class State(Enum):
+    STARTING = "starting"
+    ACTIVE = "active"
+    TRIPPED = "tripped"
+
+
+class Action(Enum):
+    COMMAND = "command"  # send this cycle's setpoint
+    HOLD = "hold"  # no new telemetry yet: resend the previous setpoint (streams must not stop)
+    STOP = "stop"  # stop commanding: pilot/autopilot changed the mode (nothing requested)
+    FAILSAFE = "failsafe"  # stop commanding and request the fallback mode
+
+
+@dataclass(frozen=True)
+class Decision:
+    action: Action
+    reason: str | None = None
+
+
+@dataclass(frozen=True)
+class CycleInputs:
+    now_s: float
+    telemetry_age_s: float
+    heartbeat_age_s: float
+    mode_ok: bool
+    mode: str
+    new_telemetry: bool
+    envelope_violation: str | None = None
+
+
+@dataclass
+class FailsafeMonitor:
+    """Latching failsafe state machine: STARTING -> ACTIVE -> TRIPPED (never back)."""
+
+    telemetry_timeout_s: float = DEFAULT_TELEMETRY_TIMEOUT_S
+    heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S
+    state: State = State.STARTING
+    reason: str | None = None
+    action: Action | None = None
+    trips: list = field(default_factory=list)
+
+    def activate(self) -> None:
+        if self.state is State.STARTING:
+            self.state = State.ACTIVE
+
+    def trip(self, action: Action, reason: str) -> Decision:
+        if self.state is not State.TRIPPED:
+            self.state, self.reason, self.action = State.TRIPPED, reason, action
+            self.trips.append(reason)
+        return Decision(self.action, self.reason)
+
+    def evaluate(self, c: CycleInputs) -> Decision:
+        """One cycle's decision. Order: pilot override first (it always wins), then link health."""
+        if self.state is State.TRIPPED:
+            return Decision(self.action, self.reason)
+        if self.state is State.ACTIVE and not c.mode_ok:
+            return self.trip(Action.STOP, f"mode changed to {c.mode} by pilot or autopilot: stopped commanding")
+        if c.heartbeat_age_s > self.heartbeat_timeout_s:
+            return self.trip(Action.FAILSAFE, f"autopilot heartbeat lost for {c.heartbeat_age_s:.2f} s "
+                                              f"(limit {self.heartbeat_timeout_s:.2f} s)")
+        if c.telemetry_age_s > self.telemetry_timeout_s:
+            return self.trip(Action.FAILSAFE, f"telemetry stale for {c.telemetry_age_s * 1e3:.0f} ms "
+                                              f"(limit {self.telemetry_timeout_s * 1e3:.0f} ms)")
+        if c.envelope_violation:
+            return self.trip(Action.FAILSAFE, f"envelope: {c.envelope_violation}")
+        return Decision(Action.COMMAND if c.new_telemetry else Action.HOLD)
