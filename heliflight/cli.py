@@ -12,6 +12,7 @@ import sys
 # one module per command; each has register(subparsers)
 COMMAND_MODULES = [
     "heliflight.commands.sim",
+    "heliflight.commands.fly",
 ]
 
 

@@ -110,6 +110,7 @@ class Action(Enum):
     HOLD = "hold"  # no new telemetry yet: resend the previous setpoint (streams must not stop)
     STOP = "stop"  # stop commanding: pilot/autopilot changed the mode (nothing requested)
     FAILSAFE = "failsafe"  # stop commanding and request the fallback mode
+    COMPLETE = "complete"  # mission done: stop commanding and hand back in the fallback mode
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,65 @@
+"""``heliflight fly``: connect to an autopilot, fly a mission with a law, hand back safely."""
+from __future__ import annotations
+
+import json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("fly", help="fly a mission on a real autopilot (or the SITL) over MAVLink")
+    p.add_argument("--profile", required=True, help="airframe profile YAML (or a name in hardware_profiles/)")
+    p.add_argument("--connect", required=True,
+                   help="udpin:0.0.0.0:14550 | udpout:HOST:PORT | tcp:HOST:PORT | serial device (/dev/ttyACM0)")
+    p.add_argument("--baud", type=int, default=921600, help="serial baud rate (default 921600)")
+    p.add_argument("--mission", default="figure8", help="hover | figure8 | circle | waypoint file (.yaml/.csv)")
+    p.add_argument("--duration", type=float, default=None, help="mission duration in s (default: the mission's)")
+    p.add_argument("--output", choices=("rates", "actuators", "position"), default="rates",
+                   help="rates: SET_ATTITUDE_TARGET; actuators: servo level; position: autopilot's own controller")
+    p.add_argument("--rate", type=float, default=100.0, help="control loop rate in Hz (up to 400)")
+    p.add_argument("--controller", default="bbs-gpio", help="control law (default bbs-gpio)")
+    p.add_argument("--record", default=None, help="write the flight record to this file")
+    p.add_argument("--arm", action="store_true", help="arm the vehicle if it is not armed")
+    p.add_argument("--takeoff-alt", type=float, default=None, help="take off to this height (m) first")
+    p.add_argument("--fallback", choices=("LOITER", "HOLD", "LAND"), default="LOITER",
+                   help="mode requested on failsafe and at mission end (HOLD = PX4 AUTO.LOITER)")
+    p.add_argument("--telemetry-timeout-ms", type=float, default=100.0, help="telemetry staleness limit (ms)")
+    p.add_argument("--yaw", choices=("auto", "current", "mission"), default="auto",
+                   help="yaw reference: current heading or the mission's own (auto: mission for figure8)")
+    p.add_argument("--lockstep", action="store_true", help="drive the loop by the SITL's lockstep telemetry")
+    p.add_argument("--json", default=None, help="write loop statistics and the outcome as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from heliflight.bridge import Bridge, BridgeConfig, BridgeError
+    from heliflight.cli import UserError
+    from heliflight.control.registry import FACTORIES
+    from heliflight.profile import load_profile
+
+    if not 0 < args.rate <= 400:
+        raise UserError(f"--rate must be in (0, 400] Hz, got {args.rate:g}")
+    if args.controller not in FACTORIES:
+        raise UserError(f"unknown controller '{args.controller}'; available: {sorted(FACTORIES)}")
+    if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
+        raise UserError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt:g}")
+    profile = load_profile(args.profile)
+    cfg = BridgeConfig(
+        connect=args.connect, mission=args.mission, output=args.output, rate_hz=args.rate, controller=args.controller,
+        baud=args.baud, record_path=args.record, arm=args.arm, takeoff_alt_m=args.takeoff_alt, lockstep=args.lockstep,
+        duration_s=args.duration, yaw=args.yaw, fallback_mode=args.fallback,
+        telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3,
+    )
+    try:
+        res = Bridge(profile, cfg).run()
+    except BridgeError as exc:
+        raise UserError(str(exc)) from None
+    print(f"outcome: {res.action}" + (f" ({res.failsafe})" if res.failsafe else "")
+          + (f"; fallback {res.fallback_mode} {'confirmed' if res.fallback_confirmed else 'NOT confirmed'}"
+             if res.fallback_mode else ""))
+    loop = res.loop
+    if loop:
+        print(f"loop: {loop['achieved_rate_hz']:.1f} Hz, period p50 {loop['period_p50_ms']:.2f} ms p99 "
+              f"{loop['period_p99_ms']:.2f} ms, overruns {loop['overruns']}, latency p99 {loop['latency_p99_ms']:.2f} ms")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"outcome": res.action, "failsafe": res.failsafe, "loop": loop}, fh, indent=2)
+    return 0 if res.completed else 1
