@@ -13,6 +13,7 @@ import sys
 COMMAND_MODULES = [
     "heliflight.commands.sim",
     "heliflight.commands.fly",
+    "heliflight.commands.demo",
     "heliflight.commands.analyze",
 ]
 

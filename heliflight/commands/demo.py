@@ -1,0 +1,108 @@
+"""``heliflight demo``: the built-in SITL on loopback + the bridge flying the paper's figure eight.
+
+One command, no hardware: starts ``sitl.Simulator`` in-process (scenario wang2019: the paper's
+disturbances and +-10 % model error), connects the bridge over a real TCP socket, flies the
+climbing figure eight of seed 000 with BBS+GPIO, prints the metrics table, and writes the flight
+record, a JSON summary and an HTML/plot report. ``--lockstep``: deterministic, the SITL steps
+once per setpoint, no sensor noise or latency; otherwise real time with the default noise and
+20 ms latency. JSON keys = ``heliflight sim --json`` keys + ``loop`` + ``failsafe``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="fly the paper's figure eight through the bridge against the built-in SITL")
+    p.add_argument("--lockstep", action="store_true", help="deterministic lockstep (no noise, no latency)")
+    p.add_argument("--json", default=None, help="write the metrics as JSON")
+    p.add_argument("--output", choices=("rates", "actuators", "position"), default="rates")
+    p.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--rate", type=float, default=100.0, help="loop rate in Hz")
+    p.add_argument("--controller", default="bbs-gpio")
+    p.add_argument("--duration", type=float, default=80.0, help="mission duration in s (paper: 80)")
+    p.add_argument("--record", default="demo.hfr", help="flight record path (default demo.hfr)")
+    p.add_argument("--report", default="demo_report", help="directory for the HTML report and plots")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def flight_metrics(res, controller: str, scenario: str, wall_time_s: float) -> dict:
+    """``heliflight sim --json`` metrics of a bridge flight, plus ``loop`` and ``failsafe``."""
+    from heliflight.metrics import sim_metrics
+    from heliflight.sim import SimResult
+
+    if res.t_s.size == 0:
+        raise ValueError("no control cycle was flown")
+    sr = SimResult(controller=controller, scenario=scenario, t_s=res.t_s, x=res.x, ref_pos_ned_m=res.ref_pos_ned_m,
+                   ref_yaw_rad=res.ref_yaw_rad, u_rad=np.nan_to_num(res.u_rad), u_sat=res.u_sat, d_true=res.d_true,
+                   d_hat=res.d_hat, diverged=not res.completed, wall_time_s=wall_time_s)
+    m = sim_metrics(sr)
+    loop = res.loop or {}
+    m["loop"] = {k: loop.get(k, math.nan) for k in ("rate_hz", "period_p50_ms", "period_p99_ms", "overruns", "latency_p99_ms")}
+    m["failsafe"] = res.failsafe
+    return m
+
+
+def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=100.0, controller="bbs-gpio",
+                     duration_s=80.0, lockstep=False, record_path=None, seed=0, noise=None, latency_s=None,
+                     scenario="wang2019", mission="figure8", log=print, sim_kwargs=None, bridge_kwargs=None):
+    """Start the SITL, fly ``mission`` through the bridge, stop the SITL; returns (FlightResult, wall_s)."""
+    import time
+
+    import sitl
+    from heliflight.bridge import Bridge, BridgeConfig
+
+    kw = dict(flavour=flavour, listen=("tcp:127.0.0.1:0",), lockstep=lockstep, scenario=scenario, seed=seed,
+              noise=noise or ("none" if lockstep else "default"),
+              latency_s=(0.0 if lockstep else 0.02) if latency_s is None else latency_s)
+    kw.update(sim_kwargs or {})
+    with sitl.Simulator(profile, **kw) as sim:
+        if output == "rates" and flavour == "ardupilot":
+            sim.set_param("GUID_OPTIONS", 8)  # direct-thrust collective, as a user sets it for rates output
+        cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{sim.tcp_port}", mission=mission, output=output, rate_hz=rate_hz,
+                           controller=controller, record_path=record_path, arm=True, lockstep=lockstep,
+                           duration_s=duration_s, source="sitl", **(bridge_kwargs or {}))
+        bridge = Bridge(profile, cfg, log=log, truth=lambda: (sim.true_state(), sim.true_disturbances()))
+        t0 = time.perf_counter()
+        res = bridge.run()
+        return res, time.perf_counter() - t0
+
+
+def run(args) -> int:
+    from heliflight.bridge import BridgeError
+    from heliflight.cli import UserError
+    from heliflight.metrics import format_table
+    from heliflight.profile import load_profile
+
+    profile = load_profile("xcell60_wang2019")
+    try:
+        res, wall = fly_against_sitl(profile, output=args.output, flavour=args.flavour, rate_hz=args.rate,
+                                     controller=args.controller, duration_s=args.duration, lockstep=args.lockstep,
+                                     record_path=args.record, seed=args.seed)
+    except BridgeError as exc:
+        raise UserError(str(exc)) from None
+    name = args.controller if args.output != "position" else "autopilot-pos"
+    m = flight_metrics(res, name, "wang2019", wall)
+    print(format_table([m]))
+    lp = m["loop"]
+    print(f"loop {lp['rate_hz']:g} Hz: period p50 {lp['period_p50_ms']:.2f} ms, p99 {lp['period_p99_ms']:.2f} ms, "
+          f"overruns {lp['overruns']}, latency p99 {lp['latency_p99_ms']:.2f} ms; failsafe: {m['failsafe']}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(m, indent=2, default=float))
+    if args.record and args.report:
+        try:
+            from heliflight.analysis.cli import run as analyze
+
+            out = Path(args.report)
+            out.mkdir(parents=True, exist_ok=True)
+            analyze([args.record], html=str(out / "report.html"), plots=str(out), quiet=True)
+            print(f"wrote: {args.record}, {out / 'report.html'}" + (f", {args.json}" if args.json else ""))
+        except ImportError as exc:  # plotting extra not installed
+            print(f"report skipped ({exc}); record written to {args.record}", file=sys.stderr)
+    return 0 if res.completed else 1
