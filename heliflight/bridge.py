@@ -378,6 +378,7 @@ class Bridge:
                  f"{'switching to GUIDED' if target_mode == 'GUIDED' else f'OFFBOARD after {cfg.px4_prestream_s:.1f} s'}")
         sched.start()
         prev_tick = None
+        overruns_seen = 0
         while True:
             tick = sched.wait_next(self._pump)
             now = self.clock()
@@ -445,11 +446,13 @@ class Bridge:
             latency = self.last_setpoint_wall_s - self.estimator.rx_time_s()
             sched.stats.latencies_s.append(latency)
             if active:
-                self._record(t_m, est, ref, cmd, sp, ctrl, period, sched.stats.overruns, latency, now)
+                overrun = sched.stats.overruns > overruns_seen
+                overruns_seen = sched.stats.overruns
+                self._record(t_m, est, ref, cmd, sp, ctrl, period, overrun, latency, now)
                 if t_m >= mission.duration_s:
                     return self._handback(Decision(Action.COMPLETE, "mission complete")), sched.stats
 
-    def _record(self, t_m, est, ref, cmd, sp, ctrl, period, overruns, latency, now) -> None:
+    def _record(self, t_m, est, ref, cmd, sp, ctrl, period, overrun: bool, latency, now) -> None:
         d_hat = np.full(6, np.nan)
         if ctrl is not None:
             st = ctrl.observer_status()
@@ -473,7 +476,7 @@ class Bridge:
             return
         vals = [t_m, *est.pos_ned_m, *est.vel_ned_m_s, *est.euler_rad, *est.rates_frd_rad_s, *ref.pos_ned_m[0],
                 float(ref.yaw_rad[0]), *u, *(float(s) for s in sp.saturated), *rates, tm, *d_hat,
-                period, float(overruns), latency, self.estimator.age_s(now)]
+                period, float(overrun), latency, self.estimator.age_s(now)]
         if self.truth is not None:
             vals += [*d_true, *truth_pos]
         self._rec.write_cycle(vals)
