@@ -1,0 +1,51 @@
+"""Benchmark of the bridge loop against the built-in SITL over loopback TCP (real time).
+
+For each loop rate (default 100, 200, 400 Hz) the SITL runs in real time, the bridge requests
+telemetry at the loop rate and flies a hover with BBS+GPIO; reported: achieved loop rate, period
+p50/p99, period jitter |T - T_nominal| p50/p99, overruns, and telemetry-to-setpoint latency p50/p99
+(receipt of the newest telemetry sample -> setpoint written to the socket). Numbers, not asserts.
+
+    PYTHONPATH=. python tools/bench_loop.py [--rates 100 200 400] [--duration 10] [--output rates] [--json FILE]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def bench(rate_hz: float, duration_s: float, output: str) -> dict:
+    from heliflight.commands.demo import fly_against_sitl
+    from heliflight.profile import load_profile
+
+    profile = load_profile("xcell60_wang2019")
+    res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s, mission="hover",
+                              scenario="hover", noise="none", latency_s=0.0, log=lambda s: None)
+    out = dict(res.loop)
+    out["failsafe"] = res.failsafe
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--rates", type=float, nargs="+", default=[100.0, 200.0, 400.0])
+    p.add_argument("--duration", type=float, default=10.0)
+    p.add_argument("--output", choices=("rates", "actuators"), default="rates")
+    p.add_argument("--json", default=None)
+    a = p.parse_args(argv)
+    rows = [bench(r, a.duration, a.output) for r in a.rates]
+    head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
+           f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
+    print(head)
+    for r in rows:
+        print(f"{r['rate_hz']:9.0f} {r['achieved_rate_hz']:9.1f} {r['period_p50_ms']:9.3f} {r['period_p99_ms']:9.3f} "
+              f"{r['jitter_p50_ms']:8.3f} {r['jitter_p99_ms']:8.3f} {r['overruns']:8d} {r['latency_p50_ms']:8.3f} "
+              f"{r['latency_p99_ms']:8.3f}  {r['failsafe']}")
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(rows, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
