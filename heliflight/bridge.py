@@ -100,6 +100,8 @@ class FlightResult:
     d_true: np.ndarray
     handback_wall_s: float = math.nan
     last_setpoint_wall_s: float = math.nan
+    t0_tel_s: float = math.nan  # autopilot telemetry time at take-over (mission t = 0)
+    mission: object = None  # the Mission flown
     events: list = field(default_factory=list)
 
 
@@ -136,6 +138,7 @@ class Bridge:
         self._t_commanding = False
         self._output: Output | None = None
         self._fallback: tuple[str | None, bool | None] = (None, None)
+        self._mission = None
 
     # -- logging / events --------------------------------------------------------------------
 
@@ -357,12 +360,14 @@ class Bridge:
         if problems:
             raise BridgeError(f"mission '{mission.name}' does not fit the envelope of {self.profile.source_path}: "
                               + "; ".join(problems))
+        self._mission = mission
         self.log(f"mission {mission.name}: {mission.duration_s:.1f} s from NED {np.round(est0.pos_ned_m, 2).tolist()} m, "
                  f"within the envelope")
         output = Output(cfg.output, self.flavour, self.profile, self.envelope)
         ctrl = make_controller(cfg.controller, self.profile) if output.uses_law else None
         target_mode = "GUIDED" if self.flavour == "ardupilot" else "OFFBOARD"
         if cfg.lockstep:
+            self._quiet_position_stream()
             last = {"t": self.estimator.position_time_s}
             sched = LockstepScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s > last["t"],
                                       cfg.lockstep_timeout_s, self.clock)
@@ -387,7 +392,7 @@ class Bridge:
                     Action.FAILSAFE, f"lockstep: no telemetry step for {cfg.lockstep_timeout_s:.2f} s")), sched.stats
             est = self.estimator.estimate()
             t_tel = est.t_s
-            new = t_tel > last_t
+            new = t_tel > last_t or (cfg.lockstep and sched.stats.cycles == 1)  # lockstep kick-off tick
             if cfg.lockstep:
                 last["t"] = t_tel
                 hb_age = min(now - self.hb_rx_s, t_tel - self.hb_rx_tel_s)
@@ -441,6 +446,7 @@ class Bridge:
                     sp = output.from_reference(ref)
             except (ValueError, ZeroDivisionError, FloatingPointError) as exc:
                 return self._handback(self.monitor.trip(Action.FAILSAFE, f"controller/output fault: {exc}")), sched.stats
+            truth = self.truth() if (self.truth is not None and active) else None  # before the SITL steps on
             sp.send(self.link, int(round(t_tel * 1e3)))
             self.last_setpoint_wall_s = self.clock()
             latency = self.last_setpoint_wall_s - self.estimator.rx_time_s()
@@ -448,11 +454,28 @@ class Bridge:
             if active:
                 overrun = sched.stats.overruns > overruns_seen
                 overruns_seen = sched.stats.overruns
-                self._record(t_m, est, ref, cmd, sp, ctrl, period, overrun, latency, now)
+                self._record(t_m, est, ref, cmd, sp, ctrl, period, overrun, latency, now, truth)
                 if t_m >= mission.duration_s:
                     return self._handback(Decision(Action.COMPLETE, "mission complete")), sched.stats
 
-    def _record(self, t_m, est, ref, cmd, sp, ctrl, period, overrun: bool, latency, now) -> None:
+    def _quiet_position_stream(self) -> None:
+        """Lockstep: stop the free-run LOCAL_POSITION_NED stream so only step markers remain.
+
+        Otherwise free-run samples still in flight when streaming starts would each answer with
+        an extra setpoint, and the loop would run one SITL step behind for the whole flight.
+        """
+        self._command("SET_MESSAGE_INTERVAL LOCAL_POSITION_NED off", lambda: self.link.stop_message("LOCAL_POSITION_NED"),
+                      mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, self.cfg.step_timeout_s)
+        seen = {"t": self.estimator.position_time_s, "rx": self.clock()}
+
+        def quiet() -> bool:
+            if self.estimator.position_time_s != seen["t"]:
+                seen["t"], seen["rx"] = self.estimator.position_time_s, self.clock()
+            return self.clock() - seen["rx"] > 0.05
+
+        self._wait("the free-run position stream to stop", quiet, self.cfg.step_timeout_s)
+
+    def _record(self, t_m, est, ref, cmd, sp, ctrl, period, overrun: bool, latency, now, truth) -> None:
         d_hat = np.full(6, np.nan)
         if ctrl is not None:
             st = ctrl.observer_status()
@@ -465,8 +488,8 @@ class Bridge:
         x = np.concatenate((est.pos_ned_m, est.vel_ned_m_s, est.euler_rad, est.rates_frd_rad_s))
         d_true = np.full(6, np.nan)
         truth_pos = None
-        if self.truth is not None:
-            rigid, d_true = self.truth()
+        if truth is not None:
+            rigid, d_true = truth
             rigid = np.asarray(rigid, dtype=float)
             d_true = np.asarray(d_true, dtype=float)
             truth_pos = rigid[0:3]
@@ -477,7 +500,7 @@ class Bridge:
         vals = [t_m, *est.pos_ned_m, *est.vel_ned_m_s, *est.euler_rad, *est.rates_frd_rad_s, *ref.pos_ned_m[0],
                 float(ref.yaw_rad[0]), *u, *(float(s) for s in sp.saturated), *rates, tm, *d_hat,
                 period, float(overrun), latency, self.estimator.age_s(now)]
-        if self.truth is not None:
+        if truth is not None:
             vals += [*d_true, *truth_pos]
         self._rec.write_cycle(vals)
 
@@ -489,6 +512,8 @@ class Bridge:
         self._t_commanding = False
         if self._output is not None:
             self._output.release(self.link)
+        if self.cfg.lockstep:  # give the free-run position stream back
+            self.link.request_message_interval("LOCAL_POSITION_NED", self.cfg.telemetry_rate_hz or self.cfg.rate_hz)
         reason = d.reason
         if d.action is Action.STOP:
             self.log(f"hand-back: {reason}")
@@ -530,5 +555,5 @@ class Bridge:
             loop=stats.summary() if stats else {}, t_s=col(0, 1).ravel(), x=col(1, 12), ref_pos_ned_m=col(2, 3),
             ref_yaw_rad=col(3, 1).ravel(), u_rad=col(4, 4), u_sat=col(5, 4).astype(bool), d_hat=col(6, 6),
             d_true=col(7, 6), handback_wall_s=self.handback_wall_s, last_setpoint_wall_s=self.last_setpoint_wall_s,
-            events=list(self.events),
+            t0_tel_s=self._t0_tel, mission=self._mission, events=list(self.events),
         )

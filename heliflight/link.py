@@ -326,6 +326,10 @@ class Link:
         """MAV_CMD_SET_MESSAGE_INTERVAL (511): param1 message id, param2 interval in us."""
         self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MESSAGE_IDS[name], 1e6 / rate_hz)
 
+    def stop_message(self, name: str) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL with interval -1: stop streaming ``name``."""
+        self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MESSAGE_IDS[name], -1.0)
+
     def request_param(self, name: str) -> None:
         self._m.mav.param_request_read_send(self.target_system, self.target_component, name.encode(), -1)
 

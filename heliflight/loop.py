@@ -94,6 +94,9 @@ class FixedRateScheduler:
 class LockstepScheduler:
     """Ticks when ``ready()`` turns true (a new step-complete marker), servicing I/O until then.
 
+    The SITL answers every setpoint with one marker, so exactly one step is in flight; the
+    bridge stops the free-running LOCAL_POSITION_NED stream first so that only markers tick.
+
     ``wait_next`` returns None if nothing arrived within ``timeout_s`` (the caller fails safe).
     """
 
@@ -106,11 +109,18 @@ class LockstepScheduler:
         self.stats = LoopStats(rate_hz)
         self._last_tick: float | None = None
 
-    def start(self) -> None:
+    def start(self, kick: bool = True) -> None:
+        """``kick``: the first tick is immediate (its setpoint starts the SITL stepping)."""
         self._last_tick = None
+        self._kick = kick
 
     def wait_next(self, service: Callable[[float], object]) -> float | None:
         now = self.clock()
+        if getattr(self, "_kick", False):
+            self._kick = False
+            self._last_tick = now
+            self.stats.cycles += 1
+            return now
         deadline = now + self.timeout_s
         while not self.ready():
             if now >= deadline:

@@ -51,20 +51,25 @@ def flight_metrics(res, controller: str, scenario: str, wall_time_s: float) -> d
 
 def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=100.0, controller="bbs-gpio",
                      duration_s=80.0, lockstep=False, record_path=None, seed=0, noise=None, latency_s=None,
-                     scenario="wang2019", mission="figure8", log=print, sim_kwargs=None, bridge_kwargs=None):
-    """Start the SITL, fly ``mission`` through the bridge, stop the SITL; returns (FlightResult, wall_s)."""
+                     scenario="wang2019", mission="figure8", log=print, sim_kwargs=None, bridge_kwargs=None,
+                     on_start=None):
+    """Start the SITL, fly ``mission`` through the bridge, stop the SITL; returns (FlightResult, wall_s).
+
+    ``on_start(sim)`` runs once the SITL is up (tests inject faults from there)."""
     import time
 
-    import sitl
     from heliflight.bridge import Bridge, BridgeConfig
+    from sitl.simulator import Simulator
 
     kw = dict(flavour=flavour, listen=("tcp:127.0.0.1:0",), lockstep=lockstep, scenario=scenario, seed=seed,
               noise=noise or ("none" if lockstep else "default"),
               latency_s=(0.0 if lockstep else 0.02) if latency_s is None else latency_s)
     kw.update(sim_kwargs or {})
-    with sitl.Simulator(profile, **kw) as sim:
+    with Simulator(profile, **kw) as sim:
         if output == "rates" and flavour == "ardupilot":
             sim.set_param("GUID_OPTIONS", 8)  # direct-thrust collective, as a user sets it for rates output
+        if on_start is not None:
+            on_start(sim)
         cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{sim.tcp_port}", mission=mission, output=output, rate_hz=rate_hz,
                            controller=controller, record_path=record_path, arm=True, lockstep=lockstep,
                            duration_s=duration_s, source="sitl", **(bridge_kwargs or {}))
