@@ -55,13 +55,18 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
                      on_start=None):
     """Start the SITL, fly ``mission`` through the bridge, stop the SITL; returns (FlightResult, wall_s).
 
+    The SITL starts in the air (armed, holding the scenario's initial state: the paper's P(0) = 0).
+
     ``on_start(sim)`` runs once the SITL is up (tests inject faults from there)."""
     import time
 
     from heliflight.bridge import Bridge, BridgeConfig
     from sitl.simulator import Simulator
 
+    # SITL and bridge share this process: a short GIL switch interval keeps 200-400 Hz loops on time
+    sys.setswitchinterval(min(sys.getswitchinterval(), 0.0005))
     kw = dict(flavour=flavour, listen=("tcp:127.0.0.1:0",), lockstep=lockstep, scenario=scenario, seed=seed,
+              start="air",
               noise=noise or ("none" if lockstep else "default"),
               latency_s=(0.0 if lockstep else 0.02) if latency_s is None else latency_s)
     kw.update(sim_kwargs or {})
@@ -73,7 +78,14 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
         cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{sim.tcp_port}", mission=mission, output=output, rate_hz=rate_hz,
                            controller=controller, record_path=record_path, arm=True, lockstep=lockstep,
                            duration_s=duration_s, source="sitl", **(bridge_kwargs or {}))
-        bridge = Bridge(profile, cfg, log=log, truth=lambda: (sim.true_state(), sim.true_disturbances()))
+        if lockstep:  # the SITL waits for our setpoint: ask its thread (exact)
+            def truth():
+                return sim.true_state(), sim.true_disturbances()
+        else:  # real time: read the engine's latest state directly, no round trip through its thread
+            def truth():
+                e = sim.engine
+                return np.array(e.rigid()), np.asarray(e.true_disturbances())
+        bridge = Bridge(profile, cfg, log=log, truth=truth)
         t0 = time.perf_counter()
         res = bridge.run()
         return res, time.perf_counter() - t0
