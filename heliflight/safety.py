@@ -17,6 +17,7 @@ from heliflight.types import StateEstimate
 
 DEFAULT_TELEMETRY_TIMEOUT_S = 0.1
 DEFAULT_HEARTBEAT_TIMEOUT_S = 1.5
+DEFAULT_ENVELOPE_PERSIST_S = 0.1  # an envelope excursion must last this long (one noisy sample is not a trip)
 
 
 @dataclass(frozen=True)
@@ -45,9 +46,10 @@ class Envelope:
         tilt = math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch))))
         if tilt > self.max_tilt_rad:
             return f"tilt {tilt:.2f} rad > max_tilt_rad {self.max_tilt_rad:.2f}"
-        rate = float(np.max(np.abs(est.rates_frd_rad_s)))
+        i = int(np.argmax(np.abs(est.rates_frd_rad_s)))
+        rate = float(abs(est.rates_frd_rad_s[i]))
         if rate > self.max_rate_rad_s:
-            return f"body rate {rate:.2f} rad/s > max_rate_rad_s {self.max_rate_rad_s:.2f}"
+            return f"body rate {'pqr'[i]} {rate:.2f} rad/s > max_rate_rad_s {self.max_rate_rad_s:.2f}"
         speed = float(np.linalg.norm(est.vel_ned_m_s))
         if speed > self.max_speed_m_s:
             return f"speed {speed:.1f} m/s > max_speed_m_s {self.max_speed_m_s:.1f}"
@@ -136,10 +138,12 @@ class FailsafeMonitor:
 
     telemetry_timeout_s: float = DEFAULT_TELEMETRY_TIMEOUT_S
     heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S
+    envelope_persist_s: float = DEFAULT_ENVELOPE_PERSIST_S
     state: State = State.STARTING
     reason: str | None = None
     action: Action | None = None
     trips: list = field(default_factory=list)
+    _outside_since_s: float | None = None
 
     def activate(self) -> None:
         if self.state is State.STARTING:
@@ -164,5 +168,11 @@ class FailsafeMonitor:
             return self.trip(Action.FAILSAFE, f"telemetry stale for {c.telemetry_age_s * 1e3:.0f} ms "
                                               f"(limit {self.telemetry_timeout_s * 1e3:.0f} ms)")
         if c.envelope_violation:
-            return self.trip(Action.FAILSAFE, f"envelope: {c.envelope_violation}")
+            if self._outside_since_s is None:
+                self._outside_since_s = c.now_s
+            if c.now_s - self._outside_since_s >= self.envelope_persist_s:
+                return self.trip(Action.FAILSAFE, f"envelope: {c.envelope_violation} "
+                                                  f"(for {c.now_s - self._outside_since_s:.2f} s)")
+        elif c.new_telemetry:
+            self._outside_since_s = None
         return Decision(Action.COMMAND if c.new_telemetry else Action.HOLD)

@@ -99,7 +99,6 @@ def test_failsafe_triggers_latch_and_pilot_override_wins():
 @pytest.mark.parametrize("kw, word", [
     (dict(telemetry_age_s=0.101), "telemetry stale"),
     (dict(heartbeat_age_s=1.51), "heartbeat lost"),
-    (dict(envelope_violation="tilt 0.7 rad > max"), "envelope"),
 ])
 def test_each_trigger_requests_the_fallback(kw, word):
     m = FailsafeMonitor(telemetry_timeout_s=0.1, heartbeat_timeout_s=1.5)
@@ -107,3 +106,15 @@ def test_each_trigger_requests_the_fallback(kw, word):
     assert m.evaluate(inputs(telemetry_age_s=0.099, heartbeat_age_s=1.49)).action is Action.COMMAND
     d = m.evaluate(inputs(**kw))
     assert d.action is Action.FAILSAFE and word in d.reason
+
+
+def test_envelope_excursion_must_persist():
+    m = FailsafeMonitor(envelope_persist_s=0.1)
+    m.activate()
+    bad = "body rate p 3.1 rad/s > max"
+    assert m.evaluate(inputs(now_s=1.00, envelope_violation=bad)).action is Action.COMMAND
+    assert m.evaluate(inputs(now_s=1.05)).action is Action.COMMAND  # back inside: the clock restarts
+    assert m.evaluate(inputs(now_s=1.06, envelope_violation=bad)).action is Action.COMMAND
+    assert m.evaluate(inputs(now_s=1.15, envelope_violation=bad)).action is Action.COMMAND
+    d = m.evaluate(inputs(now_s=1.17, envelope_violation=bad))
+    assert d.action is Action.FAILSAFE and "envelope" in d.reason and "0.11 s" in d.reason
