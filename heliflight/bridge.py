@@ -421,7 +421,7 @@ class Bridge:
                 return self._handback(self.monitor.trip(Action.FAILSAFE, "stop requested")), sched.stats
             violation = self.envelope.violation(est) if active and new else None
             d = self.monitor.evaluate(CycleInputs(now, self.estimator.age_s(now), hb_age, self._mode_is(target_mode),
-                                                  self.ap_mode, new, violation))
+                                                  self.ap_mode, new, violation, t_tel))
             if d.action in (Action.STOP, Action.FAILSAFE):
                 return self._handback(d), sched.stats
             period = now - prev_tick if prev_tick is not None else math.nan

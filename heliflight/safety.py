@@ -130,6 +130,7 @@ class CycleInputs:
     mode: str
     new_telemetry: bool
     envelope_violation: str | None = None
+    telemetry_time_s: float = 0.0  # the sample's own time: envelope persistence is measured in it
 
 
 @dataclass
@@ -169,10 +170,10 @@ class FailsafeMonitor:
                                               f"(limit {self.telemetry_timeout_s * 1e3:.0f} ms)")
         if c.envelope_violation:
             if self._outside_since_s is None:
-                self._outside_since_s = c.now_s
-            if c.now_s - self._outside_since_s >= self.envelope_persist_s:
-                return self.trip(Action.FAILSAFE, f"envelope: {c.envelope_violation} "
-                                                  f"(for {c.now_s - self._outside_since_s:.2f} s)")
+                self._outside_since_s = c.telemetry_time_s
+            outside_s = c.telemetry_time_s - self._outside_since_s
+            if outside_s >= self.envelope_persist_s:
+                return self.trip(Action.FAILSAFE, f"envelope: {c.envelope_violation} (for {outside_s:.2f} s)")
         elif c.new_telemetry:
             self._outside_since_s = None
         return Decision(Action.COMMAND if c.new_telemetry else Action.HOLD)

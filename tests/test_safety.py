@@ -112,9 +112,9 @@ def test_envelope_excursion_must_persist():
     m = FailsafeMonitor(envelope_persist_s=0.1)
     m.activate()
     bad = "body rate p 3.1 rad/s > max"
-    assert m.evaluate(inputs(now_s=1.00, envelope_violation=bad)).action is Action.COMMAND
-    assert m.evaluate(inputs(now_s=1.05)).action is Action.COMMAND  # back inside: the clock restarts
-    assert m.evaluate(inputs(now_s=1.06, envelope_violation=bad)).action is Action.COMMAND
-    assert m.evaluate(inputs(now_s=1.15, envelope_violation=bad)).action is Action.COMMAND
-    d = m.evaluate(inputs(now_s=1.17, envelope_violation=bad))
+    assert m.evaluate(inputs(telemetry_time_s=1.00, envelope_violation=bad)).action is Action.COMMAND
+    assert m.evaluate(inputs(telemetry_time_s=1.05)).action is Action.COMMAND  # back inside: the clock restarts
+    assert m.evaluate(inputs(telemetry_time_s=1.06, envelope_violation=bad)).action is Action.COMMAND
+    assert m.evaluate(inputs(telemetry_time_s=1.15, envelope_violation=bad)).action is Action.COMMAND
+    d = m.evaluate(inputs(telemetry_time_s=1.17, envelope_violation=bad))
     assert d.action is Action.FAILSAFE and "envelope" in d.reason and "0.11 s" in d.reason
