@@ -70,7 +70,7 @@ class BridgeConfig:
     fallback_mode: str = "LOITER"
     telemetry_timeout_s: float = 0.1
     heartbeat_timeout_s: float = 1.5
-    telemetry_rate_hz: float | None = None  # default: the loop rate
+    telemetry_rate_hz: float | None = None  # default: twice the loop rate, at most 400 Hz
     connect_timeout_s: float = 10.0
     step_timeout_s: float = 5.0
     mode_timeout_s: float = 3.0
@@ -79,6 +79,7 @@ class BridgeConfig:
     px4_prestream_s: float = 1.2
     rate_check_s: float = 1.0
     source: str = "hardware"
+    slew_full_travel_s: float = 0.2  # actuator slew limit: full travel in this time (servo speed class)
 
 
 @dataclass
@@ -236,7 +237,7 @@ class Bridge:
                  f"compid {self.link.target_component}, mode {self.ap_mode}, {'armed' if self.ap_armed else 'disarmed'}")
         self._event("info", f"autopilot {self.flavour}", sysid=self.link.target_system, compid=self.link.target_component)
 
-        rate = cfg.telemetry_rate_hz or cfg.rate_hz
+        rate = self._telemetry_rate_hz()
         for name in ("ATTITUDE", "LOCAL_POSITION_NED"):
             self._command(f"SET_MESSAGE_INTERVAL {name} {rate:g} Hz",
                           lambda n=name: self.link.request_message_interval(n, rate),
@@ -268,6 +269,14 @@ class Bridge:
             raise BridgeError("vehicle is not armed: arm it (pilot) or pass --arm")
         if cfg.takeoff_alt_m is not None:
             self._takeoff(cfg.takeoff_alt_m)
+
+    def _telemetry_rate_hz(self) -> float:
+        """Telemetry at twice the loop rate halves the mean sample age at a tick (phase margin of
+        the law's inner attitude loop); lockstep needs only the step markers."""
+        cfg = self.cfg
+        if cfg.telemetry_rate_hz:
+            return cfg.telemetry_rate_hz
+        return cfg.rate_hz if cfg.lockstep else min(2.0 * cfg.rate_hz, 400.0)
 
     def _verify_rates(self, rate_hz: float) -> None:
         for n in ("Attitude", "LocalPosition"):
@@ -349,21 +358,27 @@ class Bridge:
             self.link.close()
         return self._result(outcome, stats)
 
-    def _fly(self):
+    def _make_mission(self):
+        """The mission from the current position, checked against the envelope (BridgeError if not)."""
         cfg = self.cfg
-        est0 = self.estimator.estimate()
+        est = self.estimator.estimate()
         try:
-            mission = make_mission(cfg.mission, est0.pos_ned_m, float(est0.euler_rad[2]), cfg.duration_s, cfg.yaw)
+            mission = make_mission(cfg.mission, est.pos_ned_m, float(est.euler_rad[2]), cfg.duration_s, cfg.yaw)
         except MissionError as exc:
             raise BridgeError(f"mission: {exc}") from None
         problems = check_envelope(mission, self.envelope, float(self.profile.physics.get("gravity_m_s2", 9.81)))
         if problems:
             raise BridgeError(f"mission '{mission.name}' does not fit the envelope of {self.profile.source_path}: "
                               + "; ".join(problems))
+        return mission
+
+    def _fly(self):
+        cfg = self.cfg
+        mission = self._make_mission()
         self._mission = mission
-        self.log(f"mission {mission.name}: {mission.duration_s:.1f} s from NED {np.round(est0.pos_ned_m, 2).tolist()} m, "
-                 f"within the envelope")
-        output = Output(cfg.output, self.flavour, self.profile, self.envelope)
+        self.log(f"mission {mission.name}: {mission.duration_s:.1f} s from NED "
+                 f"{np.round(self.estimator.estimate().pos_ned_m, 2).tolist()} m, within the envelope")
+        output = Output(cfg.output, self.flavour, self.profile, self.envelope, cfg.slew_full_travel_s)
         ctrl = make_controller(cfg.controller, self.profile) if output.uses_law else None
         target_mode = "GUIDED" if self.flavour == "ardupilot" else "OFFBOARD"
         if cfg.lockstep:
@@ -375,7 +390,7 @@ class Bridge:
             sched = FixedRateScheduler(cfg.rate_hz, self.clock)
         self._output = output
         active = False
-        t_stream0 = self.clock()
+        t_stream0 = self.estimator.position_time_s  # PX4 counts the stream in its own (telemetry) time
         mode_requested_at = None
         last_t = self.estimator.position_time_s
         self._t_commanding = True
@@ -400,11 +415,12 @@ class Bridge:
                 hb_age = now - self.hb_rx_s
             # take-over handshake
             if not active:
-                if mode_requested_at is None and (target_mode == "GUIDED" or now - t_stream0 >= cfg.px4_prestream_s):
+                if mode_requested_at is None and (target_mode == "GUIDED" or t_tel - t_stream0 >= cfg.px4_prestream_s):
                     self.log(f"requesting mode {target_mode}")
                     self._request_mode(target_mode)
                     mode_requested_at = now
                 elif mode_requested_at is not None and self._mode_is(target_mode):
+                    mission = self._mission = self._make_mission()  # from the take-over position
                     active = True
                     self._t0_tel = t_tel
                     self.monitor.activate()
@@ -513,7 +529,7 @@ class Bridge:
         if self._output is not None:
             self._output.release(self.link)
         if self.cfg.lockstep:  # give the free-run position stream back
-            self.link.request_message_interval("LOCAL_POSITION_NED", self.cfg.telemetry_rate_hz or self.cfg.rate_hz)
+            self.link.request_message_interval("LOCAL_POSITION_NED", self._telemetry_rate_hz())
         reason = d.reason
         if d.action is Action.STOP:
             self.log(f"hand-back: {reason}")

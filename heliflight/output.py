@@ -54,14 +54,14 @@ class Setpoint:
 class Output:
     """Builds setpoints for one output mode and autopilot flavour."""
 
-    def __init__(self, mode: str, flavour: str, profile, envelope: Envelope):
+    def __init__(self, mode: str, flavour: str, profile, envelope: Envelope, slew_full_travel_s: float = 0.2):
         if mode not in OUTPUT_MODES:
             raise ValueError(f"unknown output '{mode}'; available: {list(OUTPUT_MODES)}")
         self.mode, self.flavour = mode, flavour
         self.amap = ActuatorMap.from_profile(profile) if profile.actuators is not None else None
         if mode in ("rates", "actuators") and self.amap is None:
             raise ValueError(f"{profile.source_path}: '{mode}' output needs the profile's 'actuators' section")
-        self.u_limiter = input_limiter(profile)
+        self.u_limiter = input_limiter(profile, slew_full_travel_s)
         self.r_limiter = rates_limiter(envelope)
         self.last: Setpoint | None = None
 

@@ -34,6 +34,12 @@ def _wang2019_nominal() -> Scenario:
     return Scenario("wang2019-nominal", ClimbingFigureEight(), x0, NoDisturbance(), 0.0, 80.0)
 
 
+def _wang2019_early() -> Scenario:
+    """wang2019 with the disturbances from 8 s instead of 20 s, 30 s: short real-time runs see them."""
+    x0 = (0.0,) * 8 + (math.pi / 12,) + (0.0,) * 3
+    return Scenario("wang2019-early", ClimbingFigureEight(), x0, Wang2019Disturbance(t_start_s=8.0), 0.1, 30.0)
+
+
 def _hover() -> Scenario:
     """Hold 5 m above the origin under the paper's disturbances and +-10 % parameters, 60 s."""
     return Scenario("hover", Hover((0.0, 0.0, -5.0)), (0.0, 0.0, -5.0) + (0.0,) * 9, Wang2019Disturbance(), 0.1, 60.0)
@@ -43,6 +49,7 @@ def _hover() -> Scenario:
 SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "wang2019": _wang2019,
     "wang2019-nominal": _wang2019_nominal,
+    "wang2019-early": _wang2019_early,
     "hover": _hover,
 }
 

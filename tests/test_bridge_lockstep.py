@@ -24,6 +24,7 @@ def test_actuator_path_matches_offline_sim_within_5_percent(tmp_path, monkeypatc
     rec = tmp_path / "lockstep.hfr"
     res, wall = fly_against_sitl(profile, output="actuators", lockstep=True, duration_s=DURATION_S,
                                  scenario="wang2019", record_path=str(rec), log=lambda s: None,
+                                 bridge_kwargs={"slew_full_travel_s": 0.01},  # ideal servos: no slew limit
                                  on_start=lambda sim: truth.setdefault("params", sim.engine.plant.params))
     assert res.completed and res.failsafe is None and res.fallback_confirmed
     bridge = flight_metrics(res, "bbs-gpio", "wang2019", wall)

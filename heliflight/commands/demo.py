@@ -29,6 +29,7 @@ def register(sub) -> None:
     p.add_argument("--record", default="demo.hfr", help="flight record path (default demo.hfr)")
     p.add_argument("--report", default="demo_report", help="directory for the HTML report and plots")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scenario", default="wang2019", help="SITL scenario (default wang2019: the paper's disturbances)")
     p.set_defaults(func=run)
 
 
@@ -101,11 +102,11 @@ def run(args) -> int:
     try:
         res, wall = fly_against_sitl(profile, output=args.output, flavour=args.flavour, rate_hz=args.rate,
                                      controller=args.controller, duration_s=args.duration, lockstep=args.lockstep,
-                                     record_path=args.record, seed=args.seed)
+                                     record_path=args.record or None, seed=args.seed, scenario=args.scenario)
     except BridgeError as exc:
         raise UserError(str(exc)) from None
     name = args.controller if args.output != "position" else "autopilot-pos"
-    m = flight_metrics(res, name, "wang2019", wall)
+    m = flight_metrics(res, name, args.scenario, wall)
     print(format_table([m]))
     lp = m["loop"]
     print(f"loop {lp['rate_hz']:g} Hz: period p50 {lp['period_p50_ms']:.2f} ms, p99 {lp['period_p99_ms']:.2f} ms, "

@@ -24,6 +24,8 @@ def register(sub) -> None:
     p.add_argument("--telemetry-timeout-ms", type=float, default=100.0, help="telemetry staleness limit (ms)")
     p.add_argument("--yaw", choices=("auto", "current", "mission"), default="auto",
                    help="yaw reference: current heading or the mission's own (auto: mission for figure8)")
+    p.add_argument("--slew-full-travel-s", type=float, default=0.2,
+                   help="actuator slew limit: full travel in this many seconds (match the servos; default 0.2)")
     p.add_argument("--lockstep", action="store_true", help="drive the loop by the SITL's lockstep telemetry")
     p.add_argument("--json", default=None, help="write loop statistics and the outcome as JSON")
     p.set_defaults(func=run)
@@ -46,7 +48,7 @@ def run(args) -> int:
         connect=args.connect, mission=args.mission, output=args.output, rate_hz=args.rate, controller=args.controller,
         baud=args.baud, record_path=args.record, arm=args.arm, takeoff_alt_m=args.takeoff_alt, lockstep=args.lockstep,
         duration_s=args.duration, yaw=args.yaw, fallback_mode=args.fallback,
-        telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3,
+        telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
     )
     try:
         res = Bridge(profile, cfg).run()
