@@ -44,6 +44,12 @@ def run(args) -> int:
     if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
         raise UserError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt:g}")
     profile = load_profile(args.profile)
+    from heliflight.missions import MissionError, make_mission
+
+    try:  # validate the mission (file) before touching the vehicle; it is rebuilt at take-over
+        make_mission(args.mission, (0.0, 0.0, 0.0), 0.0, args.duration, args.yaw)
+    except MissionError as exc:
+        raise UserError(str(exc)) from None
     cfg = BridgeConfig(
         connect=args.connect, mission=args.mission, output=args.output, rate_hz=args.rate, controller=args.controller,
         baud=args.baud, record_path=args.record, arm=args.arm, takeoff_alt_m=args.takeoff_alt, lockstep=args.lockstep,

@@ -1,0 +1,115 @@
+"""Start-up sequence against the SITL: serial (pseudo-terminal), arming and take-off, PX4 OFFBOARD,
+refusals and timeouts with clear messages, the ``heliflight fly`` command."""
+from __future__ import annotations
+
+import socket
+import sys
+
+import numpy as np
+import pytest
+
+from heliflight.bridge import Bridge, BridgeConfig, BridgeError
+from heliflight.cli import main
+from heliflight.profile import load_profile
+from heliflight.recorder import read_record
+from sitl.simulator import Simulator
+
+PROFILE = load_profile("xcell60_wang2019")
+
+
+def cfg(conn, **kw):
+    base = dict(connect=conn, mission="hover", output="actuators", rate_hz=100.0, duration_s=3.0, rate_check_s=0.5,
+                source="sitl", connect_timeout_s=3.0)
+    base.update(kw)
+    return BridgeConfig(**base)
+
+
+def test_serial_path_through_the_sitl_pseudo_terminal():
+    sys.setswitchinterval(0.0005)
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none", latency_s=0.0, serial_pty=True,
+                   lockstep=True) as sim:
+        assert sim.pty_path
+        res = Bridge(PROFILE, cfg(sim.pty_path, baud=921600, lockstep=True), log=lambda s: None).run()
+    assert res.completed and res.fallback_confirmed
+    assert res.t_s.size == pytest.approx(300, abs=2)
+    assert np.max(np.abs(res.ref_pos_ned_m - res.x[:, :3])) < 0.05
+
+
+def test_arm_and_take_off_from_the_ground_then_fly():
+    with Simulator(PROFILE, scenario="hover", start="ground", noise="none", latency_s=0.0) as sim:
+        sim.set_param("GUID_OPTIONS", 8)
+        log = []
+        res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="rates", arm=True, takeoff_alt_m=3.0),
+                     log=log.append).run()
+    assert res.completed and res.fallback_confirmed, log
+    assert -res.x[0, 2] > 2.5  # the mission started where the take-off ended
+    text = "\n".join(log)
+    for step in ("autopilot: ArduPilot", "ATTITUDE:", "GUID_OPTIONS = 8", "arming", "taking off", "take-off done",
+                 "GUIDED confirmed", "LOITER confirmed"):
+        assert step in text
+
+
+def test_px4_offboard_after_streaming(tmp_path):
+    rec = tmp_path / "px4.hfr"
+    with Simulator(PROFILE, flavour="px4", scenario="hover", start="air", noise="none", latency_s=0.0) as sim:
+        log = []
+        res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", fallback_mode="HOLD", record_path=str(rec)),
+                     log=log.append).run()
+        mode = sim.autopilot.mode_name
+    assert res.completed and res.flavour == "px4", log
+    assert res.fallback_mode == "HOLD" and res.fallback_confirmed and mode == "AUTO.LOITER"
+    r = read_record(rec)
+    assert r.meta["flavour"] == "px4" and r.complete
+
+
+def test_rates_output_refused_without_guid_options_bit_3():
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none") as sim:
+        sim.set_param("GUID_OPTIONS", 0)
+        with pytest.raises(BridgeError, match=r"GUID_OPTIONS = 0 has bit 3 \(8\) clear.*Set GUID_OPTIONS = 8"):
+            Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="rates"), log=lambda s: None).run()
+        assert sim.autopilot.mode_name == "GUIDED" and not sim.autopilot._sp_times  # nothing was sent
+
+
+def test_not_armed_is_refused():
+    with Simulator(PROFILE, scenario="hover", start="ground", noise="none") as sim:
+        with pytest.raises(BridgeError, match="not armed"):
+            Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}"), log=lambda s: None).run()
+
+
+def test_no_heartbeat_times_out_cleanly():
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)  # a silent peer: accepts, never speaks
+    try:
+        with pytest.raises(BridgeError, match=r"timed out after 1.0 s waiting for the autopilot HEARTBEAT"):
+            Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout_s=1.0), log=lambda s: None).run()
+    finally:
+        srv.close()
+
+
+def test_fly_command_end_to_end(tmp_path, capsys):
+    rec = tmp_path / "fly.hfr"
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none", latency_s=0.0) as sim:
+        rc = main(["fly", "--profile", "xcell60_wang2019", "--connect", f"tcp:127.0.0.1:{sim.tcp_port}",
+                   "--mission", "hover", "--duration", "2", "--output", "actuators", "--record", str(rec)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "outcome: complete" in out and "fallback LOITER confirmed" in out
+    assert read_record(rec).complete
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--rate", "1000"], "--rate must be in"),
+    (["--controller", "pid"], "unknown controller"),
+    (["--connect", "carrier-pigeon"], "not understood"),
+    (["--mission", "nowhere.csv"], "cannot read waypoint file"),
+])
+def test_fly_command_bad_input_is_one_line(argv, msg, capsys):
+    base = {"--profile": "xcell60_wang2019", "--connect": "tcp:127.0.0.1:9"}
+    args = ["fly"]
+    for k, v in base.items():
+        if k not in argv:
+            args += [k, v]
+    args += argv
+    rc = main(args)  # all refused before any connection is made
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and "Traceback" not in err
