@@ -526,10 +526,13 @@ class Bridge:
         """Stop streaming (already: no setpoint is sent after this), release overrides, fall back."""
         self.handback_wall_s = self.clock()
         self._t_commanding = False
-        if self._output is not None:
-            self._output.release(self.link)
-        if self.cfg.lockstep:  # give the free-run position stream back
-            self.link.request_message_interval("LOCAL_POSITION_NED", self._telemetry_rate_hz())
+        try:
+            if self._output is not None:
+                self._output.release(self.link)
+            if self.cfg.lockstep:  # give the free-run position stream back
+                self.link.request_message_interval("LOCAL_POSITION_NED", self._telemetry_rate_hz())
+        except OSError as exc:  # a dead link: nothing more to send; the autopilot's own failsafe applies
+            self.log(f"link error during hand-back: {exc}")
         reason = d.reason
         if d.action is Action.STOP:
             self.log(f"hand-back: {reason}")
@@ -550,7 +553,7 @@ class Bridge:
             confirmed = True
             self.log(f"{canonical_mode(self.flavour, fb)} confirmed: the autopilot is in control")
             self._event("mode", f"fallback {fb} confirmed")
-        except (BridgeError, LinkError) as exc:
+        except (BridgeError, LinkError, OSError) as exc:
             self.log(f"could not confirm {fb}: {exc}; the autopilot's own offboard-loss failsafe applies")
             self._event("failsafe", f"fallback {fb} not confirmed: {exc}")
         self._fallback = (fb, confirmed)

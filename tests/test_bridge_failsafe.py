@@ -239,3 +239,22 @@ def test_crash_hands_back():
             bridge.run()
         assert sim.autopilot.mode_name == "LOITER"
         assert any("bridge crashed" in e[2] for e in bridge.events)
+
+
+def test_autopilot_link_dies():
+    """The SITL goes away mid-flight (socket closed): fail safe on staleness, say the fallback is
+    unconfirmed (the autopilot's own offboard-loss failsafe applies), end cleanly."""
+    sys.setswitchinterval(0.0005)
+    sim = Simulator(PROFILE, scenario="hover", start="air", noise="none", latency_s=0.0).start()
+    bridge = Bridge(PROFILE, make_bridge(sim.tcp_port, mode_timeout_s=0.5), log=lambda s: None)
+
+    def killer():
+        while bridge.monitor.state is not State.ACTIVE:
+            time.sleep(0.002)
+        time.sleep(0.3)
+        sim.stop()
+
+    threading.Thread(target=killer, daemon=True).start()
+    res = bridge.run()
+    assert res.action == "failsafe" and res.fallback_confirmed is False
+    assert "telemetry stale" in res.failsafe or "connection lost" in res.failsafe
