@@ -499,6 +499,8 @@ class Bridge:
                 d_hat = st.d_hat
         if cmd is not None:
             u, rates, tm = sp.u_applied_rad, cmd.rates_sp_frd_rad_s, cmd.thrust_per_mass_m_s2
+            if sp.kind == "rates":  # only the collective is ours; the autopilot's rate loop sets the rest
+                u = np.array([u[0], np.nan, np.nan, np.nan])
         else:
             u, rates, tm = np.full(4, np.nan), np.full(3, np.nan), math.nan
         x = np.concatenate((est.pos_ned_m, est.vel_ned_m_s, est.euler_rad, est.rates_frd_rad_s))

@@ -2,7 +2,7 @@
 
 One command, no hardware: starts ``sitl.Simulator`` in-process (scenario wang2019: the paper's
 disturbances and +-10 % model error), connects the bridge over a real TCP socket, flies the
-climbing figure eight of seed 000 with BBS+GPIO, prints the metrics table, and writes the flight
+climbing figure eight of seed 000 with BBS+GPIO (default: actuator output, the full law as in the paper), prints the metrics table, and writes the flight
 record, a JSON summary and an HTML/plot report. ``--lockstep``: deterministic, the SITL steps
 once per setpoint, no sensor noise or latency; otherwise real time with the default noise and
 20 ms latency. JSON keys = ``heliflight sim --json`` keys + ``loop`` + ``failsafe``.
@@ -21,7 +21,9 @@ def register(sub) -> None:
     p = sub.add_parser("demo", help="fly the paper's figure eight through the bridge against the built-in SITL")
     p.add_argument("--lockstep", action="store_true", help="deterministic lockstep (no noise, no latency)")
     p.add_argument("--json", default=None, help="write the metrics as JSON")
-    p.add_argument("--output", choices=("rates", "actuators", "position"), default="rates")
+    p.add_argument("--output", choices=("rates", "actuators", "position"), default="actuators",
+                   help="actuators (default): the full composite law as in the paper; rates: its virtual rate "
+                        "controls through the autopilot's rate loop; position: the autopilot's own controller")
     p.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument("--rate", type=float, default=100.0, help="loop rate in Hz")
     p.add_argument("--controller", default="bbs-gpio")
@@ -44,6 +46,12 @@ def flight_metrics(res, controller: str, scenario: str, wall_time_s: float) -> d
                    ref_yaw_rad=res.ref_yaw_rad, u_rad=np.nan_to_num(res.u_rad), u_sat=res.u_sat, d_true=res.d_true,
                    d_hat=res.d_hat, diverged=not res.completed, wall_time_s=wall_time_s)
     m = sim_metrics(sr)
+    if np.isnan(res.u_rad[:, 1:]).all():  # rates output: only the collective was ours
+        for n in ("lon", "lat", "ped"):
+            m["max_abs_input_rad"][n] = math.nan
+            m["saturation_time_fraction"][n] = math.nan
+        for n in ("d2", "d5", "d6"):  # rotational observers model inputs the autopilot did not apply
+            m["rms_disturbance_estimation_error"][n] = math.nan
     loop = res.loop or {}
     m["loop"] = {k: loop.get(k, math.nan) for k in ("rate_hz", "period_p50_ms", "period_p99_ms", "overruns", "latency_p99_ms")}
     m["failsafe"] = res.failsafe
@@ -92,6 +100,19 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
         return res, time.perf_counter() - t0
 
 
+def _json_safe(obj):
+    """NaN/inf -> null (strict JSON), numpy scalars -> Python."""
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
 def run(args) -> int:
     from heliflight.bridge import BridgeError
     from heliflight.cli import UserError
@@ -112,7 +133,7 @@ def run(args) -> int:
     print(f"loop {lp['rate_hz']:g} Hz: period p50 {lp['period_p50_ms']:.2f} ms, p99 {lp['period_p99_ms']:.2f} ms, "
           f"overruns {lp['overruns']}, latency p99 {lp['latency_p99_ms']:.2f} ms; failsafe: {m['failsafe']}")
     if args.json:
-        Path(args.json).write_text(json.dumps(m, indent=2, default=float))
+        Path(args.json).write_text(json.dumps(_json_safe(m), indent=2, allow_nan=False))
     if args.record and args.report:
         try:
             from heliflight.analysis.cli import run as analyze
