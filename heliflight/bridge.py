@@ -32,7 +32,7 @@ from heliflight.link import (
 from heliflight.loop import FixedRateScheduler, LockstepScheduler
 from heliflight.missions import MissionError, check_envelope, make_mission
 from heliflight.output import Output
-from heliflight.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor
+from heliflight.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor, State
 from heliflight.types import DISTURBANCE_NAMES, INPUT_NAMES
 
 GUID_OPTIONS_DIRECT_THRUST = 8  # ArduPilot GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is collective
@@ -131,7 +131,6 @@ class Bridge:
         self.events: list[tuple] = []  # (tel time or nan, kind, message, data)
         self.last_setpoint_wall_s = math.nan
         self.handback_wall_s = math.nan
-        self.stop_requested = False  # set from another thread to end the flight early (hand back)
         self._rec = None
         self._t0_tel = math.nan
         self._rows: list = []
@@ -342,9 +341,10 @@ class Bridge:
             raise
         except BridgeError as exc:
             self.log(f"aborted: {exc}")
-            self._event("failsafe" if self.monitor.state.value == "active" else "info", f"aborted: {exc}")
-            if self._t_commanding:
-                self._handback(Decision(Action.FAILSAFE, str(exc)))
+            self._event("failsafe" if self.monitor.state is State.ACTIVE else "info", f"aborted: {exc}")
+            if self._t_commanding:  # streaming started: stop it; request the fallback only if we had control
+                took_over = self.monitor.state is not State.STARTING
+                self._handback(Decision(Action.FAILSAFE if took_over else Action.STOP, str(exc)))
             raise
         except Exception as exc:
             outcome = Decision(Action.FAILSAFE, f"bridge crashed: {type(exc).__name__}: {exc}")
@@ -433,8 +433,6 @@ class Bridge:
                 elif mode_requested_at is not None and now - mode_requested_at > cfg.mode_timeout_s:
                     raise BridgeError(f"autopilot did not switch to {target_mode} within {cfg.mode_timeout_s:.1f} s "
                                       f"(still {self.ap_mode}); ack {self.acks.get(mavlink.MAV_CMD_DO_SET_MODE)}")
-            if self.stop_requested:
-                return self._handback(self.monitor.trip(Action.FAILSAFE, "stop requested")), sched.stats
             violation = self.envelope.violation(est) if active and new else None
             d = self.monitor.evaluate(CycleInputs(now, self.estimator.age_s(now), hb_age, self._mode_is(target_mode),
                                                   self.ap_mode, new, violation, t_tel))
@@ -546,7 +544,8 @@ class Bridge:
             self.log(f"mission complete: handing back in {fb}")
             self._event("info", "mission complete", fallback=fb)
         else:
-            self.log(f"FAILSAFE: {reason}; requesting {fb}")
+            t_m = self.estimator.position_time_s - self._t0_tel
+            self.log(f"FAILSAFE{f' at t = {t_m:.2f} s' if math.isfinite(t_m) else ''}: {reason}; requesting {fb}")
             self._event("failsafe", reason, action="failsafe", fallback=fb)
         confirmed = False
         try:

@@ -113,3 +113,13 @@ def test_fly_command_bad_input_is_one_line(argv, msg, capsys):
     rc = main(args)  # all refused before any connection is made
     err = capsys.readouterr().err
     assert rc == 2 and msg in err and "Traceback" not in err
+
+
+def test_px4_refuses_offboard_without_a_stream_and_the_abort_is_clean():
+    """Asking for OFFBOARD at once (no pre-stream) is refused by PX4; the bridge gives up after its
+    timeout, stops streaming and requests nothing (it never had control)."""
+    with Simulator(PROFILE, flavour="px4", scenario="hover", start="air", noise="none") as sim:
+        with pytest.raises(BridgeError, match="did not switch to OFFBOARD within 1.0 s"):
+            Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", px4_prestream_s=0.0, mode_timeout_s=1.0),
+                   log=lambda s: None).run()
+        assert sim.autopilot.mode_name == "AUTO.LOITER"

@@ -9,6 +9,7 @@ once per setpoint, no sensor noise or latency; otherwise real time with the defa
 """
 from __future__ import annotations
 
+import gc
 import json
 import math
 import sys
@@ -96,6 +97,8 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
                 return np.array(e.rigid()), np.asarray(e.true_disturbances())
         bridge = Bridge(profile, cfg, log=log, truth=truth)
         t0 = time.perf_counter()
+        gc.collect()
+        gc.freeze()  # start-up objects leave the collector: gen-2 pauses stay short in flight
         res = bridge.run()
         return res, time.perf_counter() - t0
 

@@ -1,6 +1,7 @@
 """``heliflight fly``: connect to an autopilot, fly a mission with a law, hand back safely."""
 from __future__ import annotations
 
+import gc
 import json
 
 
@@ -57,6 +58,8 @@ def run(args) -> int:
         telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
     )
     try:
+        gc.collect()
+        gc.freeze()  # start-up objects leave the collector: gen-2 pauses stay short in flight
         res = Bridge(profile, cfg).run()
     except BridgeError as exc:
         raise UserError(str(exc)) from None
