@@ -109,6 +109,22 @@ class FlightResult:
 TruthFn = Callable[[], tuple]  # () -> (rigid12, d6)
 
 
+@dataclass
+class _Flight:
+    """Loop state of one flight (between ticks)."""
+
+    output: Output
+    ctrl: object
+    target_mode: str
+    t_stream0: float
+    last_t: float
+    last_tick_t: float = math.nan
+    active: bool = False
+    mode_requested_at: float | None = None
+    prev_tick: float | None = None
+    overruns_seen: int = 0
+
+
 class Bridge:
     """One flight: ``run()`` does start-up, the mission and the hand-back; returns a FlightResult."""
 
@@ -373,104 +389,115 @@ class Bridge:
         return mission
 
     def _fly(self):
+        """Stream setpoints, take over, fly the mission; returns (Decision, LoopStats) after hand-back."""
         cfg = self.cfg
-        mission = self._make_mission()
-        self._mission = mission
+        mission = self._mission = self._make_mission()
         self.log(f"mission {mission.name}: {mission.duration_s:.1f} s from NED "
                  f"{np.round(self.estimator.estimate().pos_ned_m, 2).tolist()} m, within the envelope")
-        output = Output(cfg.output, self.flavour, self.profile, self.envelope, cfg.slew_full_travel_s)
-        ctrl = make_controller(cfg.controller, self.profile) if output.uses_law else None
-        target_mode = "GUIDED" if self.flavour == "ardupilot" else "OFFBOARD"
+        output = self._output = Output(cfg.output, self.flavour, self.profile, self.envelope, cfg.slew_full_travel_s)
+        f = _Flight(
+            output=output, ctrl=make_controller(cfg.controller, self.profile) if output.uses_law else None,
+            target_mode="GUIDED" if self.flavour == "ardupilot" else "OFFBOARD",
+            t_stream0=self.estimator.position_time_s, last_t=self.estimator.position_time_s,
+        )
         if cfg.lockstep:
             self._quiet_position_stream()
-            last = {"t": self.estimator.position_time_s}
-            sched = LockstepScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s > last["t"],
+            f.last_t = self.estimator.position_time_s
+            sched = LockstepScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s > f.last_tick_t,
                                       cfg.lockstep_timeout_s, self.clock)
+            f.last_tick_t = f.last_t
         else:
             sched = FixedRateScheduler(cfg.rate_hz, self.clock)
-        self._output = output
-        active = False
-        t_stream0 = self.estimator.position_time_s  # PX4 counts the stream in its own (telemetry) time
-        mode_requested_at = None
-        last_t = self.estimator.position_time_s
         self._t_commanding = True
         self.log(f"streaming {cfg.output} setpoints at {cfg.rate_hz:g} Hz{' (lockstep)' if cfg.lockstep else ''}; "
-                 f"{'switching to GUIDED' if target_mode == 'GUIDED' else f'OFFBOARD after {cfg.px4_prestream_s:.1f} s'}")
+                 + ("switching to GUIDED" if f.target_mode == "GUIDED" else f"OFFBOARD after {cfg.px4_prestream_s:.1f} s"))
         sched.start()
-        prev_tick = None
-        overruns_seen = 0
         while True:
             tick = sched.wait_next(self._pump)
-            now = self.clock()
             if tick is None:
-                return self._handback(self.monitor.trip(
-                    Action.FAILSAFE, f"lockstep: no telemetry step for {cfg.lockstep_timeout_s:.2f} s")), sched.stats
-            est = self.estimator.estimate()
-            t_tel = est.t_s
-            new = t_tel > last_t or (cfg.lockstep and sched.stats.cycles == 1)  # lockstep kick-off tick
-            if cfg.lockstep:
-                last["t"] = t_tel
-                hb_age = min(now - self.hb_rx_s, t_tel - self.hb_rx_tel_s)
+                d = self.monitor.trip(Action.FAILSAFE, f"lockstep: no telemetry step for {cfg.lockstep_timeout_s:.2f} s")
             else:
-                hb_age = now - self.hb_rx_s
-            # take-over handshake
-            if not active:
-                if mode_requested_at is None and (target_mode == "GUIDED" or t_tel - t_stream0 >= cfg.px4_prestream_s):
-                    self.log(f"requesting mode {target_mode}")
-                    self._request_mode(target_mode)
-                    mode_requested_at = now
-                elif mode_requested_at is not None and self._mode_is(target_mode):
-                    mission = self._mission = self._make_mission()  # from the take-over position
-                    active = True
-                    self._t0_tel = t_tel
-                    self.monitor.activate()
-                    if ctrl is not None:
-                        ctrl.reset()
-                    output.reset()
-                    self._open_record(mission.name, mission.duration_s)
-                    self.log(f"{target_mode} confirmed: flying {mission.name} ({cfg.controller if ctrl else 'autopilot position controller'})")
-                    self._event("info", f"take-over in {target_mode}", t_tel_s=t_tel)
-                elif mode_requested_at is not None and now - mode_requested_at > cfg.mode_timeout_s:
-                    raise BridgeError(f"autopilot did not switch to {target_mode} within {cfg.mode_timeout_s:.1f} s "
-                                      f"(still {self.ap_mode}); ack {self.acks.get(mavlink.MAV_CMD_DO_SET_MODE)}")
-            violation = self.envelope.violation(est) if active and new else None
-            d = self.monitor.evaluate(CycleInputs(now, self.estimator.age_s(now), hb_age, self._mode_is(target_mode),
-                                                  self.ap_mode, new, violation, t_tel))
-            if d.action in (Action.STOP, Action.FAILSAFE):
+                d = self._cycle(f, sched)
+            if d is not None:
                 return self._handback(d), sched.stats
-            period = now - prev_tick if prev_tick is not None else math.nan
-            prev_tick = now
-            if d.action is Action.HOLD:
-                if output.last is not None:
-                    output.last.send(self.link, int(round(t_tel * 1e3)))
-                    self.last_setpoint_wall_s = self.clock()
-                continue
-            dt = min(max(t_tel - last_t, 1e-4), 0.1) if math.isfinite(last_t) else 1.0 / cfg.rate_hz
-            last_t = t_tel
-            t_m = t_tel - self._t0_tel if active else 0.0
-            ref = mission.trajectory(min(t_m, mission.duration_s))
-            cmd = None
-            try:
-                if ctrl is not None:
-                    cmd = ctrl.update(est, ref, dt)
-                    sp = output.from_command(cmd, dt)
-                    if not np.allclose(sp.u_applied_rad, cmd.u_rad, rtol=0.0, atol=1e-9):
-                        ctrl.feedback_applied(sp.u_applied_rad)
-                else:
-                    sp = output.from_reference(ref)
-            except (ValueError, ZeroDivisionError, FloatingPointError) as exc:
-                return self._handback(self.monitor.trip(Action.FAILSAFE, f"controller/output fault: {exc}")), sched.stats
-            truth = self.truth() if (self.truth is not None and active) else None  # before the SITL steps on
-            sp.send(self.link, int(round(t_tel * 1e3)))
-            self.last_setpoint_wall_s = self.clock()
-            latency = self.last_setpoint_wall_s - self.estimator.rx_time_s()
-            sched.stats.latencies_s.append(latency)
-            if active:
-                overrun = sched.stats.overruns > overruns_seen
-                overruns_seen = sched.stats.overruns
-                self._record(t_m, est, ref, cmd, sp, ctrl, period, overrun, latency, now, truth)
-                if t_m >= mission.duration_s:
-                    return self._handback(Decision(Action.COMPLETE, "mission complete")), sched.stats
+
+    def _cycle(self, f: "_Flight", sched) -> Decision | None:
+        """One tick: handshake, safety decision, law, limits, send, record. A Decision ends the flight."""
+        cfg = self.cfg
+        now = self.clock()
+        est = self.estimator.estimate()
+        t_tel = est.t_s
+        new = t_tel > f.last_t or (cfg.lockstep and sched.stats.cycles == 1)  # lockstep kick-off tick
+        hb_age = now - self.hb_rx_s
+        if cfg.lockstep:  # the SITL may run slower or faster than the wall clock
+            f.last_tick_t = t_tel
+            hb_age = min(hb_age, t_tel - self.hb_rx_tel_s)
+        if not f.active:
+            self._handshake(f, t_tel, now)
+        violation = self.envelope.violation(est) if f.active and new else None
+        d = self.monitor.evaluate(CycleInputs(now, self.estimator.age_s(now), hb_age, self._mode_is(f.target_mode),
+                                              self.ap_mode, new, violation, t_tel))
+        if d.action in (Action.STOP, Action.FAILSAFE):
+            return d
+        period = now - f.prev_tick if f.prev_tick is not None else math.nan
+        f.prev_tick = now
+        if d.action is Action.HOLD:  # no new sample: keep the stream alive, do not step the law
+            if f.output.last is not None:
+                f.output.last.send(self.link, int(round(t_tel * 1e3)))
+                self.last_setpoint_wall_s = self.clock()
+            return None
+        dt = min(max(t_tel - f.last_t, 1e-4), 0.1) if math.isfinite(f.last_t) else 1.0 / cfg.rate_hz
+        f.last_t = t_tel
+        t_m = t_tel - self._t0_tel if f.active else 0.0
+        mission = self._mission
+        ref = mission.trajectory(min(t_m, mission.duration_s))
+        cmd = None
+        try:
+            if f.ctrl is not None:
+                cmd = f.ctrl.update(est, ref, dt)
+                sp = f.output.from_command(cmd, dt)
+                if not np.allclose(sp.u_applied_rad, cmd.u_rad, rtol=0.0, atol=1e-9):
+                    f.ctrl.feedback_applied(sp.u_applied_rad)  # observers see what the servos do
+            else:
+                sp = f.output.from_reference(ref)
+        except (ValueError, ZeroDivisionError, FloatingPointError) as exc:
+            return self.monitor.trip(Action.FAILSAFE, f"controller/output fault: {exc}")
+        truth = self.truth() if (self.truth is not None and f.active) else None  # before the SITL steps on
+        sp.send(self.link, int(round(t_tel * 1e3)))
+        self.last_setpoint_wall_s = self.clock()
+        latency = self.last_setpoint_wall_s - self.estimator.rx_time_s()
+        sched.stats.latencies_s.append(latency)
+        if f.active:
+            overrun = sched.stats.overruns > f.overruns_seen
+            f.overruns_seen = sched.stats.overruns
+            self._record(t_m, est, ref, cmd, sp, f.ctrl, period, overrun, latency, now, truth)
+            if t_m >= mission.duration_s:
+                return Decision(Action.COMPLETE, "mission complete")
+        return None
+
+    def _handshake(self, f: "_Flight", t_tel: float, now: float) -> None:
+        """Request GUIDED at once / OFFBOARD after the pre-stream; take over when the HEARTBEAT confirms."""
+        cfg = self.cfg
+        if f.mode_requested_at is None:
+            if f.target_mode == "GUIDED" or t_tel - f.t_stream0 >= cfg.px4_prestream_s:
+                self.log(f"requesting mode {f.target_mode}")
+                self._request_mode(f.target_mode)
+                f.mode_requested_at = now
+        elif self._mode_is(f.target_mode):
+            mission = self._mission = self._make_mission()  # from the take-over position
+            f.active = True
+            self._t0_tel = t_tel
+            self.monitor.activate()
+            if f.ctrl is not None:
+                f.ctrl.reset()
+            f.output.reset()
+            self._open_record(mission.name, mission.duration_s)
+            self.log(f"{f.target_mode} confirmed: flying {mission.name} "
+                     f"({cfg.controller if f.ctrl else 'autopilot position controller'})")
+            self._event("info", f"take-over in {f.target_mode}", t_tel_s=t_tel)
+        elif now - f.mode_requested_at > cfg.mode_timeout_s:
+            raise BridgeError(f"autopilot did not switch to {f.target_mode} within {cfg.mode_timeout_s:.1f} s "
+                              f"(still {self.ap_mode}); ack {self.acks.get(mavlink.MAV_CMD_DO_SET_MODE)}")
 
     def _quiet_position_stream(self) -> None:
         """Lockstep: stop the free-run LOCAL_POSITION_NED stream so only step markers remain.
