@@ -19,6 +19,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from heliflight.frames import euler_from_quaternion
 from sitl.apcontrol import ApController
 
 ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
@@ -98,13 +99,13 @@ class Autopilot:
     landed: bool = True
     setpoint: Setpoint | None = None
     hold: Hold | None = None
-    takeoff_alt_m: float = 0.0
     last_gcs_heartbeat_us: int | None = None
     t_us: int = 0
     _sp_times: deque = field(default_factory=lambda: deque(maxlen=8))
     _landed_since_us: int | None = None
     _est: object = None
     _last_sp: Setpoint | None = None
+    _gcs_lost: bool = False
 
     def __post_init__(self):
         if self.flavour not in FLAVOURS:
@@ -176,6 +177,7 @@ class Autopilot:
     def gcs_heartbeat(self, src_system: int) -> None:
         if src_system == int(self.params["SYSID_MYGCS"]):
             self.last_gcs_heartbeat_us = self.t_us
+            self._gcs_lost = False
 
     # -- modes and arming ------------------------------------------------------------------
 
@@ -202,7 +204,7 @@ class Autopilot:
         ts = list(self._sp_times)
         return len(ts) >= 3 and self.t_us - ts[-1] < 500_000 and ts[-1] - ts[-3] < 1_000_000
 
-    def set_mode(self, custom_mode: int, source: str = "gcs") -> int:
+    def set_mode(self, custom_mode: int) -> int:
         if custom_mode not in self.modes.values():
             self.event(f"Unknown mode {custom_mode}", SEV_WARNING)
             return DENIED
@@ -258,7 +260,6 @@ class Autopilot:
         if not self.ardupilot:
             self._enter(PX4_MODES["AUTO.TAKEOFF"])
         self._capture_hold()
-        self.takeoff_alt_m = alt
         h = self.hold
         self.hold = Hold((h.pos_ned_m[0], h.pos_ned_m[1], -alt), h.yaw_rad)
         self.setpoint = None
@@ -282,8 +283,6 @@ class Autopilot:
         return True
 
     def attitude_target(self, type_mask: int, q_wxyz, rates_frd, thrust: float) -> bool:
-        from heliflight.frames import euler_from_quaternion
-
         vals = list(rates_frd) + [thrust]
         att_ignored = bool(type_mask & 128)
         if not all(math.isfinite(v) for v in vals) or (not att_ignored and not all(math.isfinite(v) for v in q_wxyz)):
@@ -361,7 +360,7 @@ class Autopilot:
                     self._enter(PX4_MODES["AUTO.LAND" if act == 4 else "AUTO.LOITER"])
                     self.failsafe = "offboard"
                     self.event("Failsafe: offboard lost, " + ("landing" if act == 4 else "holding"), SEV_CRITICAL)
-        if self.armed and self.last_gcs_heartbeat_us is not None and self.failsafe != "gcs":
+        if self.armed and self.last_gcs_heartbeat_us is not None and not self._gcs_lost:
             if self.ardupilot:
                 act, timeout = int(self.params["FS_GCS_ENABLE"]), self.params["FS_GCS_TIMEOUT"]
                 target = {1: "RTL", 2: "RTL", 3: "RTL", 4: "LAND", 5: "LAND"}.get(act)
@@ -370,6 +369,7 @@ class Autopilot:
                 target = {1: "AUTO.LOITER", 2: "AUTO.RTL", 3: "AUTO.LAND"}.get(act)
             if target and self.t_us - self.last_gcs_heartbeat_us > timeout * 1e6:
                 self._enter(self.modes[target])
+                self._gcs_lost = True  # once per loss: the pilot may change mode afterwards
                 self.failsafe = "gcs"
                 self.event(f"Failsafe: GCS heartbeat lost, {target}", SEV_CRITICAL)
 

@@ -21,7 +21,7 @@ from concurrent.futures import Future
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl.autopilot import ACCEPTED, DENIED, FAILED, UNSUPPORTED
+from sitl.autopilot import ACCEPTED, DENIED, FORCE_DISARM_MAGIC, UNSUPPORTED
 from sitl.links import Link, PtyLink, TcpListener, UdpLink, parse_address
 from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
 
@@ -55,11 +55,13 @@ class Server:
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
         self.running = False
+        self.error: BaseException | None = None
         self.drop_telemetry = False
         self.heartbeats = True
         self.steps = 0
         self.lockstep_steps_done = 0
         self._last_sp_wall = -math.inf
+        self._followups: list = []
         self._anchor = None
         try:
             for text in listen:
@@ -93,7 +95,12 @@ class Server:
         try:
             while self.running:
                 self._iterate()
+        except BaseException as exc:
+            self.error = exc
+            raise
         finally:
+            self.running = False
+            self._fail_calls()
             self.close()
 
     def _iterate(self) -> None:
@@ -131,7 +138,12 @@ class Server:
             data = r.read()
             if data:
                 for msg in r.parse(data):
-                    self._handle(r, msg)
+                    try:
+                        self._handle(r, msg)
+                    except (ValueError, TypeError, AttributeError, IndexError, KeyError) as exc:
+                        # a malformed message is refused loudly and never stops the simulation
+                        self.ap.event(f"Rejected {msg.get_type()}: {exc}"[:50], 4)
+                        self._emit_events()
         self.links = [link for link in self.links if not link.closed]
         self._run_calls()
         if not (self.lockstep and time.monotonic() - self._last_sp_wall < LOCKSTEP_IDLE_S):
@@ -230,16 +242,28 @@ class Server:
 
     def _on_command_long(self, link: Link, msg) -> None:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
-        self._ack(link, msg.command, self._command(link, msg.command, p))
+        self._answer(link, msg.command, p)
 
     def _on_command_int(self, link: Link, msg) -> None:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
-        self._ack(link, msg.command, self._command(link, msg.command, p))
+        self._answer(link, msg.command, p)
+
+    def _answer(self, link: Link, cmd: int, p: list) -> None:
+        """COMMAND_ACK first, then any message the command asked for."""
+        self._followups = []
+        try:
+            result = self._command(link, cmd, p)
+        except (ValueError, OverflowError, TypeError):  # NaN/inf where an integer is needed
+            self._followups = []
+            result = DENIED
+        self._ack(link, cmd, result)
+        for msg in self._followups:
+            link.send(msg)
 
     def _command(self, link: Link, cmd: int, p: list) -> int:  # noqa: C901 (a dispatch table)
         ap = self.ap
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            return ap.arm(p[0] >= 0.5, force=int(p[1]) == 21196)
+            return ap.arm(p[0] >= 0.5, force=p[1] == FORCE_DISARM_MAGIC)
         if cmd == M.MAV_CMD_DO_SET_MODE:
             if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return DENIED
@@ -261,14 +285,14 @@ class Server:
             return ACCEPTED
         if cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = int(p[0])
-            link.send(link.mav.message_interval_encode(mid, link.streams.get_interval_us(mid)))
+            self._followups.append(link.mav.message_interval_encode(mid, link.streams.get_interval_us(mid)))
             return ACCEPTED
         if cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else int(p[0])
             msg = self.tel.build(mid, link.mav)
             if msg is None:
                 return DENIED
-            link.send(msg)
+            self._followups.append(msg)
             return ACCEPTED
         if cmd == M.MAV_CMD_DO_SET_ACTUATOR:
             if ap.ardupilot:
@@ -280,8 +304,8 @@ class Server:
             norms = [float(cur[i]) if math.isnan(p[i]) else p[i] for i in range(4)]
             if not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in norms):
                 return DENIED
-            ok = ap.actuator_target(self.engine.amap.servo_norm_to_u(norms))
-            return ACCEPTED if ok else DENIED
+            ap.actuator_target(self.engine.amap.servo_norm_to_u(norms))  # flown in OFFBOARD only
+            return ACCEPTED
         return UNSUPPORTED
 
     def _on_set_mode(self, link: Link, msg) -> None:
@@ -370,6 +394,14 @@ class Server:
             except Exception as exc:  # delivered to the caller
                 fut.set_exception(exc)
             self._emit_events()
+
+    def _fail_calls(self) -> None:
+        while True:
+            try:
+                _, fut = self.calls.get_nowait()
+            except queue.Empty:
+                return
+            fut.set_exception(RuntimeError(f"SITL server stopped ({self.error!r})"))
 
     def close(self) -> None:
         self.running = False

@@ -6,6 +6,8 @@ climbing figure eight of seed 000 with BBS+GPIO (default: actuator output, the f
 record, a JSON summary and an HTML/plot report. ``--lockstep``: deterministic, the SITL steps
 once per setpoint, no sensor noise or latency; otherwise real time with the default noise and
 20 ms latency. JSON keys = ``heliflight sim --json`` keys + ``loop`` + ``failsafe``.
+``--offline``: the paper's headline comparison instead (BBS+GPIO and BBS+DO on the offline plant,
+``heliflight.sim``), metrics table, ``OUT/metrics.json`` and ``OUT/demo.png``.
 """
 from __future__ import annotations
 
@@ -33,6 +35,9 @@ def register(sub) -> None:
     p.add_argument("--report", default="demo_report", help="directory for the HTML report and plots")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scenario", default="wang2019", help="SITL scenario (default wang2019: the paper's disturbances)")
+    p.add_argument("--offline", action="store_true",
+                   help="no SITL/bridge: BBS+GPIO vs BBS+DO on the offline plant (the paper's comparison)")
+    p.add_argument("--out", default="heliflight-demo", help="--offline: folder for the plot and metrics")
     p.set_defaults(func=run)
 
 
@@ -116,7 +121,31 @@ def _json_safe(obj):
     return obj
 
 
+def run_offline(args) -> int:
+    """The paper's headline comparison on the offline plant (both composite laws)."""
+    from heliflight.metrics import format_table, sim_metrics
+    from heliflight.plots import plot_results
+    from heliflight.profile import load_profile
+    from heliflight.scenarios import make_scenario
+    from heliflight.sim import simulate
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    prof = load_profile("xcell60_wang2019")
+    results = [simulate(prof, c, make_scenario("wang2019"), seed=args.seed) for c in ("bbs-gpio", "bbs-do")]
+    rows = [sim_metrics(r) for r in results]
+    print("seed 000 scenario: climbing figure eight, +-10 % parameters, six disturbances from 20 s")
+    print(format_table(rows))
+    js = Path(args.json) if args.json else out / "metrics.json"
+    js.write_text(json.dumps(rows, indent=2))
+    png = plot_results(results, out / "demo.png")
+    print(f"metrics: {js}\nplot:    {png}")
+    return 1 if any(r["diverged"] for r in rows) else 0
+
+
 def run(args) -> int:
+    if args.offline:
+        return run_offline(args)
     from heliflight.bridge import BridgeError
     from heliflight.cli import UserError
     from heliflight.metrics import format_table
