@@ -123,3 +123,14 @@ def test_px4_refuses_offboard_without_a_stream_and_the_abort_is_clean():
             Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", px4_prestream_s=0.0, mode_timeout_s=1.0),
                    log=lambda s: None).run()
         assert sim.autopilot.mode_name == "AUTO.LOITER"
+
+
+def test_fly_over_udp_from_the_sitl_out_endpoint(capsys):
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none", out=(f"udp:127.0.0.1:{port}",)):
+        rc = main(["fly", "--profile", "xcell60_wang2019", "--connect", f"udpin:127.0.0.1:{port}", "--mission", "hover",
+                   "--duration", "2", "--output", "actuators"])
+    assert rc == 0 and "outcome: complete" in capsys.readouterr().out
