@@ -108,6 +108,7 @@ class LockstepScheduler:
         self.clock = clock
         self.stats = LoopStats(rate_hz)
         self._last_tick: float | None = None
+        self._kick = False
 
     def start(self, kick: bool = True) -> None:
         """``kick``: the first tick is immediate (its setpoint starts the SITL stepping)."""
@@ -116,7 +117,7 @@ class LockstepScheduler:
 
     def wait_next(self, service: Callable[[float], object]) -> float | None:
         now = self.clock()
-        if getattr(self, "_kick", False):
+        if self._kick:
             self._kick = False
             self._last_tick = now
             self.stats.cycles += 1

@@ -69,6 +69,7 @@ class Waypoints(Trajectory):
         for i in range(len(pts) - 1):
             length = float(np.linalg.norm(pts[i + 1] - pts[i]))
             dyaw = wrap_pi(self.yaws_rad[i + 1] - self.yaws_rad[i])
+            # peak speed = speed_m_s, peak yaw rate <= 0.5 rad/s, at least 1 s per segment
             T = max(_S_PEAK * length / self.speed_m_s, abs(dyaw) * _S_PEAK / 0.5, 1.0)
             self._segs.append((t, T, pts[i], pts[i + 1], self.yaws_rad[i], dyaw))
             t += T + self.holds_s[i + 1]

@@ -73,3 +73,11 @@ def test_lockstep_ticks_on_new_telemetry_and_times_out():
     state["last"] = state["t_tel"]
     assert s.wait_next(service) is None  # nothing new within 0.5 s
     assert clk.t == pytest.approx(0.503, abs=1e-3)
+
+
+def test_lockstep_kick_off_tick_is_immediate():
+    clk = FakeClock(5.0)
+    s = LockstepScheduler(100.0, lambda: False, timeout_s=0.1, clock=clk)
+    s.start()  # kick: the first setpoint must go out without a marker (it starts the stepping)
+    assert s.wait_next(lambda t: None) == 5.0
+    assert s.wait_next(lambda t: setattr(clk, "t", clk.t + t)) is None
