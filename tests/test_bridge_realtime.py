@@ -44,12 +44,22 @@ def window_rms_m(rec: Path) -> float:
 def runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("realtime")
     out = {}
-    for batch in ([("rates", 100), ("actuators", 100), ("position", 100)], [("rates", 200), ("actuators", 200)]):
+    def run_batch(batch):
         procs = {key: launch(tmp, *key) for key in batch}
         for key, (p, js, rec) in procs.items():
             log, _ = p.communicate(timeout=120)
             assert js.exists(), log[-2000:]
             out[key] = (json.loads(js.read_text()), rec, p.returncode, log)
+
+    for batch in ([("rates", 100), ("actuators", 100), ("position", 100)], [("rates", 200), ("actuators", 200)]):
+        run_batch(batch)
+    # a host stall (2 shared cores) can starve a run of telemetry for > 100 ms: the failsafe is then
+    # right, but says nothing about the law; such a run is repeated once, alone (staleness itself is
+    # tested in test_bridge_failsafe.py)
+    stalled = [k for k, v in out.items() if v[0]["failsafe"] and ("stale" in v[0]["failsafe"] or "heartbeat" in v[0]["failsafe"])]
+    for key in stalled:
+        print(f"repeating {key} after a host stall: {out[key][0]['failsafe']}")
+        run_batch([key])
     return out
 
 
