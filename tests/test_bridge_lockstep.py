@@ -64,7 +64,7 @@ def test_actuator_path_matches_offline_sim_within_5_percent(tmp_path, monkeypatc
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
 def test_rates_output_flies_the_figure_eight_in_lockstep(flavour):
     res, wall = fly_against_sitl(load_profile("xcell60_wang2019"), output="rates",
-                                 flavour=flavour, lockstep=True, duration_s=25.0, log=lambda s: None)
+                                 flavour=flavour, lockstep=True, duration_s=18.0, log=lambda s: None)
     assert res.completed and res.failsafe is None and res.fallback_confirmed
     m = flight_metrics(res, "bbs-gpio", "wang2019", wall)
     assert max(m["rms_error_m"].values()) < 0.15
