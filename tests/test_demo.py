@@ -5,7 +5,7 @@ from heliflight.cli import main
 
 
 def test_demo_runs_and_reports(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path)]) == 0
+    assert main(["demo", "--offline", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "bbs-gpio" in out and "bbs-do" in out
     rows = json.loads((tmp_path / "metrics.json").read_text())
