@@ -84,3 +84,21 @@ class NoDisturbance:
 
 
 DISTURBANCES = {"wang2019": Wang2019Disturbance, "none": NoDisturbance}
+
+
+class DisturbanceCache:
+    """Evaluates a disturbance function once per distinct time (RK4 asks twice at t + h/2)."""
+
+    def __init__(self, fn):
+        self.fn = fn
+        self._t = math.nan
+        self._d = (0.0,) * 6
+
+    def __call__(self, t: float):
+        """(Fd[3], tau_d[3]) at t, or None without a disturbance."""
+        if self.fn is None:
+            return None
+        if t != self._t:
+            self._t = t
+            self._d = tuple(self.fn(t))
+        return self._d

@@ -18,6 +18,8 @@ import numpy as np
 
 from heliflight.models.wang2019 import Wang2019Params
 
+from sitl.disturbances import DisturbanceCache
+
 N_STATES = 12
 STATE_NAMES = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
 
@@ -36,16 +38,7 @@ class Wang2019Plant:
         self.params = params
         self.nominal = nominal or params
         self.disturbance = disturbance
-        self._cache_t = math.nan
-        self._cache_d = (0.0,) * 6
-
-    def _dist(self, t: float):
-        if self.disturbance is None:
-            return None
-        if t != self._cache_t:
-            self._cache_t = t
-            self._cache_d = tuple(self.disturbance(t))
-        return self._cache_d
+        self._dist = DisturbanceCache(disturbance)
 
     def __call__(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         p_ = self.params

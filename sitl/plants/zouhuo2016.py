@@ -23,6 +23,7 @@ import numpy as np
 from heliflight.frames import ned_from_zup
 from heliflight.models.wang2019 import Wang2019Params
 from heliflight.models.zouhuo2016 import HoverTrim, ZouHuo2016Params, hover_trim, rotor_force_torque_flu, rotor_inputs
+from sitl.disturbances import DisturbanceCache
 from sitl.plants.wang2019 import Wang2019Plant
 
 N_STATES = 14
@@ -42,16 +43,7 @@ class ZouHuo2016Plant:
         j_frd = ned_from_zup(ned_from_zup(params.inertia_flu()).T).T  # T J_flu T
         self._j = j_frd.tolist()
         self._j_inv = np.linalg.inv(j_frd).tolist()
-        self._cache_t = math.nan
-        self._cache_d = (0.0,) * 6
-
-    def _dist(self, t: float):
-        if self.disturbance is None:
-            return None
-        if t != self._cache_t:
-            self._cache_t = t
-            self._cache_d = tuple(self.disturbance(t))
-        return self._cache_d
+        self._dist = DisturbanceCache(disturbance)
 
     def __call__(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         pr = self.params
