@@ -78,12 +78,19 @@ controllers:
     k_r1: [10.1, 9.6]
     k_omega1: [13.2, 14.2]
     do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]   # lambda_1..6 for d1..d6
-  # seed-002 laws (Martini et al. 2010, Sec. 5 settings) flying this airframe through its linear model
+  # seed-002 laws (Martini et al. 2010) flying this airframe through its linear model. Yaw poles and
+  # ESO settings are the paper's (Sec. 5, for the VARIO); the translation poles are retuned for the
+  # X-Cell with servo dynamics: at the paper's 4 x -10 1/s the figure eight's velocity jump at 7 s
+  # tilts the X-Cell past 0.6 rad (aflc) / rolls it past 3 rad/s (aadrc) behind the SITL's 5 ms
+  # delay + 15 ms servo lag. 4 x -5 (aflc) and 4 x -4 1/s (aadrc: its ESO adds phase lag; at -5 it
+  # trips in rates output) fly both laws in actuator and rates output, max tilt ~0.37 rad
+  # (tests/test_bridge_all_laws.py). The paper's -10 still flies offline (tests/test_vario_cross.py).
+  # rate_loop_tau_s: default [0.04, 0.04, 0.08] s, ~1 / the SITL's rate P (25, 12 1/s).
   aflc:
-    translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
+    translation_poles_1_s: [-5.0, -5.0, -5.0, -5.0]
     yaw_poles_1_s: [-5.0, -5.0]
   aadrc:
-    translation_poles_1_s: [-10.0, -10.0, -10.0, -10.0]
+    translation_poles_1_s: [-4.0, -4.0, -4.0, -4.0]
     yaw_poles_1_s: [-5.0, -5.0]
     eso_bandwidth_pos_rad_s: 50.0
     eso_bandwidth_yaw_rad_s: 25.0

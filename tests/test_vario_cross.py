@@ -6,7 +6,9 @@ Measured (0.02 s step): X-Cell figure eight with the paper's disturbances and +-
 """
 import numpy as np
 import pytest
+import yaml
 
+from bridge_helpers import XCELL, profile_with
 from heliflight.profile import load_profile
 from heliflight.sim import make_scenario, simulate
 
@@ -16,8 +18,11 @@ def rms(res) -> float:
 
 
 @pytest.mark.parametrize("law, bound_m", [("aflc", 0.05), ("aadrc", 0.03)])
-def test_seed002_laws_fly_the_xcell_figure_eight(law, bound_m):
-    res = simulate(load_profile("xcell60_wang2019"), law, make_scenario("wang2019"))
+def test_seed002_laws_fly_the_xcell_figure_eight(law, bound_m, tmp_path):
+    """The paper's poles (4 x -10 1/s) on the X-Cell offline (ideal servos); the profile's own, slower
+    poles are for servo dynamics and are flown through the bridge in tests/test_bridge_all_laws.py."""
+    gains = {**yaml.safe_load(XCELL.read_text())["controllers"][law], "translation_poles_1_s": [-10.0] * 4}
+    res = simulate(profile_with(tmp_path, controllers={law: gains}), law, make_scenario("wang2019"))
     assert not res.diverged
     assert res.duration_s == pytest.approx(80.0)
     assert rms(res) < bound_m

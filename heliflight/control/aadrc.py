@@ -58,16 +58,17 @@ ESO_NAMES = ("f_x", "f_y", "f_z", "f_yaw")
 
 class AADRCController(AFLCController):
     def __init__(self, input_map, translation_poles, yaw_poles, bw_pos: float, bw_yaw: float, alpha: float,
-                 delta_pos: float, delta_yaw: float, name: str = "aadrc"):
+                 delta_pos: float, delta_yaw: float, name: str = "aadrc", rate_loop_tau_s=(0.04, 0.04, 0.08)):
         self.eso_pos = [NonlinearESO(5, bw_pos, alpha, delta_pos, name=n) for n in ESO_NAMES[:3]]
         self.eso_yaw = NonlinearESO(3, bw_yaw, alpha, delta_yaw, name=ESO_NAMES[3])
-        super().__init__(input_map, translation_poles, yaw_poles, name=name)
+        super().__init__(input_map, translation_poles, yaw_poles, name=name, rate_loop_tau_s=rate_loop_tau_s)
 
     @classmethod
     def from_profile(cls, profile, name: str = "aadrc") -> "AADRCController":
         s = profile.gains(name)
         return cls(input_map_for(profile), s.translation_poles_1_s, s.yaw_poles_1_s, s.eso_bandwidth_pos_rad_s,
-                   s.eso_bandwidth_yaw_rad_s, s.eso_alpha, s.eso_delta_pos_m, s.eso_delta_yaw_rad, name=name)
+                   s.eso_bandwidth_yaw_rad_s, s.eso_alpha, s.eso_delta_pos_m, s.eso_delta_yaw_rad, name=name,
+                   rate_loop_tau_s=s.rate_loop_tau_s)
 
     def reset(self) -> None:
         super().reset()

@@ -22,6 +22,15 @@ main-rotor speed taken from an open-loop copy of the rotor equation I_r S' = k_m
 the applied inputs (no RPM sensor in StateEstimate); on any other airframe through
 heliflight.control.allocation.LinearAllocation (the profile's linear_model).
 Anti-windup: TM is clamped to the thrust the collective limits allow (then TM' = 0).
+
+Rates output (ours; the paper commands the actuators): the autopilot's rate loop, not the law,
+realises Omega'. The rate setpoint is the law's rate trajectory Omega_ref = integral of Omega'
+(started at the measured rates, kept within RATE_REF_BAND of them) plus the lead tau Omega' that
+makes a first-order rate loop Omega' = (Omega_sp - Omega) / tau realise Omega' at once
+(``rate_loop_tau_s``, ~1 / rate-loop P: ArduPilot-class 25 and 12 1/s). The former setpoint
+Omega + h Omega' let a P rate loop realise only kp h (0.12 on yaw) of Omega'; AADRC's yaw ESO then
+took the missing 88 % for a disturbance and the autopilot's rate integrator closed an extra
+integrator around the yaw chain: yaw rate 3.2 rad/s within 2.4 s on the X-Cell SITL.
 """
 from __future__ import annotations
 
@@ -39,7 +48,9 @@ from heliflight.types import ControlCommand, ObserverStatus, Reference, StateEst
 AFLC_GAINS = {
     "translation_poles_1_s": Arr((4,), -1e3, -1e-3),
     "yaw_poles_1_s": Arr((2,), -1e3, -1e-3),
+    "rate_loop_tau_s": Arr((3,), 0.0, 1.0, required=False, default=[0.04, 0.04, 0.08]),
 }
+RATE_REF_BAND_RAD_S = 1.0  # |Omega_ref - Omega| limit of the rates-output rate trajectory
 register_controller_schema("aflc", Map(dict(AFLC_GAINS)))
 
 
@@ -153,20 +164,23 @@ def input_map_for(profile):
 class AFLCController:
     """AFLC of seed 002; ``_derivatives`` is the hook AADRC overrides with its ESO estimates."""
 
-    def __init__(self, input_map, translation_poles, yaw_poles, name: str = "aflc"):
+    def __init__(self, input_map, translation_poles, yaw_poles, name: str = "aflc",
+                 rate_loop_tau_s=(0.04, 0.04, 0.08)):
         self.name = name
         self.imap = input_map
         self.m = float(input_map.mass_kg)
         self.g = float(input_map.g_m_s2)
         self.k_pos = poly_from_poles(translation_poles)  # k0..k3
         self.k_yaw = poly_from_poles(yaw_poles)  # c0, c1
+        self.rate_tau = np.asarray(rate_loop_tau_s, dtype=float)
         self.tm_min, self.tm_max = input_map.thrust_range_n()
         self.reset()
 
     @classmethod
     def from_profile(cls, profile, name: str = "aflc") -> "AFLCController":
         s = profile.gains(name)
-        return cls(input_map_for(profile), s.translation_poles_1_s, s.yaw_poles_1_s, name=name)
+        return cls(input_map_for(profile), s.translation_poles_1_s, s.yaw_poles_1_s, name=name,
+                   rate_loop_tau_s=s.rate_loop_tau_s)
 
     # -- controller interface --------------------------------------------------------------
 
@@ -179,6 +193,7 @@ class AFLCController:
         self._u_prev = np.zeros(4)
         self._h = 0.02  # last control interval, s (the first step has none)
         self._tm_held = self.tm
+        self._rate_ref: np.ndarray | None = None
 
     def feedback_applied(self, u_applied_rad) -> None:
         self._u_prev = np.asarray(u_applied_rad, dtype=float)
@@ -188,6 +203,14 @@ class AFLCController:
         return ObserverStatus(names=(), d_hat=np.zeros(0), d_hat_dot=np.zeros(0))
 
     # -- internals -----------------------------------------------------------------------
+
+    def _rates_setpoint(self, rates_frd, omega_dot, h: float) -> np.ndarray:
+        """Rates-output setpoint Omega_ref + tau Omega' (module docstring), Omega_ref advanced over h."""
+        if self._rate_ref is None:
+            self._rate_ref = np.array(rates_frd, dtype=float)
+        ref = self._rate_ref + h * omega_dot
+        self._rate_ref = np.clip(ref, rates_frd - RATE_REF_BAND_RAD_S, rates_frd + RATE_REF_BAND_RAD_S)
+        return self._rate_ref + self.rate_tau * omega_dot
 
     def _advance_thrust(self, dt_s: float) -> None:
         """TM'' held over the last interval (exact double integration), then the anti-windup clamp."""
@@ -272,7 +295,7 @@ class AFLCController:
         return ControlCommand(
             u_rad=u,
             u_unsat_rad=u_unsat,
-            rates_sp_frd_rad_s=est.rates_frd_rad_s + omega_dot * h,  # rates reached over the step
+            rates_sp_frd_rad_s=self._rates_setpoint(est.rates_frd_rad_s, omega_dot, h),
             thrust_per_mass_m_s2=self.tm / m,
             saturated=tuple(bool(v) for v in (u != u_unsat)),
         )
