@@ -32,13 +32,16 @@ def rms(v: np.ndarray) -> float | None:
 
 
 def tracking_error(pos: Signal, ref: Signal) -> tuple[np.ndarray, np.ndarray]:
-    """(t, pos - ref) on the reference's time base, pos linearly interpolated (same base: exact)."""
+    """(t, ref - pos) on the reference's time base, pos linearly interpolated (same base: exact).
+
+    Desired minus actual, the sign convention of the laws (seed 000, Sec. 3.2) and ``heliflight sim``.
+    """
     if len(pos.t_s) == len(ref.t_s) and np.array_equal(pos.t_s, ref.t_s):
-        return ref.t_s, pos.values - ref.values
+        return ref.t_s, ref.values - pos.values
     inside = (ref.t_s >= pos.t_s[0]) & (ref.t_s <= pos.t_s[-1])
     t = ref.t_s[inside]
     p = np.column_stack([np.interp(t, pos.t_s, pos.values[:, k]) for k in range(3)])
-    return t, p - ref.values[inside]
+    return t, ref.values[inside] - p
 
 
 def axis_errors(err: np.ndarray, labels=AXES) -> tuple[dict, dict]:

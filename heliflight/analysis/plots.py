@@ -110,7 +110,7 @@ def plot_error(logs: Sequence[LogData], path: str) -> str | None:
         ax.axhline(0, color="k", lw=0.5)
     axs[0].legend(fontsize=7)
     axs[-1].set_xlabel("t [s]")
-    axs[0].set_title(_title(have, "position error (estimate - reference)"))
+    axs[0].set_title(_title(have, "position error (reference - estimate)"))
     return _save(fig, path)
 
 
