@@ -80,6 +80,7 @@ class BridgeConfig:
     rate_check_s: float = 1.0
     source: str = "hardware"
     slew_full_travel_s: float = 0.2  # actuator slew limit: full travel in this time (servo speed class)
+    input_delay_s: float = 0.0  # telemetry latency + actuator delay: observers pair inputs with measurements
 
 
 @dataclass
@@ -400,6 +401,8 @@ class Bridge:
             target_mode="GUIDED" if self.flavour == "ardupilot" else "OFFBOARD",
             t_stream0=self.estimator.position_time_s, last_t=self.estimator.position_time_s,
         )
+        if f.ctrl is not None and cfg.input_delay_s > 0 and hasattr(f.ctrl, "set_measurement_delay"):
+            f.ctrl.set_measurement_delay(cfg.input_delay_s)
         if cfg.lockstep:
             self._quiet_position_stream()
             f.last_t = self.estimator.position_time_s

@@ -113,3 +113,38 @@ def test_observer_model_terms_match_applied_input():
     np.testing.assert_allclose(ctrl._h_prev, ctrl._model_terms(ctrl._x_prev, ctrl._u_prev), rtol=1e-12)
     ctrl.feedback_applied([0.0, 0.01, -0.01, 0.0])  # a mixer clipped the command
     np.testing.assert_allclose(ctrl._h_prev, ctrl._model_terms(ctrl._x_prev, [0.0, 0.01, -0.01, 0.0]))
+
+
+def test_measurement_delay_pairs_measurements_with_the_input_acting_then():
+    """With a known input-to-measurement delay the observers' model term h uses the input that
+    acted at the measured instant (ZOH), not the newest command (the bridge sets the delay:
+    telemetry latency + servo delay and lag)."""
+    from heliflight.control.registry import make_controller
+    from heliflight.sim import estimate_from_state
+
+    prof = load_profile("xcell60_wang2019")
+    ctrl = make_controller("bbs-gpio", prof)
+    ctrl.reset()
+    ctrl.set_measurement_delay(0.04)
+    seen = []
+    bank_update = ctrl._bank.update
+    ctrl._bank.update = lambda meas, h, dt: (seen.append(list(h)), bank_update(meas, h, dt))[1]
+    ref = make_scenario("wang2019").trajectory(12.0)
+    dt = 0.01
+    xs = [0.1, 0.2, -3, 0.3, 0.1, -0.2, 0.05, -0.04, 0.3, 0.1, -0.2, 0.15]
+    applied = []
+    for k in range(9):
+        ctrl.update(estimate_from_state(k * dt, xs), ref, dt)
+        u = [0.001 * k, 0.002 * k, -0.001 * k, 0.0005 * k]
+        ctrl.feedback_applied(u)  # what the servos did from t = k dt
+        applied.append(u)
+    # update k (t = k dt) predicts over the previous interval, whose measurement is the state at
+    # (k - 1) dt - 40 ms: the input applied at step k - 5 (zero before the history starts)
+    for k in range(1, 9):
+        u_then = applied[k - 5] if k >= 5 else [0.0, 0.0, 0.0, 0.0]
+        np.testing.assert_allclose(seen[k - 1], ctrl._model_terms(xs, u_then), rtol=1e-12, atol=1e-15)
+    ctrl.set_measurement_delay(0.0)
+    ctrl.update(estimate_from_state(0.09, xs), ref, dt)
+    np.testing.assert_allclose(seen[-1], ctrl._model_terms(xs, applied[-1]), rtol=1e-12)
+    with pytest.raises(ValueError):
+        ctrl.set_measurement_delay(-0.1)

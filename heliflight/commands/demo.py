@@ -64,6 +64,14 @@ def flight_metrics(res, controller: str, scenario: str, wall_time_s: float) -> d
     return m
 
 
+def input_delay_for(profile, latency_s: float) -> float:
+    """Known input-to-measurement delay of a SITL flight: telemetry latency + servo delay + lag."""
+    if latency_s <= 0.0:
+        return 0.0
+    s = profile.sitl
+    return latency_s + float(s.get("servo_delay_s", 0.0)) + float(s.get("servo_lag_s", 0.0))
+
+
 def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=100.0, controller="bbs-gpio",
                      duration_s=80.0, lockstep=False, record_path=None, seed=0, noise=None, latency_s=None,
                      scenario="wang2019", mission="figure8", log=print, sim_kwargs=None, bridge_kwargs=None,
@@ -90,9 +98,11 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
             sim.set_param("GUID_OPTIONS", 8)  # direct-thrust collective, as a user sets it for rates output
         if on_start is not None:
             on_start(sim)
+        bkw = {"input_delay_s": input_delay_for(profile, kw["latency_s"])}
+        bkw.update(bridge_kwargs or {})
         cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{sim.tcp_port}", mission=mission, output=output, rate_hz=rate_hz,
                            controller=controller, record_path=record_path, arm=True, lockstep=lockstep,
-                           duration_s=duration_s, source="sitl", **(bridge_kwargs or {}))
+                           duration_s=duration_s, source="sitl", **bkw)
         if lockstep:  # the SITL waits for our setpoint: ask its thread (exact)
             def truth():
                 return sim.true_state(), sim.true_disturbances()

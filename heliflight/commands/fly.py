@@ -27,6 +27,9 @@ def register(sub) -> None:
                    help="yaw reference: current heading or the mission's own (auto: mission for figure8)")
     p.add_argument("--slew-full-travel-s", type=float, default=0.2,
                    help="actuator slew limit: full travel in this many seconds (match the servos; default 0.2)")
+    p.add_argument("--input-delay-ms", type=float, default=0.0,
+                   help="known delay from a command to its effect in the telemetry (telemetry latency + servo "
+                        "delay and lag, ms): the observers pair each measurement with the input acting then")
     p.add_argument("--lockstep", action="store_true", help="drive the loop by the SITL's lockstep telemetry")
     p.add_argument("--json", default=None, help="write loop statistics and the outcome as JSON")
     p.set_defaults(func=run)
@@ -42,6 +45,8 @@ def run(args) -> int:
         raise UserError(f"--rate must be in (0, 400] Hz, got {args.rate:g}")
     if args.controller not in FACTORIES:
         raise UserError(f"unknown controller '{args.controller}'; available: {sorted(FACTORIES)}")
+    if not 0.0 <= args.input_delay_ms < 500.0:
+        raise UserError(f"--input-delay-ms must be in [0, 500) ms, got {args.input_delay_ms:g}")
     if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
         raise UserError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt:g}")
     profile = load_profile(args.profile)
@@ -56,6 +61,7 @@ def run(args) -> int:
         baud=args.baud, record_path=args.record, arm=args.arm, takeoff_alt_m=args.takeoff_alt, lockstep=args.lockstep,
         duration_s=args.duration, yaw=args.yaw, fallback_mode=args.fallback,
         telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
+        input_delay_s=args.input_delay_ms * 1e-3,
     )
     try:
         gc.collect()

@@ -88,6 +88,7 @@ class BBSController:
         u_max_rad,
         observer_init: str = "measured",
         name: str | None = None,
+        measurement_delay_s: float = 0.0,
     ):
         self.params = params
         self.gains = gains
@@ -118,6 +119,7 @@ class BBSController:
             raise ValueError("estimator must be 'gpio' or 'do'")
         self._a = a
         self._b = b
+        self.measurement_delay_s = float(measurement_delay_s)
         self.reset()
 
     @classmethod
@@ -132,8 +134,18 @@ class BBSController:
 
     # -- controller interface --------------------------------------------------------------
 
+    def set_measurement_delay(self, delay_s: float) -> None:
+        """Known age of the state estimate (telemetry latency). The observers then pair each
+        measurement with the input that acted at the measured instant, not the newest one:
+        otherwise the input-to-measurement lag reads as a fast disturbance that the composite
+        term feeds back (a roll oscillation at ~1 Hz with 20 ms latency and servo lag)."""
+        if not (0.0 <= delay_s < 1.0):
+            raise ValueError(f"measurement delay must be in [0, 1) s, got {delay_s}")
+        self.measurement_delay_s = float(delay_s)
+
     def reset(self) -> None:
         """Forget all history; the next update initialises the observers from its measurement."""
+        self._u_hist: list[tuple[float, list[float]]] = []  # (t_s, applied input) of recent steps
         self.internals: tuple = ()
         """(R1*, R1*', Omega1*, Omega1*') of the last update (seed 000 eqs. 30, 33), for diagnostics."""
         self._x_prev: list[float] | None = None
@@ -142,6 +154,8 @@ class BBSController:
     def feedback_applied(self, u_applied_rad) -> None:
         """A lower layer (mixer, actuator limits) applied a different input: observers use it."""
         self._u_prev = [float(v) for v in u_applied_rad]
+        if self._u_hist:
+            self._u_hist[-1] = (self._u_hist[-1][0], self._u_prev)
         if self._x_prev is not None:
             self._h_prev = self._model_terms(self._x_prev, self._u_prev)
 
@@ -212,12 +226,28 @@ class BBSController:
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         """One control step; ``dt_s`` is the time since the previous call (ignored on the first)."""
         xs = self._state_list(est)
+        if self.measurement_delay_s > 0.0 and self._x_prev is not None:
+            self._h_prev = self._model_terms(self._x_prev, self._input_at(est.t_s - dt_s - self.measurement_delay_s))
         self._update_observers(xs, dt_s)
         cmd = self._law(xs, ref)
         self._x_prev = xs
         self._u_prev = cmd.u_rad.tolist()
         self._h_prev = self._h_next
+        if self.measurement_delay_s > 0.0:
+            self._u_hist.append((est.t_s, self._u_prev))
+            while len(self._u_hist) > 2 and self._u_hist[1][0] <= est.t_s - self.measurement_delay_s - 0.5:
+                self._u_hist.pop(0)
         return cmd
+
+    def _input_at(self, t_s: float) -> list[float]:
+        """The applied input that was acting at time t_s (zero-order hold; before history: trim)."""
+        u = [0.0, 0.0, 0.0, 0.0]
+        for t_k, u_k in self._u_hist:
+            if t_k <= t_s + 1e-9:
+                u = u_k
+            else:
+                break
+        return u
 
     def _law(self, xs: list[float], ref: Reference) -> ControlCommand:  # noqa: C901 (one equation chain)
         pr, G = self.params, self.gains
