@@ -7,14 +7,12 @@ structured dtype. Times are ``TimeUS`` (or ``TimeMS``) from the first message.
 """
 from __future__ import annotations
 
-import mmap
-import os
 from dataclasses import dataclass
 
 import numpy as np
 from pymavlink import mavutil
 
-from heliflight.analysis.series import LogData, Progress, Series, Signal, Signals, signal_from
+from heliflight.analysis.series import LogData, Progress, load_mapped, Series, Signal, Signals, signal_from
 
 HEAD = b"\xa3\x95"
 FMT_ID = 128
@@ -62,14 +60,7 @@ def _parse_fmt(buf, pos: int) -> Fmt:
 
 
 def load_dataflash(path: str, progress: bool = False) -> LogData:
-    size = os.path.getsize(path)
-    log = LogData(path=path, format="dataflash", file_size=size)
-    if size == 0:
-        log.problem = "empty file"
-        return log
-    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
-        _read(buf, size, log, Progress(f"reading {path}", size, force=progress))
-    return log
+    return load_mapped(path, "dataflash", _read, progress)
 
 
 def _read(buf, size: int, log: LogData, prog: Progress) -> None:

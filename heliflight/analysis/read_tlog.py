@@ -7,15 +7,13 @@ Packet loss comes from sequence-number gaps per (system, component).
 """
 from __future__ import annotations
 
-import mmap
-import os
 import struct
 
 import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from heliflight.analysis.series import LogData, Progress, Signal, Signals, SeriesBuilder, signal_from
+from heliflight.analysis.series import LogData, Progress, load_mapped, Signal, Signals, SeriesBuilder, signal_from
 
 TS = struct.Struct(">Q")
 STX_V1, STX_V2 = 0xFE, 0xFD
@@ -48,14 +46,7 @@ def _numeric_layout(msg) -> list[tuple[str, str, int]]:
 
 
 def load_tlog(path: str, progress: bool = False) -> LogData:
-    size = os.path.getsize(path)
-    log = LogData(path=path, format="tlog", file_size=size)
-    if size == 0:
-        log.problem = "empty file"
-        return log
-    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
-        _scan(buf, size, log, Progress(f"reading {path}", size, force=progress))
-    return log
+    return load_mapped(path, "tlog", _scan, progress)
 
 
 def _scan(buf, size: int, log: LogData, prog: Progress) -> None:

@@ -204,3 +204,18 @@ class Progress:
         if self.shown:
             self.stream.write("\r" + " " * (len(self.label) + 42) + "\r")
             self.stream.flush()
+
+
+def load_mapped(path: str, fmt: str, parse, progress: bool = False) -> LogData:
+    """Memory-map ``path`` and run ``parse(buf, size, log, prog)`` on it (empty file: a problem)."""
+    import mmap
+    import os
+
+    size = os.path.getsize(path)
+    log = LogData(path=path, format=fmt, file_size=size)
+    if size == 0:
+        log.problem = "empty file"
+        return log
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+        parse(buf, size, log, Progress(f"reading {path}", size, force=progress))
+    return log
