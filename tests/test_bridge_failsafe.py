@@ -17,10 +17,10 @@ import pytest
 
 from bridge_helpers import profile_with
 from heliflight.bridge import Bridge, BridgeConfig
-from heliflight.link import mavutil
+from heliflight.bridge.link import mavutil
 from heliflight.profile import load_profile
 from heliflight.recorder import read_record
-from heliflight.safety import State
+from heliflight.bridge.safety import State
 from sitl.simulator import Simulator
 
 RATE_HZ = 100.0

@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from heliflight import link as L
-from heliflight.link import Link, LinkError
+from heliflight.bridge import link as L
+from heliflight.bridge.link import Link, LinkError
 
 mavutil = L.mavutil
 mav = L.mavlink

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from heliflight.loop import FixedRateScheduler, LockstepScheduler
+from heliflight.bridge.loop import FixedRateScheduler, LockstepScheduler
 
 
 class FakeClock:

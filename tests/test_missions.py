@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from heliflight.missions import MissionError, Waypoints, check_envelope, make_mission
-from heliflight.safety import Envelope
+from heliflight.bridge.missions import MissionError, Waypoints, check_envelope, make_mission
+from heliflight.bridge.safety import Envelope
 
 START = np.array([3.0, -2.0, -4.0])
 

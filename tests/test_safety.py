@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from heliflight.estimate import Estimator
-from heliflight.link import Attitude, AttitudeQuaternion, LocalPosition
+from heliflight.bridge.estimate import Estimator
+from heliflight.bridge.link import Attitude, AttitudeQuaternion, LocalPosition
 from heliflight.profile import load_profile
-from heliflight.safety import (
+from heliflight.bridge.safety import (
     Action, CycleInputs, Envelope, FailsafeMonitor, OutputLimiter, State, input_limiter, rates_limiter,
 )
 from heliflight.types import StateEstimate

@@ -50,7 +50,7 @@ def run(args) -> int:
     if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
         raise UserError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt:g}")
     profile = load_profile(args.profile)
-    from heliflight.missions import MissionError, make_mission
+    from heliflight.bridge.missions import MissionError, make_mission
 
     try:  # validate the mission (file) before touching the vehicle; it is rebuilt at take-over
         make_mission(args.mission, (0.0, 0.0, 0.0), 0.0, args.duration, args.yaw)

@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from heliflight.frames import wrap_pi
-from heliflight.safety import Envelope
+from heliflight.bridge.safety import Envelope
 from heliflight.trajectory import Circle, ClimbingFigureEight, Hover, Trajectory, starting_at
 
 BUILTIN = ("hover", "figure8", "circle")

@@ -24,15 +24,15 @@ from typing import Callable
 import numpy as np
 
 from heliflight.control.registry import make_controller
-from heliflight.estimate import Estimator
-from heliflight.link import (
+from heliflight.bridge.estimate import Estimator
+from heliflight.bridge.link import (
     Attitude, AttitudeQuaternion, CommandAck, Heartbeat, LocalPosition, Link, LinkError, OUR_COMPID, OUR_SYSID,
     ParamValue, StatusText, canonical_mode, mavlink,
 )
-from heliflight.loop import FixedRateScheduler, LockstepScheduler
-from heliflight.missions import MissionError, check_envelope, make_mission
-from heliflight.output import Output
-from heliflight.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor, State
+from heliflight.bridge.loop import FixedRateScheduler, LockstepScheduler
+from heliflight.bridge.missions import MissionError, check_envelope, make_mission
+from heliflight.bridge.output import Output
+from heliflight.bridge.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor, State
 from heliflight.types import DISTURBANCE_NAMES, INPUT_NAMES
 
 GUID_OPTIONS_DIRECT_THRUST = 8  # ArduPilot GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is collective

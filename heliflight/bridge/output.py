@@ -8,7 +8,7 @@
   law (``feedback_applied``) so its observers do not wind up.
 - ``position``: the autopilot's own position controller (baseline), SET_POSITION_TARGET_LOCAL_NED
   with the reference's position, velocity, acceleration and yaw; no law involved.
-Every value passes a saturation and slew limiter (``heliflight.safety``) and a finiteness check
+Every value passes a saturation and slew limiter (``heliflight.bridge.safety``) and a finiteness check
 before it can be sent.
 """
 from __future__ import annotations
@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from heliflight.link import Link
+from heliflight.bridge.link import Link
 from heliflight.mixing import ActuatorMap
-from heliflight.safety import Envelope, input_limiter, rates_limiter
+from heliflight.bridge.safety import Envelope, input_limiter, rates_limiter
 from heliflight.types import ControlCommand, Reference
 
 OUTPUT_MODES = ("rates", "actuators", "position")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from heliflight.frames import euler_from_quaternion
-from heliflight.link import Attitude, AttitudeQuaternion, LocalPosition
+from heliflight.bridge.link import Attitude, AttitudeQuaternion, LocalPosition
 from heliflight.types import StateEstimate
 
 
