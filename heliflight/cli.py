@@ -14,6 +14,7 @@ COMMAND_MODULES = [
     "heliflight.commands.sim",
     "heliflight.commands.sitl",
     "heliflight.commands.fly",
+    "heliflight.commands.setup",
     "heliflight.commands.demo",
     "heliflight.commands.analyze",
     "heliflight.commands.compare",

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import select
+import struct
 import termios
 import time
 from dataclasses import dataclass
@@ -106,6 +107,9 @@ class CommandAck:
 class ParamValue:
     name: str
     value: float
+    param_type: int = 9  # MAV_PARAM_TYPE (9 = REAL32)
+    index: int = -1
+    count: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,10 +186,67 @@ def convert(msg) -> Message | None:
         pid = msg.param_id
         if isinstance(pid, bytes):
             pid = pid.decode(errors="replace")
-        return ParamValue(pid.rstrip("\x00"), float(msg.param_value))
+        return ParamValue(pid.rstrip("\x00"), float(msg.param_value), int(msg.param_type), int(msg.param_index),
+                          int(msg.param_count))
     if name == "BAD_DATA":
         return None
-    return Other(name)
+    return _convert_setup(msg) or Other(name)
+
+
+# --- setup and servo-level output: servo outputs, MAVLink FTP --------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class ServoOutputRaw:
+    """SERVO_OUTPUT_RAW (36): what the autopilot drives on its outputs; ``pwm_us[i]`` = channel i+1 (1..16)."""
+
+    time_usec: int
+    port: int
+    pwm_us: tuple[int, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class FileTransfer:
+    """FILE_TRANSFER_PROTOCOL (110): the raw 251-byte payload (decoded by ``heliflight.bridge.mavftp``)."""
+
+    target_system: int
+    target_component: int
+    payload: bytes
+
+
+Message = Message | ServoOutputRaw | FileTransfer
+
+
+def _convert_setup(msg) -> Message | None:
+    name = msg.get_type()
+    if name == "SERVO_OUTPUT_RAW":
+        pwm = tuple(int(getattr(msg, f"servo{i}_raw", 0) or 0) for i in range(1, 17))
+        return ServoOutputRaw(int(msg.time_usec), int(msg.port), pwm)
+    if name == "FILE_TRANSFER_PROTOCOL":
+        return FileTransfer(int(msg.target_system), int(msg.target_component), bytes(msg.payload))
+    return None
+
+
+def float_of_param(value: float, param_type: int, bytewise: bool) -> float:
+    """PARAM_VALUE.param_value -> the parameter's value. PX4 encodes integers byte-wise (the int's bytes
+    in the float field, MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); ArduPilot casts to float."""
+    fmt = _PARAM_INT_FORMATS.get(param_type)
+    if not bytewise or fmt is None:
+        return float(value)
+    raw = struct.pack("<f", value)
+    return float(struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0])
+
+
+def param_of_float(value: float, param_type: int, bytewise: bool) -> float:
+    """Inverse of ``float_of_param``: the float to put in PARAM_SET.param_value."""
+    fmt = _PARAM_INT_FORMATS.get(param_type)
+    if not bytewise or fmt is None:
+        return float(value)
+    raw = struct.pack(fmt, int(round(value))).ljust(4, b"\x00")
+    return struct.unpack("<f", raw)[0]
+
+
+_PARAM_INT_FORMATS = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}  # MAV_PARAM_TYPE_UINT8..INT32
 
 
 # --- serial without pyserial ------------------------------------------------------------------
@@ -385,6 +446,36 @@ class Link:
             mavlink.MAV_FRAME_LOCAL_NED, 0, x, y, z, vx, vy, vz, ax, ay, az, float(yaw_rad), float(yaw_rate_rad_s),
         )
         self.sent += 1
+
+    # -- setup and servo-level output --
+    def send_servo_pwm(self, pwm_by_ch: dict[int, int]) -> None:
+        """SET_ACTUATOR_CONTROL_TARGET (139), group_mlx 0, controls[i] = PWM (us) of servo output i+1 for
+        ``heliflight_act.lua``; channels not given are NaN (left to the autopilot's mixer)."""
+        controls = [math.nan] * 8
+        for ch, pwm in pwm_by_ch.items():
+            if not 1 <= int(ch) <= 8:
+                raise ValueError(f"servo channel {ch}: the Lua actuator path serves channels 1..8")
+            controls[int(ch) - 1] = float(pwm)
+        self._m.mav.set_actuator_control_target_send(
+            int(self._clock() * 1e6), 0, self.target_system, self.target_component, controls)
+        self.sent += 1
+
+    def set_param(self, name: str, value: float, param_type: int = mavlink.MAV_PARAM_TYPE_REAL32) -> None:
+        """PARAM_SET; the autopilot answers with PARAM_VALUE (its value after the write)."""
+        self._m.mav.param_set_send(self.target_system, self.target_component, name.encode(), float(value),
+                                   int(param_type))
+
+    def request_param_list(self) -> None:
+        self._m.mav.param_request_list_send(self.target_system, self.target_component)
+
+    def reboot(self) -> None:
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (246), param1 = 1: reboot the autopilot."""
+        self.command_long(mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1.0)
+
+    def send_ftp(self, payload: bytes) -> None:
+        """FILE_TRANSFER_PROTOCOL (110) to the autopilot, target_network 0."""
+        data = bytes(payload).ljust(251, b"\x00")[:251]
+        self._m.mav.file_transfer_protocol_send(0, self.target_system, self.target_component, data)
 
     def close(self) -> None:
         try:

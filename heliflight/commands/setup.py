@@ -1,0 +1,56 @@
+"""``heliflight setup``: check (and with --apply, make) an autopilot ready for offboard flight."""
+from __future__ import annotations
+
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("setup", help="show and apply the autopilot parameters (and ArduPilot Lua script) "
+                                     "that offboard flight with an output needs")
+    p.add_argument("--connect", required=True,
+                   help="udpin:0.0.0.0:14550 | udpout:HOST:PORT | tcp:HOST:PORT | serial device (/dev/ttyACM0)")
+    p.add_argument("--profile", required=True, help="airframe profile YAML (or a name in hardware_profiles/)")
+    p.add_argument("--output", choices=("rates", "actuators", "position"), default="rates",
+                   help="the output `heliflight fly` will use (default rates)")
+    p.add_argument("--baud", type=int, default=921600, help="serial baud rate (default 921600)")
+    p.add_argument("--apply", action="store_true",
+                   help="write the parameters, upload the script, reboot if needed, and check again")
+    p.add_argument("--yes", action="store_true", help="with --apply: do not ask for confirmation")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from heliflight.bridge import setup as S
+    from heliflight.bridge.link import Link, LinkError
+    from heliflight.cli import UserError
+    from heliflight.profile import load_profile
+
+    profile = load_profile(args.profile)
+    channels = swash = None
+    if profile.actuators is not None:
+        channels = dict(profile.actuators.channels)
+        swash = profile.actuators.swashplate
+    elif args.output == "actuators":
+        raise UserError(f"{profile.source_path}: --output actuators needs the profile's 'actuators' section")
+    if args.apply and not args.yes:
+        if not sys.stdin.isatty():
+            raise UserError("--apply changes the autopilot: add --yes when not running in a terminal")
+        if input(f"apply changes to the autopilot at {args.connect}? [y/N] ").strip().lower() not in ("y", "yes"):
+            print("nothing applied")
+            return 1
+
+    def open_link():
+        return Link(args.connect, args.baud)
+
+    try:
+        open_link().close()  # fail fast with a clear line on a bad connection string
+    except LinkError as exc:
+        raise UserError(str(exc)) from None
+    try:
+        rep = S.run_setup(open_link, None, args.output, channels, swash, args.apply)
+    except LinkError as exc:
+        print(f"heliflight setup: {exc}", file=sys.stderr)
+        return 1
+    for p in rep.problems:
+        print(f"not set up: {p}")
+    return 0 if rep.ok else 1
