@@ -87,7 +87,7 @@ local function handle(msg)
     return         -- with an invalid timeout commands are drained and nothing applied
   end
   local payload = string.sub(msg, 13, 12 + len) .. PAD
-  local c1, c2, c3, c4, c5, c6, c7, c8, group, target_system = string.unpack("<I8ffffffffBB", payload)
+  local _, c1, c2, c3, c4, c5, c6, c7, c8, group, target_system = string.unpack("<I8ffffffffBB", payload)
   if group ~= 0 or target_system ~= sysid then
     return
   end
