@@ -3,9 +3,11 @@
 - ``rates``: SET_ATTITUDE_TARGET with the law's virtual rate controls p*, q* (horizontal block
   step, seed 000 eq. 33) and r* (yaw loop, eq. 26) and thrust = collective 0..1 of the law's dcol
   (``ActuatorMap.thrust01_from_dcol``; ArduPilot with GUID_OPTIONS bit 3, PX4 normalised thrust).
-- ``actuators``: the full law's u_rad through ``heliflight.mixing`` to RC_CHANNELS_OVERRIDE PWM
-  (ArduPilot) or MAV_CMD_DO_SET_ACTUATOR servo norms (PX4); the realised input goes back to the
-  law (``feedback_applied``) so its observers do not wind up.
+- ``actuators``: the full law's u_rad through ``heliflight.mixing`` to servo PWM per output channel
+  in SET_ACTUATOR_CONTROL_TARGET for ``heliflight_act.lua`` (ArduPilot; docs/setup.md) or
+  MAV_CMD_DO_SET_ACTUATOR servo norms (PX4); the realised input goes back to the law
+  (``feedback_applied``) so its observers do not wind up. (RC_CHANNELS_OVERRIDE 1-4 would be stick
+  input on ArduPilot, ignored in GUIDED: not a servo path.)
 - ``position``: the autopilot's own position controller (baseline), SET_POSITION_TARGET_LOCAL_NED
   with the reference's position, velocity, acceleration and yaw; no law involved.
 Every value passes a saturation and slew limiter (``heliflight.bridge.safety``) and a finiteness check
@@ -29,7 +31,7 @@ OUTPUT_MODES = ("rates", "actuators", "position")
 class Setpoint:
     """One cycle's output: what is sent, and what the law should be told was applied."""
 
-    kind: str  # rates | rc | px4_actuators | position
+    kind: str  # rates | servo_pwm | px4_actuators | position
     rates_frd_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
     thrust01: float = 0.0
     pwm_us: dict | None = None
@@ -41,8 +43,8 @@ class Setpoint:
     def send(self, link: Link, time_boot_ms: int) -> None:
         if self.kind == "rates":
             link.send_rates(time_boot_ms, self.rates_frd_rad_s, self.thrust01)
-        elif self.kind == "rc":
-            link.send_rc_override(self.pwm_us)
+        elif self.kind == "servo_pwm":
+            link.send_servo_pwm(self.pwm_us)
         elif self.kind == "px4_actuators":
             link.send_actuators_px4(self.servo_norm)
         else:
@@ -87,7 +89,7 @@ class Output:
             u, sat_lim = self.u_limiter.limit(cmd.u_rad, dt_s)
             mix = self.amap.mix(u)
             sat = tuple(a or b for a, b in zip(sat_lim, mix.saturated))
-            kind = "rc" if self.flavour == "ardupilot" else "px4_actuators"
+            kind = "servo_pwm" if self.flavour == "ardupilot" else "px4_actuators"
             sp = Setpoint(kind, pwm_us=dict(mix.pwm_us), servo_norm=np.asarray(mix.servo_norm, dtype=float),
                           u_applied_rad=np.asarray(mix.u_applied_rad, dtype=float), saturated=sat)
         else:
@@ -102,6 +104,6 @@ class Output:
         return self.last
 
     def release(self, link: Link) -> None:
-        """After the last setpoint: hand RC override channels back (ArduPilot actuators)."""
-        if self.mode == "actuators" and self.flavour == "ardupilot":
-            link.release_rc_override(self.amap.channels)
+        """After the last setpoint: nothing to send. ArduPilot's servos return to its mixer when
+        HFA_TIMEOUT_MS passes without a setpoint (heliflight_act.lua); PX4 leaves offboard itself."""
+        self.last = None
