@@ -107,7 +107,7 @@ def test_servo_path_follows_within_two_cycles_and_hands_back(firmwares):
         while not ops.ready_seen() and time.monotonic() < end:
             ops.pump(0.1)
         assert ops.ready_seen(), "no 'heliflight_act: ready' on a new connection"
-        link.request_message_interval("SERVO_OUTPUT_RAW", RATE_HZ)
+        link.request_message_interval("SERVO_OUTPUT_RAW", 2 * RATE_HZ)  # a 100 Hz request gives ~67 Hz here
         results = {}
         for ch in (4, 1):
             link.send_heartbeat()

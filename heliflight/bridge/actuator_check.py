@@ -7,7 +7,8 @@ stop, and verify the firmware's mixer has the channel back within HFA_TIMEOUT_MS
 
 Driven by small callables (``ActuatorOps``) so it runs over a live link or a test double; the delays
 are measured on the host clock at SERVO_OUTPUT_RAW arrival (so they include the telemetry latency and
-the SERVO_OUTPUT_RAW period: stream that at >= the setpoint rate).
+the SERVO_OUTPUT_RAW period: stream that at twice the setpoint rate; on ArduPilot 4.5.7 SITL a
+100 Hz request gives ~67 Hz, a 200 Hz request 200 Hz).
 """
 from __future__ import annotations
 
@@ -145,7 +146,8 @@ def ops_from_link(link, clock: Callable[[], float] | None = None,
                 return
             if isinstance(m, ServoOutputRaw):
                 state["servo"] = (clk(), m.pwm_us)
-            elif isinstance(m, StatusText) and m.text.startswith(READY_TEXT):
+                return
+            if isinstance(m, StatusText) and m.text.startswith(READY_TEXT):
                 state["ready"] = True
             elif on_message is not None:
                 on_message(m)

@@ -1,0 +1,98 @@
+"""``heliflight setup``: the requirement tables (pure), the command against our SITL over real
+sockets, bad input. The firmware side (reboot, FTP, the Lua script) is tests/test_firmware_actuators.py."""
+from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
+
+import pytest
+
+from heliflight.bridge.setup import required_params, script_bytes, setup_problems
+from heliflight.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+PROFILE = str(ROOT / "hardware_profiles" / "xcell60_wang2019.yaml")
+CHANNELS = {"swash1": 1, "swash2": 2, "swash3": 3, "tail": 4}
+ARDUPILOT_FACTORY = {"FRAME_CLASS": 6, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0, "GUID_OPTIONS": 0, "SCR_ENABLE": 0,
+                     "SERVO1_FUNCTION": 33, "SERVO2_FUNCTION": 34, "SERVO3_FUNCTION": 35, "SERVO4_FUNCTION": 36}
+
+
+def test_required_params_per_autopilot_and_output():
+    assert required_params("ardupilot", "rates") == ["FRAME_CLASS", "GUID_TIMEOUT", "FS_GCS_ENABLE", "GUID_OPTIONS"]
+    act = required_params("ardupilot", "actuators", CHANNELS)
+    assert {"SCR_ENABLE", "HFA_TIMEOUT_MS", "SERVO1_FUNCTION", "SERVO4_FUNCTION"} <= set(act)
+    assert "GUID_OPTIONS" not in act
+    assert required_params("px4", "rates") == ["COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT"]
+    assert "PWM_MAIN_FUNC4" in required_params("px4", "actuators", CHANNELS)
+    with pytest.raises(ValueError, match="unknown output"):
+        required_params("ardupilot", "servo")
+
+
+def test_setup_problems_name_each_unmet_requirement():
+    probs = setup_problems("ardupilot", "rates", ARDUPILOT_FACTORY)
+    assert [p.split(" ")[0] for p in probs] == ["GUID_TIMEOUT", "FS_GCS_ENABLE", "GUID_OPTIONS"]
+    assert "bit 3 (8)" in probs[2]
+    ready = dict(ARDUPILOT_FACTORY, GUID_TIMEOUT=0.5, FS_GCS_ENABLE=5, GUID_OPTIONS=8 | 4)
+    assert setup_problems("ardupilot", "rates", ready) == []
+    assert setup_problems("ardupilot", "rates", dict(ready, FS_GCS_ENABLE=1)) == []  # RTL: the pilot's choice stays
+    assert setup_problems("ardupilot", "rates", dict(ready, FRAME_CLASS=1))[0].startswith("FRAME_CLASS = 1")
+    act = setup_problems("ardupilot", "actuators", dict(ready, SCR_ENABLE=1), CHANNELS)
+    assert act == [p for p in act if p.startswith("HFA_TIMEOUT_MS not readable (is heliflight_act.lua running?)")]
+    assert len(act) == 1
+    swapped = dict(ready, SCR_ENABLE=1, HFA_TIMEOUT_MS=100, SERVO4_FUNCTION=31)
+    assert setup_problems("ardupilot", "actuators", swapped, CHANNELS)[0].startswith("SERVO4_FUNCTION = 31")
+
+
+def test_the_lua_script_ships_as_package_data_and_speaks_the_protocol():
+    text = script_bytes().decode()
+    for needle in ("register_rx_msgid(MSGID_SET_ACTUATOR_CONTROL_TARGET)", "set_output_pwm_chan_timeout",
+                   '"TIMEOUT_MS", 100', "heliflight_act: ready, timeout %d ms", "PWM_MIN_US, PWM_MAX_US = 800, 2200"):
+        assert needle in text, needle
+    pyproject = (ROOT / "pyproject.toml").read_text()
+    assert '"bridge/lua/*.lua"' in pyproject
+
+
+def run_cli(*argv: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(list(argv))
+    return rc, out.getvalue(), err.getvalue()
+
+
+def test_setup_rates_against_our_sitl_applies_then_has_nothing_to_change():
+    from sitl.simulator import Simulator
+
+    with Simulator("xcell60_wang2019", flavour="ardupilot", noise="none") as sim:
+        conn = f"tcp:127.0.0.1:{sim.tcp_port}"
+        rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates")
+        assert rc == 1 and "run again with --apply" in out, out
+        rows = {ln.split()[0]: ln for ln in out.splitlines() if ln and ln.split()[0].isupper()}
+        assert "write" in rows["GUID_OPTIONS"] and "write" in rows["GUID_TIMEOUT"] and "ok" in rows["FRAME_CLASS"]
+        rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates", "--apply", "--yes")
+        assert rc == 0, out
+        assert "GUID_OPTIONS = 8 (read back)" in out and "rebooting" not in out  # no reboot for these
+        params = sim.autopilot.params
+        assert (params["GUID_OPTIONS"], params["GUID_TIMEOUT"], params["FS_GCS_ENABLE"]) == (8, 0.5, 5)
+        rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates", "--apply", "--yes")
+        assert rc == 0 and "nothing to change" in out, out
+
+
+def test_setup_refuses_apply_while_armed():
+    from sitl.simulator import Simulator
+
+    with Simulator("xcell60_wang2019", flavour="ardupilot", noise="none", start="air") as sim:
+        conn = f"tcp:127.0.0.1:{sim.tcp_port}"
+        rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates", "--apply", "--yes")
+        assert rc == 1 and "refusing to change an armed vehicle" in out, out
+        assert sim.autopilot.params["GUID_OPTIONS"] == 0
+
+
+def test_bad_input_is_one_line_and_exit_2():
+    rc, _, err = run_cli("setup", "--connect", "bogus", "--profile", PROFILE)
+    assert rc == 2 and err.count("\n") == 1 and "connection 'bogus' not understood" in err
+    rc, _, err = run_cli("setup", "--connect", "tcp:127.0.0.1:9", "--profile", "no_such_profile.yaml")
+    assert rc == 2 and err.count("\n") == 1
+    with pytest.raises(SystemExit) as exc:
+        run_cli("setup", "--connect", "tcp:127.0.0.1:9", "--profile", PROFILE, "--output", "servo")
+    assert exc.value.code == 2
