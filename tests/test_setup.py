@@ -96,3 +96,15 @@ def test_bad_input_is_one_line_and_exit_2():
     with pytest.raises(SystemExit) as exc:
         run_cli("setup", "--connect", "tcp:127.0.0.1:9", "--profile", PROFILE, "--output", "servo")
     assert exc.value.code == 2
+
+
+def test_setup_px4_rates_against_our_sitl():
+    from sitl.simulator import Simulator
+
+    with Simulator("xcell60_wang2019", flavour="px4", noise="none") as sim:
+        conn = f"tcp:127.0.0.1:{sim.tcp_port}"
+        rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates", "--apply", "--yes")
+        assert rc == 0, out
+        assert sim.autopilot.params["NAV_DLL_ACT"] == 3 and sim.autopilot.params["COM_OF_LOSS_T"] == 1.0
+        rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates")
+        assert rc == 0 and "nothing to change" in out, out

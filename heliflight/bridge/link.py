@@ -214,7 +214,20 @@ class FileTransfer:
     payload: bytes
 
 
-Message = Message | ServoOutputRaw | FileTransfer
+@dataclass(frozen=True, slots=True)
+class AutopilotVersion:
+    """AUTOPILOT_VERSION (148): capabilities (MAV_PROTOCOL_CAPABILITY bits) and flight_sw_version."""
+
+    capabilities: int
+    flight_sw_version: int
+
+    @property
+    def param_bytewise(self) -> bool:
+        """Integer parameters travel byte-wise in the float field (PX4), not cast (ArduPilot)."""
+        return bool(self.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+
+
+Message = Message | ServoOutputRaw | FileTransfer | AutopilotVersion
 
 
 def _convert_setup(msg) -> Message | None:
@@ -224,6 +237,8 @@ def _convert_setup(msg) -> Message | None:
         return ServoOutputRaw(int(msg.time_usec), int(msg.port), pwm)
     if name == "FILE_TRANSFER_PROTOCOL":
         return FileTransfer(int(msg.target_system), int(msg.target_component), bytes(msg.payload))
+    if name == "AUTOPILOT_VERSION":
+        return AutopilotVersion(int(msg.capabilities), int(msg.flight_sw_version))
     return None
 
 
@@ -467,6 +482,10 @@ class Link:
 
     def request_param_list(self) -> None:
         self._m.mav.param_request_list_send(self.target_system, self.target_component)
+
+    def request_autopilot_version(self) -> None:
+        """MAV_CMD_REQUEST_MESSAGE (512) for AUTOPILOT_VERSION (148)."""
+        self.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
 
     def reboot(self) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (246), param1 = 1: reboot the autopilot."""

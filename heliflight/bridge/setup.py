@@ -174,6 +174,7 @@ class Session:
         self.param_types: dict[str, int] = {}
         self.statustext: list[str] = []
         self.ready_seen = False
+        self.bytewise: bool | None = None  # PARAM_VALUE integer encoding, from AUTOPILOT_VERSION
 
     def _handle(self, m) -> None:
         FileTransfer, Heartbeat, ParamValue, StatusText = self._types
@@ -186,11 +187,24 @@ class Session:
             if m.text.startswith(READY_TEXT):
                 self.ready_seen = True
         elif isinstance(m, ParamValue):
-            bytewise = self.hb is not None and self.hb.flavour == "px4"
             from heliflight.bridge.link import float_of_param
 
-            self.params[m.name] = float_of_param(m.value, m.param_type, bytewise)
+            self.params[m.name] = float_of_param(m.value, m.param_type, self._bytewise())
             self.param_types[m.name] = m.param_type
+
+    def _bytewise(self) -> bool:
+        if self.bytewise is not None:
+            return self.bytewise
+        return self.hb is not None and self.hb.flavour == "px4"  # PX4 encodes byte-wise, ArduPilot casts
+
+    def read_encoding(self, timeout_s: float = 1.5) -> None:
+        """Ask for AUTOPILOT_VERSION: its capabilities say how integer parameters are encoded."""
+        from heliflight.bridge.link import AutopilotVersion
+
+        self.link.request_autopilot_version()
+        m = self.pump(timeout_s, lambda m: isinstance(m, AutopilotVersion))
+        if m is not None:
+            self.bytewise = m.param_bytewise
 
     def pump(self, timeout_s: float, until: Callable[[object], bool] | None = None):
         end = time.monotonic() + timeout_s
@@ -232,9 +246,8 @@ class Session:
 
         ParamValue = self._types[2]
         ptype = self.param_types.get(name, 9)
-        bytewise = self.hb is not None and self.hb.flavour == "px4"
         for _ in range(attempts):
-            self.link.set_param(name, param_of_float(value, ptype, bytewise), ptype)
+            self.link.set_param(name, param_of_float(value, ptype, self._bytewise()), ptype)
             if self.pump(1.0, lambda m: isinstance(m, ParamValue) and m.name == name) is not None:
                 got = self.params[name]
                 if math.isclose(got, value, abs_tol=1e-4):
@@ -282,6 +295,8 @@ def _fmt(v: float | None) -> str:
 def plan(session: Session, flavour: str, output: str, channels, swashplate) -> tuple[list[Row], str | None, str | None]:
     """Rows of the diff table, the script state and folder (ArduPilot actuators only)."""
     reqs = requirements(flavour, output, channels, swashplate)
+    if session.bytewise is None:
+        session.read_encoding()
     session.read_params([r.name for r in reqs])
     rows: list[Row] = []
     for r in reqs:
