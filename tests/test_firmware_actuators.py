@@ -2,9 +2,11 @@
 
 Runs only with HELIFLIGHT_ARDUPILOT_SITL set (see tests/firmware.py). Each test has its own
 firmware instance and run directory, cold-booted (factory parameters), both booted in parallel.
-The servo test runs on the ground: the firmware drives the swash and tail outputs while disarmed
+One servo test runs on the ground: the firmware drives the swash and tail outputs while disarmed
 (measured: SERVO_OUTPUT_RAW follows the script disarmed and armed alike), so it checks both
-disarmed and armed with the motor interlock low (RC8 = 1000 by RC_CHANNELS_OVERRIDE, the test as pilot).
+disarmed and armed with the motor interlock low (RC8 = 1000 by RC_CHANNELS_OVERRIDE, the test as
+pilot). Another runs the check as the bridge will: in a GUIDED hover at 5 m after the firmware's own
+take-off (EKF ~40 s, rotor run-up 10 s: about 75 s, in parallel with the others).
 """
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ RELEASE_MARGIN_S = 0.06  # over HFA_TIMEOUT_MS: a SERVO_OUTPUT_RAW period, the T
 
 @pytest.fixture(scope="module")
 def firmwares(tmp_path_factory):
-    dirs = [tmp_path_factory.mktemp(f"fw{i}") for i in range(2)]
+    dirs = [tmp_path_factory.mktemp(f"fw{i}") for i in range(3)]
     fws = firmware.start_many(dirs)
     yield fws
     for fw in fws:
@@ -140,3 +142,72 @@ def test_servo_path_follows_within_two_cycles_and_hands_back(firmwares):
         assert r.follow_delay_s <= FOLLOW_MAX_S, name
         assert 0.1 - 0.02 <= r.release_delay_s <= 0.1 + RELEASE_MARGIN_S, name  # not before the timeout either
         assert r.samples_held >= 15, name  # held for most of the 0.3 s at 100 Hz
+
+
+def test_servo_path_in_guided_hover_as_before_take_over(firmwares):
+    from heliflight.bridge.actuator_check import ops_from_link, verify_actuator_path
+    from heliflight.bridge.link import Heartbeat, LocalPosition
+
+    fw = firmwares[2]
+    rc, text = setup_cli(fw.conn, "--output", "actuators", "--apply", "--yes")
+    assert rc == 0, text
+    link = _connect(fw.conn)
+    st = {"hb": None, "pos": None}
+
+    def on_message(m):
+        if isinstance(m, Heartbeat) and not m.is_gcs:
+            st["hb"] = m
+        elif isinstance(m, LocalPosition):
+            st["pos"] = m
+
+    ops = ops_from_link(link, on_message=on_message, ready_seen=None)
+    interlock = {"us": 1000}
+
+    def wait(sec, cond=lambda: False):
+        end = time.monotonic() + sec
+        while time.monotonic() < end and not cond():
+            if link.heartbeat_due(0.5):
+                link.send_heartbeat()
+                link.send_rc_override({8: interlock["us"], 3: 1500})
+            ops.pump(0.05)
+        return cond()
+
+    def height_m():
+        return -st["pos"].pos_ned_m[2] if st["pos"] is not None else float("nan")
+
+    try:
+        link.request_message_interval("LOCAL_POSITION_NED", 10)
+        link.request_message_interval("SERVO_OUTPUT_RAW", 2 * RATE_HZ)
+        # the EKF needs ~40 s from boot for a position the firmware takes off with
+        assert wait(70, lambda: st["pos"] is not None and time.monotonic() - fw.started_s > 48), fw.tail()
+        link.set_mode("ardupilot", "GUIDED")
+        assert wait(5, lambda: st["hb"] is not None and st["hb"].mode == "GUIDED"), fw.tail()
+        for _ in range(10):  # arm with the interlock low (ARMING_CHECK 0 in the overlay)
+            link.arm(True)
+            if wait(0.5, lambda: st["hb"].armed):
+                break
+        assert st["hb"].armed, fw.tail()
+        interlock["us"] = 2000  # rotor on: run-up ~10 s
+        wait(11)
+        link.takeoff(5.0)
+        assert wait(30, lambda: height_m() > 4.5), f"take-off stalled at {height_m():.1f} m\n{fw.tail()}"
+        wait(2)
+        results = {}
+        for ch in (4, 1):
+            link.send_rc_override({8: 2000, 3: 1500})
+            link.send_heartbeat()
+            results[f"hover ch{ch}"] = verify_actuator_path(ops, channel=ch, rate_hz=RATE_HZ, timeout_ms=100,
+                                                            margin_s=RELEASE_MARGIN_S)
+            wait(1)
+        h_end = height_m()
+        link.set_mode("ardupilot", "LAND")
+        wait(0.5)
+    finally:
+        link.close()
+    for name, r in results.items():
+        print(f"{name}: {r.reason}; {r.base_pwm_us} -> {r.commanded_pwm_us} us, held {r.samples_held}")
+    for name, r in results.items():
+        assert r.ok, f"{name}: {r.reason}"
+        assert r.follow_delay_s <= FOLLOW_MAX_S and r.release_delay_s <= 0.1 + RELEASE_MARGIN_S, name
+        assert r.samples_held >= 15, name
+    assert h_end > 3.5, f"the helicopter sank to {h_end:.1f} m during the check"
