@@ -42,6 +42,12 @@ MESSAGE_IDS = {
     "SERVO_OUTPUT_RAW": mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
     "SYS_STATUS": mavlink.MAVLINK_MSG_ID_SYS_STATUS,
     "HIGHRES_IMU": mavlink.MAVLINK_MSG_ID_HIGHRES_IMU,
+    "EKF_STATUS_REPORT": mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
+    "GPS_RAW_INT": mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    "HOME_POSITION": mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+    "RC_CHANNELS": mavlink.MAVLINK_MSG_ID_RC_CHANNELS,
+    "EXTENDED_SYS_STATE": mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+    "RPM": mavlink.MAVLINK_MSG_ID_RPM,
 }
 
 
@@ -109,13 +115,62 @@ class ParamValue:
 
 
 @dataclass(frozen=True, slots=True)
+class EkfStatus:
+    """EKF_STATUS_REPORT (ArduPilot): ``flags`` is a bit set of EKF_STATUS_FLAGS."""
+
+    flags: int
+
+
+@dataclass(frozen=True, slots=True)
+class GpsRaw:
+    fix_type: int  # GPS_FIX_TYPE: 3 = 3D fix and better
+    satellites: int
+
+
+@dataclass(frozen=True, slots=True)
+class HomePosition:
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    pos_ned_m: tuple[float, float, float]  # home in the local NED frame of LOCAL_POSITION_NED
+
+
+@dataclass(frozen=True, slots=True)
+class RcChannels:
+    """RC_CHANNELS: what the autopilot reads on each channel (radio and overrides), 0 = no value."""
+
+    time_boot_ms: int
+    pwm_us: tuple[int, ...]  # channels 1..18
+    chancount: int
+    rssi: int  # 0..254, 255 = unknown
+
+
+@dataclass(frozen=True, slots=True)
+class ExtendedSysState:
+    landed_state: int  # MAV_LANDED_STATE: 1 on ground, 2 in air, 3 taking off, 4 landing
+
+
+@dataclass(frozen=True, slots=True)
+class Rpm:
+    rpm1: float
+
+
+@dataclass(frozen=True, slots=True)
+class SysStatus:
+    present: int
+    enabled: int
+    health: int
+
+
+@dataclass(frozen=True, slots=True)
 class Other:
     """Any other message, by name only (counted for rate checks)."""
 
     name: str
 
 
-Message = Heartbeat | Attitude | AttitudeQuaternion | LocalPosition | StatusText | CommandAck | ParamValue | Other
+Message = (Heartbeat | Attitude | AttitudeQuaternion | LocalPosition | StatusText | CommandAck | ParamValue | EkfStatus
+           | GpsRaw | HomePosition | RcChannels | ExtendedSysState | Rpm | SysStatus | Other)
 
 
 def decode_mode(flavour: str, custom_mode: int) -> str:
@@ -183,6 +238,22 @@ def convert(msg) -> Message | None:
         if isinstance(pid, bytes):
             pid = pid.decode(errors="replace")
         return ParamValue(pid.rstrip("\x00"), float(msg.param_value))
+    if name == "EKF_STATUS_REPORT":
+        return EkfStatus(int(msg.flags))
+    if name == "GPS_RAW_INT":
+        return GpsRaw(int(msg.fix_type), int(msg.satellites_visible))
+    if name == "HOME_POSITION":
+        return HomePosition(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3, (msg.x, msg.y, msg.z))
+    if name == "RC_CHANNELS":
+        return RcChannels(msg.time_boot_ms, tuple(int(getattr(msg, f"chan{i}_raw")) for i in range(1, 19)),
+                          int(msg.chancount), int(msg.rssi))
+    if name == "EXTENDED_SYS_STATE":
+        return ExtendedSysState(int(msg.landed_state))
+    if name == "RPM":
+        return Rpm(float(msg.rpm1))
+    if name == "SYS_STATUS":
+        return SysStatus(int(msg.onboard_control_sensors_present), int(msg.onboard_control_sensors_enabled),
+                         int(msg.onboard_control_sensors_health))
     if name == "BAD_DATA":
         return None
     return Other(name)
@@ -281,6 +352,8 @@ class Link:
     def __init__(self, conn: str, baud: int = DEFAULT_BAUD, clock: Callable[[], float] = time.monotonic):
         self.conn_str = conn
         self._m = open_connection(conn, baud)
+        if isinstance(self._m, mavutil.mavtcp):  # pymavlink only prints on a closed TCP peer: make it an error
+            self._m.handle_eof = self._m.handle_disconnect = self._closed_by_peer
         self._clock = clock
         self.target_system = 1
         self.target_component = 1
@@ -305,6 +378,9 @@ class Link:
             if remaining <= 0:
                 return None
             self._m.select(min(remaining, 0.05))
+
+    def _closed_by_peer(self) -> None:
+        raise LinkError(f"{self.conn_str}: connection closed by the autopilot")
 
     def set_target(self, sysid: int, compid: int) -> None:
         self.target_system, self.target_component = sysid, compid
@@ -341,8 +417,9 @@ class Link:
     def arm(self, arm: bool = True) -> None:
         self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0)
 
-    def takeoff(self, alt_m: float) -> None:
-        self.command_long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_m)
+    def takeoff(self, alt_param_m: float) -> None:
+        """MAV_CMD_NAV_TAKEOFF; param7 is the flavour's altitude (ArduPilot: above home, PX4: AMSL)."""
+        self.command_long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_param_m)
 
     def send_rates(self, time_boot_ms: int, rates_frd_rad_s, thrust01: float) -> None:
         """SET_ATTITUDE_TARGET, type_mask 128 (ATTITUDE_IGNORE), body rates FRD rad/s, thrust 0..1."""

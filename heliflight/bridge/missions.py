@@ -199,9 +199,9 @@ def check_envelope(mission: Mission, env: Envelope, g_m_s2: float = 9.81, dt_s: 
     for key, label, rng in (("north", "geofence north range", env.north_m), ("east", "geofence east range", env.east_m),
                             ("alt", "altitude range (up, above home)", env.altitude_m)):
         if out[key] is not None:
-            problems.append(f"leaves the {label} {tuple(rng)} m (reaches {out[key]:.1f} m)")
+            problems.append(f"leaves the {label} [{float(rng[0]):g}, {float(rng[1]):g}] m (reaches {out[key]:.1f} m)")
     if speed > env.max_speed_m_s:
-        problems.append(f"needs {speed:.1f} m/s > max_speed_m_s {env.max_speed_m_s}")
+        problems.append(f"needs {speed:.1f} m/s > max_speed_m_s {float(env.max_speed_m_s):g}")
     if tilt > env.max_tilt_rad:
-        problems.append(f"needs tilt {tilt:.2f} rad > max_tilt_rad {env.max_tilt_rad}")
+        problems.append(f"needs tilt {tilt:.2f} rad > max_tilt_rad {float(env.max_tilt_rad):g}")
     return problems

@@ -54,9 +54,10 @@ class Envelope:
         if speed > self.max_speed_m_s:
             return f"speed {speed:.1f} m/s > max_speed_m_s {self.max_speed_m_s:.1f}"
         if not self.north_m[0] <= n <= self.north_m[1] or not self.east_m[0] <= e <= self.east_m[1]:
-            return f"outside geofence: north {n:.1f} m, east {e:.1f} m (box {self.north_m} x {self.east_m})"
+            box = " x ".join(f"[{float(lo):g}, {float(hi):g}]" for lo, hi in (self.north_m, self.east_m))
+            return f"outside geofence: north {n:.1f} m, east {e:.1f} m (box {box} m)"
         if not self.altitude_m[0] <= -d <= self.altitude_m[1]:
-            return f"altitude {-d:.1f} m outside {self.altitude_m}"
+            return f"altitude {-d:.1f} m outside [{float(self.altitude_m[0]):g}, {float(self.altitude_m[1]):g}] m"
         return None
 
 
@@ -131,6 +132,7 @@ class CycleInputs:
     new_telemetry: bool
     envelope_violation: str | None = None
     telemetry_time_s: float = 0.0  # the sample's own time: envelope persistence is measured in it
+    armed: bool = True  # HEARTBEAT's armed flag
 
 
 @dataclass
@@ -157,9 +159,12 @@ class FailsafeMonitor:
         return Decision(self.action, self.reason)
 
     def evaluate(self, c: CycleInputs) -> Decision:
-        """One cycle's decision. Order: pilot override first (it always wins), then link health."""
+        """One cycle's decision. Order: disarm, then pilot override (it always wins), then link health."""
         if self.state is State.TRIPPED:
             return Decision(self.action, self.reason)
+        if self.state is State.ACTIVE and not c.armed:
+            return self.trip(Action.STOP, "vehicle disarmed in flight (by a pilot, another GCS or the autopilot's "
+                                          "own failsafe): stopped commanding")
         if self.state is State.ACTIVE and not c.mode_ok:
             return self.trip(Action.STOP, f"mode changed to {c.mode} by pilot or autopilot: stopped commanding")
         if c.heartbeat_age_s > self.heartbeat_timeout_s:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import gc
 import json
+import os
 
 
 def register(sub) -> None:
@@ -20,8 +21,18 @@ def register(sub) -> None:
     p.add_argument("--record", default=None, help="write the flight record to this file")
     p.add_argument("--arm", action="store_true", help="arm the vehicle if it is not armed")
     p.add_argument("--takeoff-alt", type=float, default=None, help="take off to this height (m) first")
-    p.add_argument("--fallback", choices=("LOITER", "HOLD", "LAND"), default="LOITER",
-                   help="mode requested on failsafe and at mission end (HOLD = PX4 AUTO.LOITER)")
+    p.add_argument("--fallback", choices=("auto", "LOITER", "HOLD", "LAND"), default="auto",
+                   help="mode requested on failsafe and at mission end. auto (default): ArduPilot LOITER when a "
+                        "pilot's RC is live with the collective centred, else LAND; PX4 HOLD (AUTO.LOITER)")
+    p.add_argument("--virtual-rc", action="store_true",
+                   help="no transmitter (SITL, bench): the bridge plays the pilot over RC_CHANNELS_OVERRIDE (motor "
+                        "interlock, sticks centred) and stays the pilot until the vehicle is disarmed; loopback only")
+    p.add_argument("--confirm-virtual-rc", action="store_true",
+                   help="allow --virtual-rc on a link that is not loopback (there really is no transmitter)")
+    p.add_argument("--estimate-timeout", type=float, default=120.0,
+                   help="seconds to wait for a usable position estimate: EKF, GPS fix, home (default 120)")
+    p.add_argument("--pilot-timeout", type=float, default=60.0,
+                   help="seconds to wait for the pilot to move the motor interlock switch (default 60)")
     p.add_argument("--telemetry-timeout-ms", type=float, default=100.0, help="telemetry staleness limit (ms)")
     p.add_argument("--yaw", choices=("auto", "current", "mission"), default="auto",
                    help="yaw reference: current heading or the mission's own (auto: mission for figure8)")
@@ -49,6 +60,15 @@ def run(args) -> int:
         raise UserError(f"--input-delay-ms must be in [0, 500) ms, got {args.input_delay_ms:g}")
     if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
         raise UserError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt:g}")
+    for flag, value, lo, hi in (("--estimate-timeout", args.estimate_timeout, 1.0, 3600.0),
+                                ("--pilot-timeout", args.pilot_timeout, 1.0, 3600.0)):
+        if not lo <= value <= hi:
+            raise UserError(f"{flag} must be in [{lo:g}, {hi:g}] s, got {value:g}")
+    if args.confirm_virtual_rc and not args.virtual_rc:
+        raise UserError("--confirm-virtual-rc is only meaningful with --virtual-rc")
+    for flag, path in (("--record", args.record), ("--json", args.json)):
+        if path:
+            _check_writable(flag, path)
     profile = load_profile(args.profile)
     from heliflight.bridge.missions import MissionError, make_mission
 
@@ -61,7 +81,8 @@ def run(args) -> int:
         baud=args.baud, record_path=args.record, arm=args.arm, takeoff_alt_m=args.takeoff_alt, lockstep=args.lockstep,
         duration_s=args.duration, yaw=args.yaw, fallback_mode=args.fallback,
         telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
-        input_delay_s=args.input_delay_ms * 1e-3,
+        input_delay_s=args.input_delay_ms * 1e-3, virtual_rc=args.virtual_rc, confirm_virtual_rc=args.confirm_virtual_rc,
+        estimate_timeout_s=args.estimate_timeout, pilot_timeout_s=args.pilot_timeout,
     )
     try:
         gc.collect()
@@ -80,3 +101,16 @@ def run(args) -> int:
         with open(args.json, "w") as fh:
             json.dump({"outcome": res.action, "failsafe": res.failsafe, "loop": loop}, fh, indent=2)
     return 0 if res.completed else 1
+
+
+def _check_writable(flag: str, path: str) -> None:
+    """Before the vehicle is touched: ``path`` can be written (its folder exists and is writable)."""
+    from heliflight.cli import UserError
+
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise UserError(f"{flag} {path}: is a directory, need a file path")
+    if not os.path.isdir(folder):
+        raise UserError(f"{flag} {path}: folder {folder} does not exist")
+    if not os.access(path if os.path.exists(path) else folder, os.W_OK):
+        raise UserError(f"{flag} {path}: not writable")

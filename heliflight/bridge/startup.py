@@ -1,0 +1,189 @@
+"""Start-up, from the first HEARTBEAT to the moment the bridge may take over.
+
+Every check that can run before arming runs before arming; each step logs what it does, has its own
+timeout and fails with a reason (the autopilot's own words when it gave some):
+  1. the autopilot's HEARTBEAT: flavour, ids; from here our heartbeat flows (``Session.pump``);
+  2. its parameters (frame class, output-specific options: ``param_problems`` of the autopilot module);
+  3. telemetry and status streams (SET_MESSAGE_INTERVAL), then a usable estimate: EKF flags, GPS fix,
+     home (its own timeout, progress every 5 s), then the achieved telemetry rates;
+  4. before arming: the mission fits the envelope from the take-off point, the fallback mode fits the
+     RC situation (no live pilot: LAND, said now), the virtual RC is read back by the autopilot;
+  5. arming (motor interlock off first), rotor run-up (interlock on), take-off: done when within
+     0.3 m of the height and |climb| < 0.3 m/s for 1 s.
+Autopilot-specific steps are in ``ardupilot`` and ``px4``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import ModuleType
+
+import numpy as np
+
+from heliflight.bridge import ardupilot, px4
+from heliflight.bridge.link import mavlink
+from heliflight.bridge.missions import MissionError, check_envelope, make_mission
+from heliflight.bridge.session import BridgeError, Session
+from heliflight.bridge.virtual_rc import is_loopback
+
+TAKEOFF_TOL_M, TAKEOFF_CLIMB_TOL_M_S, TAKEOFF_SETTLE_S = 0.3, 0.3, 1.0
+
+
+@dataclass
+class StartupState:
+    """What start-up found and did; filled in as it goes, so an abort knows what to undo."""
+
+    autopilot: ModuleType | None = None  # heliflight.bridge.ardupilot or .px4
+    fallback_mode: str | None = None
+    we_armed: bool = False  # the bridge armed the vehicle (an abort disarms it on the ground)
+
+
+def autopilot_module(flavour: str) -> ModuleType:
+    return ardupilot if flavour == "ardupilot" else px4
+
+
+def connect(s: Session, cfg) -> ModuleType:
+    s.log(f"connecting to {cfg.connect}; waiting up to {cfg.connect_timeout_s:.0f} s for an autopilot HEARTBEAT")
+    s.link.send_heartbeat()
+    s.wait("the autopilot HEARTBEAT (is the autopilot on this link? right port/baud?)",
+           lambda: s.flavour != "unknown", cfg.connect_timeout_s)
+    ap = autopilot_module(s.flavour)
+    s.log(f"autopilot: {ap.NAME} sysid {s.link.target_system} compid {s.link.target_component}, mode {s.ap_mode}, "
+          f"{'armed' if s.ap_armed else 'disarmed'}")
+    s.event("info", f"autopilot {s.flavour}", sysid=s.link.target_system, compid=s.link.target_component)
+    return ap
+
+
+def wait_estimate(s: Session, cfg, ap: ModuleType, rate_hz: float) -> None:
+    s.request_streams({"ATTITUDE": rate_hz, "LOCAL_POSITION_NED": rate_hz}, cfg.step_timeout_s)
+    s.request_streams(ap.STATUS_STREAMS_HZ, cfg.step_timeout_s, optional=True)
+    t_req = s.clock()
+
+    def problems() -> list[str]:
+        return ap.estimate_problems(s, s.clock() - t_req)
+
+    if problems():
+        s.log(f"waiting for a usable position estimate (up to {cfg.estimate_timeout_s:.0f} s): {'; '.join(problems())}")
+    s.wait("a usable position estimate", lambda: not problems(), cfg.estimate_timeout_s, lambda: "; ".join(problems()))
+    est = s.estimator.estimate()
+    s.log(f"position estimate usable: NED {[round(float(v), 2) for v in est.pos_ned_m]} m"
+          + (f", EKF flags {s.vehicle.ekf_flags}" if s.vehicle.ekf_flags is not None else "")
+          + (f", GPS fix {s.vehicle.gps.fix_type} ({s.vehicle.gps.satellites} sats)" if s.vehicle.gps else ""))
+
+
+def verify_rates(s: Session, cfg, rate_hz: float) -> None:
+    for n in ("Attitude", "LocalPosition"):
+        s.counts[n] = []
+    t_end = s.clock() + cfg.rate_check_s
+    s.wait("telemetry for the rate check", lambda: s.clock() >= t_end, cfg.rate_check_s + 1.0)
+    for n, label in (("Attitude", "ATTITUDE"), ("LocalPosition", "LOCAL_POSITION_NED")):
+        ts = s.counts[n]
+        achieved = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 and ts[-1] > ts[0] else 0.0
+        if achieved < 0.8 * rate_hz:
+            raise BridgeError(f"{label} arrives at {achieved:.1f} Hz, requested {rate_hz:g} Hz (need >= 80 %): "
+                              f"link too slow or autopilot ignores SET_MESSAGE_INTERVAL; lower --rate")
+        s.log(f"{label}: {achieved:.1f} Hz (requested {rate_hz:g} Hz)")
+
+
+def check_mission_from_takeoff(s: Session, cfg, envelope, g_m_s2: float) -> None:
+    """The mission as it will start (at the take-off height above the current point) fits the envelope."""
+    est = s.estimator.estimate()
+    start = np.array(est.pos_ned_m, dtype=float)
+    if cfg.takeoff_alt_m is not None:
+        home_z = s.vehicle.home.pos_ned_m[2] if s.vehicle.home is not None else 0.0
+        start[2] = home_z - cfg.takeoff_alt_m
+    try:
+        mission = make_mission(cfg.mission, start, float(est.euler_rad[2]), cfg.duration_s, cfg.yaw)
+    except MissionError as exc:
+        raise BridgeError(f"mission: {exc}") from None
+    problems = check_envelope(mission, envelope, g_m_s2)
+    if problems:
+        where = f"{cfg.takeoff_alt_m:g} m above home" if cfg.takeoff_alt_m is not None else "the current position"
+        raise BridgeError(f"mission '{mission.name}' from {where} does not fit the envelope: " + "; ".join(problems))
+
+
+def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, state: StartupState) -> None:
+    """Steps 1-5, recording in ``state`` what was found and done; BridgeError on any failure."""
+    ap = state.autopilot = connect(s, cfg)
+    if cfg.virtual_rc and not (is_loopback(cfg.connect) or cfg.confirm_virtual_rc):
+        raise BridgeError(f"--virtual-rc refused on {cfg.connect}: it is not a loopback link, so this may be a real "
+                          f"aircraft whose pilot the virtual RC would replace; add --confirm-virtual-rc if there is "
+                          f"really no transmitter (bench, SITL on another host)")
+    params = s.read_params(ap.startup_params(cfg.output), cfg.step_timeout_s) if ap.startup_params(cfg.output) else {}
+    problems = ap.param_problems(params, cfg.output)
+    if problems:
+        raise BridgeError("the autopilot is not set up for this flight: " + "; ".join(problems)
+                          + f". Run: heliflight setup --connect {cfg.connect} --profile PROFILE --output {cfg.output} --apply")
+    wait_estimate(s, cfg, ap, telemetry_rate_hz)
+    verify_rates(s, cfg, telemetry_rate_hz)
+    check_mission_from_takeoff(s, cfg, envelope, g_m_s2)
+
+    pilot = None
+    if ap is ardupilot and (cfg.arm or cfg.virtual_rc):
+        pilot = ardupilot.Pilot(s, params, cfg.virtual_rc, cfg.pilot_timeout_s, cfg.step_timeout_s)
+        if cfg.virtual_rc:
+            pilot.wait_sticks_taken()
+        s.wait("RC_CHANNELS", lambda: s.vehicle.rc is not None, cfg.step_timeout_s)
+    if ap is ardupilot:
+        if pilot is None:
+            pilot_mid, ch = 1500.0, int(params.get("RCMAP_THROTTLE") or 3)
+        else:
+            pilot_mid, ch = pilot.collective_mid_us(), pilot.stick_channels["RCMAP_THROTTLE"]
+        mode, why = ardupilot.choose_fallback(s, cfg.fallback_mode, cfg.virtual_rc, pilot_mid, ch)
+    else:
+        mode, why = px4.choose_fallback(s, cfg.fallback_mode, cfg.virtual_rc)
+    state.fallback_mode = mode
+    s.log(f"fallback (failsafe and mission end): {why}")
+    s.event("info", f"fallback {mode}", why=why)
+
+    if cfg.arm and not s.ap_armed:
+        arm(s, cfg, ap, pilot)
+        state.we_armed = True
+    if not s.ap_armed:
+        raise BridgeError("vehicle is not armed: arm it (pilot) or pass --arm")
+    if cfg.takeoff_alt_m is not None:
+        if pilot is not None and state.we_armed:
+            pilot.set_interlock(True)
+            pilot.wait_runup()
+        takeoff(s, cfg, ap, cfg.takeoff_alt_m)
+
+
+def arm(s: Session, cfg, ap: ModuleType, pilot) -> None:
+    if cfg.takeoff_alt_m is not None:
+        s.switch_mode(ap.TAKEOVER_MODE, cfg.mode_timeout_s)
+    if pilot is not None:
+        pilot.set_interlock(False)
+    s.log("arming")
+    s.command("arming", lambda: s.link.arm(True), mavlink.MAV_CMD_COMPONENT_ARM_DISARM, cfg.step_timeout_s)
+    s.wait("the HEARTBEAT to report armed", lambda: s.ap_armed, cfg.step_timeout_s)
+
+
+def takeoff(s: Session, cfg, ap: ModuleType, height_m: float) -> None:
+    """The autopilot's own NAV_TAKEOFF (ArduPilot: in GUIDED, whoever armed)."""
+    if ap is ardupilot:
+        s.switch_mode(ap.TAKEOVER_MODE, cfg.mode_timeout_s)
+    s.log(f"taking off to {height_m:.1f} m above home")
+    s.command("take-off", lambda: s.link.takeoff(ap.takeoff_param_m(s, height_m)), mavlink.MAV_CMD_NAV_TAKEOFF,
+              cfg.step_timeout_s)
+    settled_since = [math.nan]
+
+    def done() -> bool:
+        est = s.estimator.estimate()
+        h = s.height_above_home_m()
+        ok = abs(h - height_m) <= TAKEOFF_TOL_M and abs(float(est.vel_ned_m_s[2])) <= TAKEOFF_CLIMB_TOL_M_S
+        t = est.t_s
+        if not ok:
+            settled_since[0] = math.nan
+            return False
+        if math.isnan(settled_since[0]):
+            settled_since[0] = t
+        return t - settled_since[0] >= TAKEOFF_SETTLE_S
+
+    def progress() -> str:
+        est = s.estimator.estimate()
+        return f"height {s.height_above_home_m():.2f} m, climb {-float(est.vel_ned_m_s[2]):.2f} m/s, mode {s.ap_mode}"
+
+    s.wait(f"take-off to {height_m:.1f} m (within {TAKEOFF_TOL_M} m, |climb| < {TAKEOFF_CLIMB_TOL_M_S} m/s for "
+           f"{TAKEOFF_SETTLE_S:g} s)", done, cfg.takeoff_timeout_s, progress)
+    s.log(f"take-off done: {progress()}")
+    s.event("info", "take-off done", height_m=s.height_above_home_m())
