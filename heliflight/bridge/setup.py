@@ -14,6 +14,7 @@ from importlib import resources
 from typing import Callable
 
 from heliflight.bridge import mavftp
+from heliflight.bridge.link import LinkError
 
 SCRIPT_NAME = "heliflight_act.lua"
 READY_TEXT = "heliflight_act: ready"
@@ -398,7 +399,10 @@ def run_setup(open_link: Callable[[], object], flavour_hint: str | None, output:
         if need_reboot:
             log("rebooting the autopilot (scripting/script changes take effect at boot)")
             link.reboot()
-            s.pump(1.0, lambda m: getattr(m, "command", None) == 246)  # COMMAND_ACK, then the link drops
+            try:
+                s.pump(1.0, lambda m: getattr(m, "command", None) == 246)  # COMMAND_ACK, then the link drops
+            except LinkError:
+                pass  # the autopilot closed the connection while restarting: expected
             link.close()
             link = _reconnect(open_link, reconnect_timeout_s, log)
             if link is None:
