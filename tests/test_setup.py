@@ -108,3 +108,29 @@ def test_setup_px4_rates_against_our_sitl():
         assert sim.autopilot.params["NAV_DLL_ACT"] == 3 and sim.autopilot.params["COM_OF_LOSS_T"] == 1.0
         rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates")
         assert rc == 0 and "nothing to change" in out, out
+
+
+def _sitl_has_firmware_behaviour() -> bool:
+    import inspect
+
+    from sitl.simulator import Simulator
+
+    return {"factory_params", "fs_dir"} <= set(inspect.signature(Simulator).parameters)
+
+
+@pytest.mark.skipif(not _sitl_has_firmware_behaviour(),
+                    reason="our SITL lacks the firmware's factory parameters, MAVLink FTP and reboot "
+                           "(sitl.Simulator(factory_params=..., fs_dir=...), being added on branch sitlfw)")
+def test_setup_actuators_against_our_sitl_uploads_reboots_and_rechecks(tmp_path):
+    from sitl.simulator import Simulator
+
+    with Simulator("xcell60_wang2019", flavour="ardupilot", noise="none", factory_params=True,
+                   fs_dir=tmp_path) as sim:
+        conn = f"tcp:127.0.0.1:{sim.tcp_port}"
+        rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "actuators",
+                             "--apply", "--yes")
+        assert rc == 0, out
+        assert "uploaded scripts/heliflight_act.lua" in out and "rebooting" in out and "heliflight_act running" in out
+        assert (tmp_path / "scripts" / "heliflight_act.lua").read_bytes() == script_bytes()
+        rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "actuators")
+        assert rc == 0 and "nothing to change" in out, out
