@@ -60,10 +60,17 @@ def run_cli(*argv: str) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
+def factory(sim) -> None:
+    """The firmware's factory values of what rates output needs (the SITL may start set up)."""
+    for name, value in {"GUID_OPTIONS": 0, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0}.items():
+        sim.set_param(name, value)
+
+
 def test_setup_rates_against_our_sitl_applies_then_has_nothing_to_change():
     from sitl.simulator import Simulator
 
     with Simulator("xcell60_wang2019", flavour="ardupilot", noise="none") as sim:
+        factory(sim)
         conn = f"tcp:127.0.0.1:{sim.tcp_port}"
         rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates")
         assert rc == 1 and "run again with --apply" in out, out
@@ -82,6 +89,7 @@ def test_setup_refuses_apply_while_armed():
     from sitl.simulator import Simulator
 
     with Simulator("xcell60_wang2019", flavour="ardupilot", noise="none", start="air") as sim:
+        factory(sim)
         conn = f"tcp:127.0.0.1:{sim.tcp_port}"
         rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates", "--apply", "--yes")
         assert rc == 1 and "refusing to change an armed vehicle" in out, out
@@ -102,6 +110,8 @@ def test_setup_px4_rates_against_our_sitl():
     from sitl.simulator import Simulator
 
     with Simulator("xcell60_wang2019", flavour="px4", noise="none") as sim:
+        for name, value in {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 0, "NAV_DLL_ACT": 0}.items():
+            sim.set_param(name, value)  # PX4's defaults
         conn = f"tcp:127.0.0.1:{sim.tcp_port}"
         rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "rates", "--apply", "--yes")
         assert rc == 0, out
