@@ -136,6 +136,8 @@ def test_setup_actuators_against_our_sitl_uploads_reboots_and_rechecks(tmp_path)
 
     with Simulator("xcell60_wang2019", flavour="ardupilot", noise="none", factory_params=True,
                    fs_dir=tmp_path) as sim:
+        if "SERVO1_FUNCTION" not in sim.autopilot.params:
+            pytest.skip("our SITL has no SERVOn_FUNCTION parameters (the firmware: 33..36 on channels 1..4)")
         conn = f"tcp:127.0.0.1:{sim.tcp_port}"
         rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "actuators",
                              "--apply", "--yes")

@@ -228,7 +228,7 @@ class Session:
         m = self.pump(timeout_s, lambda m: isinstance(m, Heartbeat) and not m.is_gcs)
         return m
 
-    def read_params(self, names: list[str], attempts: int = 3, timeout_s: float = 1.0) -> dict[str, float]:
+    def read_params(self, names: list[str], attempts: int = 2, timeout_s: float = 0.75) -> dict[str, float]:
         """PARAM_REQUEST_READ each name (retried); names the autopilot does not have stay absent."""
         ParamValue = self._types[2]
         out: dict[str, float] = {}
