@@ -413,14 +413,16 @@ def run_setup(open_link: Callable[[], object], flavour_hint: str | None, output:
                 rep.problems.append("no HEARTBEAT after reboot")
                 return rep
             rep.rebooted = True
+        actuators_ap = flavour == "ardupilot" and output == "actuators"
+        if actuators_ap:  # scripts start a moment after boot; their parameters exist from then on
+            s.pump(5.0, lambda m: s.ready_seen)
         # re-check (and write what only exists now, e.g. HFA_TIMEOUT_MS once the script runs)
         rows2, state2, _ = plan(s, flavour, output, channels, swashplate)
         for r in rows2:
             if r.action == "write" and r.name in reqs and reqs[r.name].from_script:
                 got = s.write_param(r.name, r.value)
                 r.action = "ok" if got is not None and math.isclose(got, r.value, abs_tol=1e-4) else r.action
-        if flavour == "ardupilot" and output == "actuators":
-            s.pump(3.0, lambda m: s.ready_seen)
+        if actuators_ap:
             if not s.ready_seen:
                 rep.problems.append(f"script not running: no '{READY_TEXT}' after reboot "
                                     f"(autopilot said: {'; '.join(s.statustext[-5:]) or 'nothing'})")
