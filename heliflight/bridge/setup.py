@@ -417,7 +417,7 @@ def run_setup(open_link: Callable[[], object], flavour_hint: str | None, output:
         if actuators_ap:  # scripts start a moment after boot; their parameters exist from then on
             s.pump(5.0, lambda m: s.ready_seen)
         # re-check (and write what only exists now, e.g. HFA_TIMEOUT_MS once the script runs)
-        rows2, state2, _ = plan(s, flavour, output, channels, swashplate)
+        rows2, _, _ = plan(s, flavour, output, channels, swashplate)
         for r in rows2:
             if r.action == "write" and r.name in reqs and reqs[r.name].from_script:
                 got = s.write_param(r.name, r.value)
