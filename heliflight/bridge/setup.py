@@ -14,7 +14,8 @@ from importlib import resources
 from typing import Callable
 
 from heliflight.bridge import mavftp
-from heliflight.bridge.link import LinkError
+from heliflight.bridge.link import (AutopilotVersion, FileTransfer, Heartbeat, LinkError, ParamValue, StatusText,
+                                    float_of_param, param_of_float)
 
 SCRIPT_NAME = "heliflight_act.lua"
 READY_TEXT = "heliflight_act: ready"
@@ -166,9 +167,6 @@ class Session:
     """The MAVLink conversation of one setup run over a ``heliflight.bridge.link.Link``."""
 
     def __init__(self, link, log: Callable[[str], None] = print):
-        from heliflight.bridge.link import FileTransfer, Heartbeat, ParamValue, StatusText
-
-        self._types = (FileTransfer, Heartbeat, ParamValue, StatusText)
         self.link, self.log = link, log
         self.hb = None
         self.params: dict[str, float] = {}
@@ -178,7 +176,6 @@ class Session:
         self.bytewise: bool | None = None  # PARAM_VALUE integer encoding, from AUTOPILOT_VERSION
 
     def _handle(self, m) -> None:
-        FileTransfer, Heartbeat, ParamValue, StatusText = self._types
         if isinstance(m, Heartbeat) and not m.is_gcs and (self.hb is None or m.sysid == self.hb.sysid):
             if self.hb is None:
                 self.link.set_target(m.sysid, m.compid)
@@ -188,8 +185,6 @@ class Session:
             if m.text.startswith(READY_TEXT):
                 self.ready_seen = True
         elif isinstance(m, ParamValue):
-            from heliflight.bridge.link import float_of_param
-
             self.params[m.name] = float_of_param(m.value, m.param_type, self._bytewise())
             self.param_types[m.name] = m.param_type
 
@@ -200,8 +195,6 @@ class Session:
 
     def read_encoding(self, timeout_s: float = 1.5) -> None:
         """Ask for AUTOPILOT_VERSION: its capabilities say how integer parameters are encoded."""
-        from heliflight.bridge.link import AutopilotVersion
-
         self.link.request_autopilot_version()
         m = self.pump(timeout_s, lambda m: isinstance(m, AutopilotVersion))
         if m is not None:
@@ -223,14 +216,12 @@ class Session:
                 return m
 
     def wait_heartbeat(self, timeout_s: float = 10.0):
-        Heartbeat = self._types[1]
         self.link.send_heartbeat()
         m = self.pump(timeout_s, lambda m: isinstance(m, Heartbeat) and not m.is_gcs)
         return m
 
     def read_params(self, names: list[str], attempts: int = 2, timeout_s: float = 0.75) -> dict[str, float]:
         """PARAM_REQUEST_READ each name (retried); names the autopilot does not have stay absent."""
-        ParamValue = self._types[2]
         out: dict[str, float] = {}
         for name in names:
             self.params.pop(name, None)
@@ -243,9 +234,6 @@ class Session:
 
     def write_param(self, name: str, value: float, attempts: int = 3) -> float | None:
         """PARAM_SET, then the PARAM_VALUE the autopilot answers with; None if none came."""
-        from heliflight.bridge.link import param_of_float
-
-        ParamValue = self._types[2]
         ptype = self.param_types.get(name, 9)
         for _ in range(attempts):
             self.link.set_param(name, param_of_float(value, ptype, self._bytewise()), ptype)
@@ -257,8 +245,6 @@ class Session:
         return got
 
     def ftp(self) -> mavftp.FtpClient:
-        FileTransfer = self._types[0]
-
         def receive(timeout_s: float) -> bytes | None:
             m = self.pump(timeout_s, lambda m: isinstance(m, FileTransfer))
             return None if m is None else m.payload
@@ -331,7 +317,7 @@ def print_table(rows: list[Row], log: Callable[[str], None]) -> None:
         log(f"{r.name:<{w0}}  {r.now:<{w1}}  {r.needed:<{w2}}  {r.action:<12}  {r.why}")
 
 
-def run_setup(open_link: Callable[[], object], flavour_hint: str | None, output: str, channels, swashplate,
+def run_setup(open_link: Callable[[], object], output: str, channels, swashplate,
               apply: bool, log: Callable[[str], None] = print, reconnect_timeout_s: float = 30.0) -> SetupReport:
     """Read, show, and with ``apply`` set up. ``open_link()`` opens a new Link (also after a reboot)."""
     link = open_link()
@@ -340,8 +326,6 @@ def run_setup(open_link: Callable[[], object], flavour_hint: str | None, output:
         if s.wait_heartbeat() is None:
             return SetupReport(False, problems=["no HEARTBEAT from an autopilot within 10 s"])
         flavour = s.hb.flavour
-        if flavour_hint and flavour != flavour_hint:
-            log(f"note: the autopilot says it is {flavour}")
         if flavour not in ("ardupilot", "px4"):
             return SetupReport(False, problems=[f"autopilot type {flavour}: setup knows ArduPilot and PX4"])
         log(f"autopilot: {flavour}, system {s.hb.sysid}, {'ARMED' if s.hb.armed else 'disarmed'}, mode {s.hb.mode}")

@@ -47,7 +47,7 @@ def run(args) -> int:
     except LinkError as exc:
         raise UserError(str(exc)) from None
     try:
-        rep = S.run_setup(open_link, None, args.output, channels, swash, args.apply)
+        rep = S.run_setup(open_link, args.output, channels, swash, args.apply)
     except LinkError as exc:
         print(f"heliflight setup: {exc}", file=sys.stderr)
         return 1
