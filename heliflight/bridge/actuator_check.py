@@ -12,6 +12,7 @@ the SERVO_OUTPUT_RAW period: stream that at twice the setpoint rate; on ArduPilo
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -135,7 +136,7 @@ def ops_from_link(link, clock: Callable[[], float] | None = None,
     ``ready_seen``: whether the ready line was already seen since boot (None = do not check it)."""
     from heliflight.bridge.link import ServoOutputRaw, StatusText
 
-    clk = clock or link._clock
+    clk = clock or time.monotonic
     state = {"servo": None, "ready": ready_seen}
 
     def pump(max_s: float) -> None:
