@@ -4,22 +4,25 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 from pathlib import Path
 
 import pytest
 
-from heliflight.bridge.setup import required_params, script_bytes, setup_problems
+from heliflight.bridge.setup import required_params, requirements, script_bytes, setup_problems
 from heliflight.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 PROFILE = str(ROOT / "hardware_profiles" / "xcell60_wang2019.yaml")
 CHANNELS = {"swash1": 1, "swash2": 2, "swash3": 3, "tail": 4}
 ARDUPILOT_FACTORY = {"FRAME_CLASS": 6, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0, "GUID_OPTIONS": 0, "SCR_ENABLE": 0,
+                     "RC8_OPTION": 32,
                      "SERVO1_FUNCTION": 33, "SERVO2_FUNCTION": 34, "SERVO3_FUNCTION": 35, "SERVO4_FUNCTION": 36}
 
 
 def test_required_params_per_autopilot_and_output():
-    assert required_params("ardupilot", "rates") == ["FRAME_CLASS", "GUID_TIMEOUT", "FS_GCS_ENABLE", "GUID_OPTIONS"]
+    assert required_params("ardupilot", "rates") == ["FRAME_CLASS", "GUID_TIMEOUT", "FS_GCS_ENABLE", "RC8_OPTION",
+                                                     "GUID_OPTIONS"]
     act = required_params("ardupilot", "actuators", CHANNELS)
     assert {"SCR_ENABLE", "HFA_TIMEOUT_MS", "SERVO1_FUNCTION", "SERVO4_FUNCTION"} <= set(act)
     assert "GUID_OPTIONS" not in act
@@ -37,6 +40,11 @@ def test_setup_problems_name_each_unmet_requirement():
     assert setup_problems("ardupilot", "rates", ready) == []
     assert setup_problems("ardupilot", "rates", dict(ready, FS_GCS_ENABLE=1)) == []  # RTL: the pilot's choice stays
     assert setup_problems("ardupilot", "rates", dict(ready, FRAME_CLASS=1))[0].startswith("FRAME_CLASS = 1")
+    # the motor interlock: RC8 (factory) or another channel; RC8 unused is written, RC8 in use is refused
+    assert setup_problems("ardupilot", "rates", dict(ready, RC8_OPTION=0, RC6_OPTION=32)) == []
+    assert setup_problems("ardupilot", "rates", dict(ready, RC8_OPTION=0))[0].startswith("RC8_OPTION = 0")
+    assert requirements("ardupilot", "rates")[3].verdict(0, dict(ready, RC8_OPTION=0)) == 32
+    assert math.isnan(requirements("ardupilot", "rates")[3].verdict(41, dict(ready, RC8_OPTION=41)))
     act = setup_problems("ardupilot", "actuators", dict(ready, SCR_ENABLE=1), CHANNELS)
     assert act == [p for p in act if p.startswith("HFA_TIMEOUT_MS not readable (is heliflight_act.lua running?)")]
     assert len(act) == 1
@@ -62,6 +70,9 @@ def run_cli(*argv: str) -> tuple[int, str, str]:
 
 def factory(sim) -> None:
     """The firmware's factory values of what rates output needs (the SITL may start set up)."""
+    ap = sim.autopilot
+    # the firmware's RC8_OPTION = 32 (motor interlock), which an older SITL does not list
+    sim.call(lambda: (ap.params.setdefault("RC8_OPTION", 32.0), ap.param_types.setdefault("RC8_OPTION", True)))
     for name, value in {"GUID_OPTIONS": 0, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0}.items():
         sim.set_param(name, value)
 

@@ -38,6 +38,15 @@ class Req:
     writable: bool = True
     reboot: bool = False
     from_script: bool = False  # created by heliflight_act.lua: exists only once the script runs
+    also: tuple[str, ...] = ()  # more parameters the verdict depends on (read too)
+    target_in: Callable[[float, dict], float | None] | None = None  # verdict from all values; NaN = refuse
+
+    def verdict(self, now: float, params: dict[str, float]) -> float | None:
+        """None: fine; a number: write it; NaN: wrong and not to be fixed remotely."""
+        if self.target_in is not None:
+            return self.target_in(now, params)
+        t = self.target(now)
+        return t if t is None or self.writable else math.nan
 
 
 def _equal(v: float) -> Callable[[float], float | None]:
@@ -56,6 +65,16 @@ def _one_of(ok: tuple[float, ...], v: float) -> Callable[[float], float | None]:
     return lambda now: None if int(now) in ok else v
 
 
+def _interlock(now: float, params: dict[str, float]) -> float | None:
+    """RC8_OPTION 32 (motor interlock), or another channel's RCn_OPTION 32; RC8 unused (0): write 32."""
+    if int(now) == 32 or any(int(params.get(n, 0)) == 32 for n in _OTHER_RC_OPTIONS):
+        return None
+    return 32.0 if int(now) == 0 else math.nan
+
+
+_OTHER_RC_OPTIONS = tuple(f"RC{n}_OPTION" for n in range(1, 17) if n != 8)
+
+
 def _ardupilot(output: str, channels: dict[str, int] | None, swashplate: str | None) -> list[Req]:
     reqs = [
         Req("FRAME_CLASS", _equal(6), "6 (Heli)",
@@ -67,6 +86,10 @@ def _ardupilot(output: str, channels: dict[str, int] | None, swashplate: str | N
         Req("FS_GCS_ENABLE", _one_of((1, 3, 4, 5, 7), 5), "on (5 Land)",
             "GCS failsafe: our 1 Hz heartbeat stops for FS_GCS_TIMEOUT (bridge hung or link lost) -> "
             "the autopilot lands where it is (pilot-controlled modes continue, FS_OPTIONS bit 4)"),
+        Req("RC8_OPTION", lambda now: None, "32 (motor interlock), or RCn_OPTION 32 on another channel",
+            "a TradHeli arms only with an interlock switch (rotor off when low); factory: RC8. Written "
+            "only when RC8 is unused (0) and no channel is the interlock", also=_OTHER_RC_OPTIONS,
+            target_in=_interlock),
     ]
     if output == "rates":
         reqs.append(Req("GUID_OPTIONS", _bits(8), "bit 3 (8) set",
@@ -118,7 +141,9 @@ def requirements(flavour: str, output: str, channels: dict[str, int] | None = No
 
 
 def required_params(flavour: str, output: str, channels: dict[str, int] | None = None) -> list[str]:
-    """Names of the parameters ``setup_problems`` needs (read them with PARAM_REQUEST_READ)."""
+    """Names of the parameters ``setup_problems`` needs (read them with PARAM_REQUEST_READ). The
+    interlock on a channel other than RC8 is seen only if its RCn_OPTION is in ``params`` too
+    (``Req.also``; setup reads those when RC8_OPTION is not 32)."""
     return [r.name for r in requirements(flavour, output, channels)]
 
 
@@ -131,7 +156,7 @@ def setup_problems(flavour: str, output: str, params: dict[str, float],
             hint = " (is heliflight_act.lua running?)" if r.from_script else ""
             out.append(f"{r.name} not readable{hint}: needed {r.needed_text} ({r.why})")
             continue
-        if r.target(params[r.name]) is not None:
+        if r.verdict(params[r.name], params) is not None:
             out.append(f"{r.name} = {params[r.name]:g}: needed {r.needed_text} ({r.why})")
     return out
 
@@ -285,6 +310,10 @@ def plan(session: Session, flavour: str, output: str, channels, swashplate) -> t
     if session.bytewise is None:
         session.read_encoding()
     session.read_params([r.name for r in reqs])
+    extra = [n for r in reqs if r.also and r.name in session.params
+             and r.verdict(session.params[r.name], session.params) is not None for n in r.also]
+    if extra:  # e.g. the interlock on another channel than RC8
+        session.read_params(extra, attempts=1, timeout_s=0.5)
     rows: list[Row] = []
     for r in reqs:
         now = session.params.get(r.name)
@@ -292,11 +321,13 @@ def plan(session: Session, flavour: str, output: str, channels, swashplate) -> t
             action = "after reboot" if r.from_script else "refuse"
             rows.append(Row(r.name, "absent", r.needed_text, r.why, action))
             continue
-        target = r.target(now)
+        target = r.verdict(now, session.params)
         if target is None:
             rows.append(Row(r.name, _fmt(now), r.needed_text, r.why, "ok"))
+        elif math.isnan(target):
+            rows.append(Row(r.name, _fmt(now), r.needed_text, r.why, "refuse"))
         else:
-            rows.append(Row(r.name, _fmt(now), r.needed_text, r.why, "write" if r.writable else "refuse", target))
+            rows.append(Row(r.name, _fmt(now), r.needed_text, r.why, "write", target))
     state = sdir = None
     if flavour == "ardupilot" and output == "actuators":
         ftp = session.ftp()
