@@ -77,7 +77,7 @@ def test_telemetry_loss_hands_back_within_limit():
                                            restore=lambda sim: sim.inject("drop_telemetry", False))
     assert "telemetry stale" in res.failsafe
     assert handback_delay(res, t_inj) <= 0.1 + 2 * PERIOD_S
-    assert res.fallback_confirmed and facts["mode"] == "LOITER"
+    assert res.fallback_confirmed and facts["mode"] == "LAND"
     assert not facts["setpoints_after_handback"]
 
 
@@ -87,7 +87,7 @@ def test_heartbeat_loss_hands_back_within_limit():
     assert "heartbeat lost" in res.failsafe
     delay = handback_delay(res, t_inj)
     assert 1.5 - 1.0 <= delay <= 1.5 + 2 * PERIOD_S  # last heartbeat at most 1 s before the injection
-    assert res.fallback_confirmed and facts["mode"] == "LOITER"
+    assert res.fallback_confirmed and facts["mode"] == "LAND"
     assert not facts["setpoints_after_handback"]
 
 
@@ -179,7 +179,7 @@ def test_nan_telemetry_never_reaches_an_output():
     assert handback_delay(res, t_inj) <= 0.1 + 2 * PERIOD_S
     assert px.setpoints > 20 and px.nonfinite_setpoints == 0
     assert np.all(np.isfinite(res.u_rad)) and np.all(np.isfinite(res.x))
-    assert res.fallback_confirmed and facts["mode"] == "LOITER"
+    assert res.fallback_confirmed and facts["mode"] == "LAND"
 
 
 def test_envelope_violation_in_flight(tmp_path):
@@ -217,10 +217,10 @@ def test_ctrl_c_hands_back(tmp_path):
         threading.Thread(target=interrupter, daemon=True).start()
         with pytest.raises(KeyboardInterrupt):
             bridge.run()
-        assert sim.autopilot.mode_name == "LOITER"
+        assert sim.autopilot.mode_name == "LAND"
     r = read_record(rec)
     msgs = [e["message"] for e in r.events]
-    assert any("interrupted" in m for m in msgs) and any("fallback LOITER confirmed" in m for m in msgs)
+    assert any("interrupted" in m for m in msgs) and any("fallback LAND confirmed" in m for m in msgs)
     assert r.complete
 
 
@@ -237,13 +237,13 @@ def test_crash_hands_back():
         bridge = Bridge(PROFILE, make_bridge(sim.tcp_port), log=lambda s: None, truth=truth)
         with pytest.raises(RuntimeError, match="exploded"):
             bridge.run()
-        assert sim.autopilot.mode_name == "LOITER"
+        assert sim.autopilot.mode_name == "LAND"
         assert any("bridge crashed" in e[2] for e in bridge.events)
 
 
 def test_autopilot_link_dies():
-    """The SITL goes away mid-flight (socket closed): fail safe on staleness, say the fallback is
-    unconfirmed (the autopilot's own offboard-loss failsafe applies), end cleanly."""
+    """The SITL goes away mid-flight (socket closed): "link lost" at once, nothing more can be sent
+    (the autopilot's own offboard-loss failsafe applies), the record is closed, no exception."""
     sys.setswitchinterval(0.0005)
     sim = Simulator(PROFILE, scenario="hover", start="air", noise="none", latency_s=0.0).start()
     bridge = Bridge(PROFILE, make_bridge(sim.tcp_port, mode_timeout_s=0.5), log=lambda s: None)
@@ -256,5 +256,5 @@ def test_autopilot_link_dies():
 
     threading.Thread(target=killer, daemon=True).start()
     res = bridge.run()
-    assert res.action == "failsafe" and res.fallback_confirmed is False
-    assert "telemetry stale" in res.failsafe or "connection lost" in res.failsafe
+    assert res.action == "failsafe" and res.failsafe.startswith("link lost") and res.fallback_confirmed is None
+    assert "connection closed by the autopilot" in res.failsafe

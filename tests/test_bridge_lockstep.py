@@ -68,4 +68,4 @@ def test_rates_output_flies_the_figure_eight_in_lockstep(flavour):
     assert res.completed and res.failsafe is None and res.fallback_confirmed
     m = flight_metrics(res, "bbs-gpio", "wang2019", wall)
     assert max(m["rms_error_m"].values()) < 0.15
-    assert res.fallback_mode == "LOITER"
+    assert res.fallback_mode == "LAND"

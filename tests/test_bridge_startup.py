@@ -44,8 +44,8 @@ def test_arm_and_take_off_from_the_ground_then_fly():
     assert res.completed and res.fallback_confirmed, log
     assert -res.x[0, 2] > 2.5  # the mission started where the take-off ended
     text = "\n".join(log)
-    for step in ("autopilot: ArduPilot", "ATTITUDE:", "GUID_OPTIONS = 8", "arming", "taking off", "take-off done",
-                 "GUIDED confirmed", "LOITER confirmed"):
+    for step in ("autopilot: ArduPilot", "ATTITUDE:", "arming", "taking off", "take-off done",
+                 "GUIDED confirmed", "LAND confirmed"):
         assert step in text
 
 
@@ -65,7 +65,7 @@ def test_px4_offboard_after_streaming(tmp_path):
 def test_rates_output_refused_without_guid_options_bit_3():
     with Simulator(PROFILE, scenario="hover", start="air", noise="none") as sim:
         sim.set_param("GUID_OPTIONS", 0)
-        with pytest.raises(BridgeError, match=r"GUID_OPTIONS = 0 has bit 3 \(8\) clear.*Set GUID_OPTIONS = 8"):
+        with pytest.raises(BridgeError, match=r"GUID_OPTIONS bit 3 \(8\): it is 0.*heliflight setup"):
             Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="rates"), log=lambda s: None).run()
         assert sim.autopilot.mode_name == "GUIDED" and not sim.autopilot._sp_times  # nothing was sent
 
@@ -93,7 +93,7 @@ def test_fly_command_end_to_end(tmp_path, capsys):
         rc = main(["fly", "--profile", "xcell60_wang2019", "--connect", f"tcp:127.0.0.1:{sim.tcp_port}",
                    "--mission", "hover", "--duration", "2", "--output", "actuators", "--record", str(rec)])
     out = capsys.readouterr().out
-    assert rc == 0 and "outcome: complete" in out and "fallback LOITER confirmed" in out
+    assert rc == 0 and "outcome: complete" in out and "fallback LAND confirmed" in out
     assert read_record(rec).complete
 
 

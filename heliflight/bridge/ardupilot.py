@@ -15,7 +15,7 @@ Measured on the real firmware (ArduCopter-heli 4.5.7 SITL) and read in its sourc
 from __future__ import annotations
 
 from heliflight.bridge.session import BridgeError, Session
-from heliflight.bridge.vehicle import GPS_FIX_3D, ekf_problems
+from heliflight.bridge.vehicle import GPS_FIX_3D, VehicleStatus, ekf_problems
 from heliflight.bridge.virtual_rc import VirtualRC
 
 NAME = "ArduPilot"
@@ -190,14 +190,13 @@ class Pilot:
         s.event("info", "rotor run-up complete", runup_s=round(s.clock() - start, 2))
 
 
-def choose_fallback(s: Session, requested: str, virtual_rc: bool, collective_mid_us: float,
+def choose_fallback(v: VehicleStatus, requested: str, virtual_rc: bool, collective_mid_us: float,
                     collective_channel: int) -> tuple[str, str]:
     """(mode, why) for the hand-back. LOITER only with a live pilot on centred sticks; LAND otherwise.
 
     A pilot's RC is live when RC_CHANNELS arrive, SYS_STATUS does not report the receiver unhealthy and
     the signal is not 0; LOITER reads the collective as a climb rate, so it must sit mid-stick.
     """
-    v = s.vehicle
     pwm = v.rc_pwm(collective_channel)
     live = (not virtual_rc and v.rc is not None and v.rc.rssi != 0 and v.rc_receiver_healthy() is not False
             and pwm is not None)

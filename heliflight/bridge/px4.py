@@ -41,7 +41,7 @@ def takeoff_param_m(s: Session, height_m: float) -> float:
     return s.vehicle.home.alt_amsl_m + height_m
 
 
-def choose_fallback(s: Session, requested: str, virtual_rc: bool) -> tuple[str, str]:
+def choose_fallback(requested: str, virtual_rc: bool) -> tuple[str, str]:
     if virtual_rc:
         raise BridgeError("--virtual-rc is for ArduPilot's motor interlock and sticks; PX4 needs none")
     if requested in ("auto", "HOLD", "LOITER"):

@@ -129,9 +129,9 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
             pilot_mid, ch = 1500.0, int(params.get("RCMAP_THROTTLE") or 3)
         else:
             pilot_mid, ch = pilot.collective_mid_us(), pilot.stick_channels["RCMAP_THROTTLE"]
-        mode, why = ardupilot.choose_fallback(s, cfg.fallback_mode, cfg.virtual_rc, pilot_mid, ch)
+        mode, why = ardupilot.choose_fallback(s.vehicle, cfg.fallback_mode, cfg.virtual_rc, pilot_mid, ch)
     else:
-        mode, why = px4.choose_fallback(s, cfg.fallback_mode, cfg.virtual_rc)
+        mode, why = px4.choose_fallback(cfg.fallback_mode, cfg.virtual_rc)
     state.fallback_mode = mode
     s.log(f"fallback (failsafe and mission end): {why}")
     s.event("info", f"fallback {mode}", why=why)
