@@ -245,7 +245,7 @@ class Bridge:
             else:
                 self.log("abort after arming, in the air: handing back")
                 self._handback(Decision(Action.FAILSAFE, d.reason))
-        except (BridgeError, OSError) as exc:
+        except (BridgeError, LinkError, OSError) as exc:
             self.log(f"could not make the vehicle safe after the abort: {exc}")
             self.s.event("failsafe", f"abort clean-up failed: {exc}")
 
@@ -257,7 +257,7 @@ class Bridge:
         try:
             self.link.release_rc_override(rc.channels_us())
             self.log("virtual RC released")
-        except OSError:
+        except (OSError, LinkError):
             pass
 
     def _make_mission(self):
@@ -310,6 +310,8 @@ class Bridge:
                     d = self._cycle(f, sched)
             except LinkLost as exc:
                 d = self.monitor.trip(Action.FAILSAFE, str(exc))
+            except LinkError as exc:  # a send on a dead link
+                d = self.monitor.trip(Action.FAILSAFE, f"link lost: {exc}")
             if d is not None:
                 return self._handback(d), sched.stats
 
@@ -452,7 +454,7 @@ class Bridge:
                 self._output.release(self.link)
             if self.cfg.lockstep:  # give the free-run position stream back
                 self.link.request_message_interval("LOCAL_POSITION_NED", self._telemetry_rate_hz())
-        except OSError as exc:  # a dead link: nothing more to send; the autopilot's own failsafe applies
+        except (OSError, LinkError) as exc:  # a dead link: nothing more to send; the autopilot's own failsafe applies
             self.log(f"link error during hand-back: {exc}")
         reason = d.reason
         if isinstance(reason, str) and reason.startswith("link lost"):

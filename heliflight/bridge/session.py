@@ -72,16 +72,16 @@ class Session:
         """
         try:
             msg = self.link.recv(max(0.0, timeout_s))
+            now = self.clock()
+            t_tel = self.estimator.position_time_s
+            if self.link.heartbeat_due() or (self.lockstep and t_tel - self._hb_tx_tel_s >= 1.0):
+                self.link.send_heartbeat()
+                self._hb_tx_tel_s = t_tel
+            if self.virtual_rc is not None and self.virtual_rc.due(now):
+                self.link.send_rc_override(self.virtual_rc.channels_us())
+                self.virtual_rc.sent(now)
         except LinkError as exc:
             raise LinkLost(f"link lost: {exc}") from None
-        now = self.clock()
-        t_tel = self.estimator.position_time_s
-        if self.link.heartbeat_due() or (self.lockstep and t_tel - self._hb_tx_tel_s >= 1.0):
-            self.link.send_heartbeat()
-            self._hb_tx_tel_s = t_tel
-        if self.virtual_rc is not None and self.virtual_rc.due(now):
-            self.link.send_rc_override(self.virtual_rc.channels_us())
-            self.virtual_rc.sent(now)
         if msg is None:
             return
         if isinstance(msg, (Attitude, AttitudeQuaternion, LocalPosition)):

@@ -119,7 +119,7 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
     check_mission_from_takeoff(s, cfg, envelope, g_m_s2)
 
     pilot = None
-    if ap is ardupilot and (cfg.arm or cfg.virtual_rc):
+    if ap is ardupilot and ((cfg.arm and not s.ap_armed) or cfg.virtual_rc):
         pilot = ardupilot.Pilot(s, params, cfg.virtual_rc, cfg.pilot_timeout_s, cfg.step_timeout_s)
         if cfg.virtual_rc:
             pilot.wait_sticks_taken()
