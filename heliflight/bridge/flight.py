@@ -198,7 +198,7 @@ class Bridge:
         stats = None
         try:
             g = float(self.profile.physics.get("gravity_m_s2", 9.81))
-            startup.run(self.s, cfg, self.envelope, g, self._telemetry_rate_hz(), self.state)
+            startup.run(self.s, cfg, self.envelope, g, self._telemetry_rate_hz(), self.state, self.profile.name)
             outcome, stats = self._fly()
         except KeyboardInterrupt:
             outcome = Decision(Action.FAILSAFE, "interrupted (Ctrl-C)")

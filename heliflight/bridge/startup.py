@@ -102,7 +102,8 @@ def check_mission_from_takeoff(s: Session, cfg, envelope, g_m_s2: float) -> None
         raise BridgeError(f"mission '{mission.name}' from {where} does not fit the envelope: " + "; ".join(problems))
 
 
-def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, state: StartupState) -> None:
+def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, state: StartupState,
+        profile_name: str = "PROFILE") -> None:
     """Steps 1-5, recording in ``state`` what was found and done; BridgeError on any failure."""
     ap = state.autopilot = connect(s, cfg)
     if cfg.virtual_rc and not (is_loopback(cfg.connect) or cfg.confirm_virtual_rc):
@@ -113,7 +114,7 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
     problems = ap.param_problems(params, cfg.output)
     if problems:
         raise BridgeError("the autopilot is not set up for this flight: " + "; ".join(problems)
-                          + f". Run: heliflight setup --connect {cfg.connect} --profile PROFILE --output {cfg.output} --apply")
+                          + f". Run: heliflight setup --connect {cfg.connect} --profile {profile_name} --output {cfg.output} --apply")
     wait_estimate(s, cfg, ap, telemetry_rate_hz)
     verify_rates(s, cfg, telemetry_rate_hz)
     check_mission_from_takeoff(s, cfg, envelope, g_m_s2)
