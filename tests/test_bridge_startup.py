@@ -36,17 +36,21 @@ def test_serial_path_through_the_sitl_pseudo_terminal():
 
 
 def test_arm_and_take_off_from_the_ground_then_fly():
-    with Simulator(PROFILE, scenario="hover", start="ground", noise="none", latency_s=0.0) as sim:
-        sim.set_param("GUID_OPTIONS", 8)
+    """As on the firmware: EKF warm-up, virtual RC, interlock off to arm, on for the run-up, take-off,
+    the mission, LAND (no live pilot), disarmed, RC released."""
+    with Simulator(PROFILE, scenario="hover", start="ground", noise="none", latency_s=0.0, ekf_warmup_s=4.0) as sim:
+        sim.set_param("H_RSC_RUNUP_TIME", 3)
         log = []
-        res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="rates", arm=True, takeoff_alt_m=3.0),
-                     log=log.append).run()
-    assert res.completed and res.fallback_confirmed, log
-    assert -res.x[0, 2] > 2.5  # the mission started where the take-off ended
+        res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="position", arm=True, takeoff_alt_m=3.0,
+                                  virtual_rc=True), log=log.append).run()
+        assert not sim.autopilot.armed
+    assert res.completed and res.fallback_mode == "LAND" and res.fallback_confirmed, log
+    assert abs(-res.x[0, 2] - 3.0) <= 0.3  # take-off done: within 0.3 m and not climbing
     text = "\n".join(log)
-    for step in ("autopilot: ArduPilot", "ATTITUDE:", "arming", "taking off", "take-off done",
-                 "GUIDED confirmed", "LAND confirmed"):
-        assert step in text
+    for step in ("autopilot: ArduPilot", "waiting for a usable position estimate", "ATTITUDE:", "virtual RC active",
+                 "arming", "rotor run-up complete", "taking off", "take-off done", "GUIDED confirmed",
+                 "LAND confirmed", "vehicle disarmed", "virtual RC released"):
+        assert step in text, f"missing {step!r}:\n{text}"
 
 
 def test_px4_offboard_after_streaming(tmp_path):
