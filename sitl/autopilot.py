@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 from heliflight.frames import euler_from_quaternion
 from sitl.apcontrol import ApController
+from sitl.ardupilot import (FIRMWARE_PARAMS, HELIFLIGHT_SETUP, HFA_PARAMS, INTERLOCK_CH, EkfWarmup, LuaActuators,
+                            RcInputs, Rotor, climb_rate_from_throttle_m_s, stick_from_pwm, switch_position)
 
 ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
 
@@ -39,6 +41,8 @@ FLAVOURS = ("ardupilot", "px4")
 # MAV_RESULT, MAV_SEVERITY, MAV_STATE, MAV_MODE_FLAG values (MAVLink common.xml)
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+GPS_MODES = ("GUIDED", "LOITER", "RTL")  # ArduCopter modes with requires_GPS() among ours
+PREARM_DISPLAY_S = 30.0  # AP_Arming: failing pre-arm checks are re-announced every 30 s
 STATE_STANDBY, STATE_ACTIVE, STATE_CRITICAL = 3, 4, 5
 FLAG_CUSTOM, FLAG_AUTO, FLAG_GUIDED, FLAG_STABILIZE, FLAG_MANUAL, FLAG_ARMED = 1, 4, 8, 16, 64, 128
 FORCE_DISARM_MAGIC = 21196
@@ -106,14 +110,111 @@ class Autopilot:
     _est: object = None
     _last_sp: Setpoint | None = None
     _gcs_lost: bool = False
+    # ArduPilot flavour: the firmware's RC inputs, rotor, EKF warm-up and the heliflight_act script
+    factory_params: bool = False
+    ekf_warmup_s: float = 2.0
+    rc: RcInputs = field(default_factory=RcInputs)
+    rotor: Rotor = field(default_factory=Rotor)
+    ekf: EkfWarmup = field(default_factory=EkfWarmup)
+    lua: LuaActuators | None = None
+    _switch: str = ""
+    _disarm_since_us: int | None = None
+    _prearm_next_us: int = 0
+    _stick_vel_ne: list = field(default_factory=lambda: [0.0, 0.0])
 
     def __post_init__(self):
         if self.flavour not in FLAVOURS:
             raise ValueError(f"flavour must be one of {list(FLAVOURS)}, got {self.flavour!r}")
-        table = ARDUPILOT_PARAMS if self.flavour == "ardupilot" else PX4_PARAMS
+        table = ARDUPILOT_PARAMS | FIRMWARE_PARAMS if self.flavour == "ardupilot" else PX4_PARAMS
         self.param_types = {k: isint for k, (_, isint) in table.items()}
         self.params = {k: float(v) for k, (v, _) in table.items()} | self.params
+        if self.ardupilot and not self.factory_params:
+            self.params |= HELIFLIGHT_SETUP
         self.mode = self.modes["STABILIZE" if self.ardupilot else "POSCTL"] if not self.mode else self.mode
+        self.ekf = EkfWarmup(self.ekf_warmup_s, self.t_us)
+        self._prearm_next_us = self.t_us + int(PREARM_DISPLAY_S * 1e6)
+
+    # -- boot (ArduPilot flavour) ----------------------------------------------------------
+
+    def boot(self, t_us: int, script_present: bool) -> None:
+        """Power-on or MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: parameters kept, EKF warm-up again,
+        the heliflight_act script starts only if SCR_ENABLE is 1 now and its file exists."""
+        self.t_us = t_us
+        self.armed, self.setpoint, self.failsafe, self._gcs_lost = False, None, "", False
+        self.mode = self.modes["STABILIZE" if self.ardupilot else "POSCTL"]
+        self.ctl.reset()
+        self.ekf = EkfWarmup(self.ekf_warmup_s, t_us)
+        self.rotor = Rotor()
+        self.rc.release_all()
+        self._switch = ""
+        self._prearm_next_us = t_us + int(PREARM_DISPLAY_S * 1e6)
+        self.lua = None
+        if self.ardupilot and int(self.params["SCR_ENABLE"]) == 1 and script_present:
+            for k, (v, isint) in HFA_PARAMS.items():  # the script creates its parameter
+                self.param_types.setdefault(k, isint)
+                self.params.setdefault(k, float(v))
+            self.lua = LuaActuators()
+            self.event(f"heliflight_act: ready, timeout {int(self.params['HFA_TIMEOUT_MS'])} ms")
+
+    def skip_warmup(self) -> None:
+        """start="air": EKF converged, rotor at speed (interlock as the RC says)."""
+        self.ekf = EkfWarmup(0.0, self.t_us)
+        self.rotor.set_running()
+
+    # -- RC inputs and rotor (ArduPilot flavour) -------------------------------------------
+
+    def rc_us(self, ch: int) -> int:
+        return self.rc.value_us(ch, self.t_us, self.params["RC_OVERRIDE_TIME"])
+
+    def rc_override(self, src_system: int, chans) -> bool:
+        """RC_CHANNELS_OVERRIDE, honoured only from SYSID_MYGCS (GCS_Common.cpp)."""
+        if not self.ardupilot or src_system != int(self.params["SYSID_MYGCS"]):
+            return False
+        self.rc.override(self.t_us, chans)
+        return True
+
+    @property
+    def interlock(self) -> bool:
+        """Motor interlock engaged: RC8 switch MIDDLE or HIGH (PX4: always, it has none)."""
+        return not self.ardupilot or switch_position(self.rc_us(INTERLOCK_CH)) != "LOW"
+
+    def lift_scale(self) -> float:
+        """Rotor thrust relative to flight speed (thrust ~ rotor speed squared)."""
+        return 1.0 if not self.ardupilot else self.rotor.speed ** 2
+
+    def _update_rotor(self) -> None:
+        pos = switch_position(self.rc_us(INTERLOCK_CH))
+        if pos != self._switch:
+            if self._switch:
+                self.event(f"RC{INTERLOCK_CH}: MotorInterlock {pos}")
+            self._switch = pos
+        self.rotor.update(self.dt_s, self.armed and pos != "LOW", self.params)
+        if not self.armed:
+            self._disarm_since_us = None
+            if self.t_us >= self._prearm_next_us:
+                self._prearm_next_us = self.t_us + int(PREARM_DISPLAY_S * 1e6)
+                reason = self._arm_blocker()
+                if reason:
+                    self.event(f"PreArm: {reason}", SEV_CRITICAL)
+            return
+        # Copter::auto_disarm_check: rotor stopped (interlock off) for DISARM_DELAY -> disarm
+        delay = self.params["DISARM_DELAY"]
+        if self.rotor.speed > 0.0 or delay <= 0:
+            self._disarm_since_us = None
+        elif self._disarm_since_us is None:
+            self._disarm_since_us = self.t_us
+        elif self.t_us - self._disarm_since_us >= delay * 1e6:
+            self.armed = False
+            self._disarm_since_us = None
+            self.event("Disarming motors")
+
+    def _arm_blocker(self) -> str:
+        """The first failing check, worded as the firmware (AP_Arming_Copter), or ''."""
+        if self.interlock:
+            return "Motor Interlock Enabled"
+        if self._in(*GPS_MODES) and not self.ekf.position_ok(self.t_us):
+            return "Need Position Estimate"
+        return ""
 
     # -- names -----------------------------------------------------------------------------
 
@@ -193,6 +294,7 @@ class Autopilot:
             self.mode = custom_mode
             self.ctl.reset()
             self._capture_hold()
+            self._stick_vel_ne = [0.0, 0.0]
         if not self.offboard:
             self.setpoint = None
         elif not self.ardupilot and self.stream_ok():
@@ -230,6 +332,10 @@ class Autopilot:
             if self._in("OFFBOARD") and not self.stream_ok():
                 self.event("Arm refused: no offboard setpoint stream", SEV_WARNING)
                 return DENIED
+            reason = self._arm_blocker() if self.ardupilot else ""
+            if reason:  # AP_Arming::check_failed while arming: "Arm: ", MAV_SEVERITY_CRITICAL
+                self.event(f"Arm: {reason}", SEV_CRITICAL)
+                return FAILED
             self.armed = True
             self.ctl.reset()
             self._capture_hold()
@@ -244,10 +350,13 @@ class Autopilot:
 
     def takeoff(self, alt_param: float) -> int:
         """MAV_CMD_NAV_TAKEOFF: ArduPilot in GUIDED, param7 m above home; PX4 param7 AMSL."""
-        if self.ardupilot:
+        if self.ardupilot:  # Mode::do_user_takeoff: refusals are MAV_RESULT_FAILED
             if not self._in("GUIDED") or not self.armed:
                 self.event("Takeoff: need GUIDED and armed", SEV_WARNING)
-                return DENIED
+                return FAILED
+            if not self.interlock:
+                self.event("Takeoff: motor interlock disabled", SEV_WARNING)
+                return FAILED
             alt = alt_param
         else:
             alt = self.params["MIS_TAKEOFF_ALT"] if not math.isfinite(alt_param) else alt_param - self.home_alt_m
@@ -394,9 +503,14 @@ class Autopilot:
         if self.hold is None:
             self._capture_hold()
         self._update_landed(est)
+        if self.ardupilot:
+            self._update_rotor()
         self._check_failsafes()
         u_off = [float(self.amap.dcol_from_thrust01(0.0)), 0.0, 0.0, 0.0]
         if not self.armed:
+            return u_off
+        if self.ardupilot and self.landed and not self.rotor.runup_complete:
+            self.ctl.reset()  # on the ground until the rotor is at speed (take-off waits for run-up)
             return u_off
         if self.offboard and self.setpoint is not None:
             return self._fly_setpoint(est, self.setpoint)
@@ -427,12 +541,65 @@ class Autopilot:
             self.event("Takeoff complete")
             self._enter(PX4_MODES["AUTO.LOITER"])
             self.hold = h
+        if self.ardupilot and name in ("LOITER", "ALT_HOLD"):
+            return self._fly_sticks(est, name)
         if name in ("STABILIZE", "MANUAL", "STABILIZED", "ALT_HOLD", "ALTCTL"):
             rates = self.ctl.attitude_rates(est, 0.0, 0.0, h.yaw_rad)
             return self.ctl.rates(est, rates, self.ctl.velocity_z(est, 0.0))
         if name == "ACRO":
             return self.ctl.rates(est, (0.0, 0.0, 0.0), self.ctl.velocity_z(est, 0.0))
         return self.ctl.position(est, h.pos_ned_m, yaw_rad=h.yaw_rad)
+
+    def _pilot(self) -> tuple[float, float, float, float]:
+        """Sticks roll, pitch, yaw in -1..1 (dead zones RCn_DZ) and the collective's climb rate m/s."""
+        p = self.params
+        return (stick_from_pwm(self.rc_us(1), int(p["RC1_DZ"])), stick_from_pwm(self.rc_us(2), int(p["RC2_DZ"])),
+                stick_from_pwm(self.rc_us(4), int(p["RC4_DZ"])), climb_rate_from_throttle_m_s(self.rc_us(3), p))
+
+    def _fly_sticks(self, est, name: str) -> list[float]:
+        """ArduCopter LOITER / ALT_HOLD flown by the RC sticks (RC_CHANNELS_OVERRIDE or SITL defaults).
+
+        Collective: climb rate (Copter::get_pilot_desired_climb_rate); yaw stick: PILOT_Y_RATE deg/s;
+        ALT_HOLD roll/pitch: lean angle stick * ANGLE_MAX; LOITER roll/pitch: the lean angle's
+        acceleration g tan(angle) integrated to a velocity target up to LOIT_SPEED, braking at
+        LOIT_BRK_ACCEL 2.5 m/s^2 when centred (AC_Loiter).
+        """
+        roll, pitch, yaw, climb = self._pilot()
+        p, h, dt, g = self.params, self.hold, self.dt_s, self.ctl.gravity
+        yaw_rate = math.radians(p["PILOT_Y_RATE"]) * yaw
+        pos = list(h.pos_ned_m)
+        yaw_t = math.remainder(h.yaw_rad + yaw_rate * dt, 2.0 * math.pi) if yaw else h.yaw_rad
+        if climb:
+            pos[2] = est.pos_ned_m[2]
+        ang_max = math.radians(p["ANGLE_MAX"] / 100.0)
+        if name == "ALT_HOLD":
+            self.hold = Hold(tuple(pos), yaw_t)
+            rates = self.ctl.attitude_rates(est, roll * ang_max, pitch * ang_max, yaw_t, yaw_rate)
+            return self.ctl.rates(est, rates, self.ctl.velocity_z(est, -climb))
+        v = self._stick_vel_ne
+        psi = est.euler_rad[2]
+        if roll or pitch:
+            a_fwd, a_right = -g * math.tan(pitch * ang_max), g * math.tan(roll * ang_max)
+            v[0] += (math.cos(psi) * a_fwd - math.sin(psi) * a_right) * dt
+            v[1] += (math.sin(psi) * a_fwd + math.cos(psi) * a_right) * dt
+            vmax = p["LOIT_SPEED"] / 100.0
+            n = math.hypot(v[0], v[1])
+            if n > vmax:
+                v[0], v[1] = v[0] * vmax / n, v[1] * vmax / n
+        else:
+            n = math.hypot(v[0], v[1])
+            k = max(n - 2.5 * dt, 0.0) / n if n > 0 else 0.0
+            v[0], v[1] = v[0] * k, v[1] * k
+        if v[0] or v[1]:
+            pos[0], pos[1] = est.pos_ned_m[0], est.pos_ned_m[1]
+        self.hold = Hold(tuple(pos), yaw_t)
+        if not (v[0] or v[1] or climb or yaw):
+            return self.ctl.position(est, self.hold.pos_ned_m, yaw_rad=yaw_t)
+        kp = self.ctl.g.pos_xy_p_1_s
+        vcmd = [v[i] if (v[0] or v[1]) else kp * (pos[i] - est.pos_ned_m[i]) for i in range(2)]
+        vcmd.append(-climb if climb else self.ctl.g.pos_z_p_1_s * (pos[2] - est.pos_ned_m[2]))
+        return self.ctl.position(est, est.pos_ned_m, vel_ff=tuple(vcmd), yaw_rad=yaw_t, yaw_rate_ff=yaw_rate,
+                                 vel_only=True)
 
     def _land_cmd(self, est, h: Hold, speed: float) -> list[float]:
         if self.landed:

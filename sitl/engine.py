@@ -20,7 +20,9 @@ from heliflight.mixing import ActuatorMap
 from heliflight.scenarios import make_scenario
 from sitl.actuators import ServoBank, ServoParams
 from sitl.apcontrol import ApController, ApGains
+from sitl.ardupilot import HFA_SCRIPT
 from sitl.autopilot import PX4_MODES, ARDUPILOT_MODES, Autopilot
+from sitl.ftp import FileStore
 from sitl.integrate import rk4_step
 from sitl.plants import make_plant
 from sitl.sensors import NoiseParams, SensorModel
@@ -59,6 +61,12 @@ class EngineConfig:
     start: str = "ground"  # "air": armed, holding the scenario's initial state
     wind_ned_m_s: tuple[float, float, float] | None = None
     gust_std_m_s: float | None = None
+    ekf_warmup_s: float = 2.0  # ArduPilot flavour: boot to position estimate (firmware ~42 s)
+    factory_params: bool = False  # ArduPilot: firmware defaults, no script (else set up for heliflight)
+    fs_dir: str | None = None  # the vehicle's files (FTP, scripts/); None: in memory
+
+# what `heliflight setup` installs; the SITL only checks that the file exists (it emulates the script)
+SCRIPT_STAND_IN = b"-- heliflight_act.lua: SITL stand-in, the SITL emulates the script's behaviour\n"
 
 
 class Engine:
@@ -96,8 +104,18 @@ class Engine:
         self.gains = ApGains.from_sitl(s, profile.envelope)
         latency = float(s.get("latency_s", 0.03)) if cfg.latency_s is None else cfg.latency_s
         self.sensors = SensorModel(NoiseParams.from_sitl(s, cfg.noise), latency, cfg.dt_s, self.rng_sensors)
+        if not cfg.ekf_warmup_s >= 0 or not math.isfinite(cfg.ekf_warmup_s):
+            raise ValueError(f"ekf_warmup_s must be a finite number >= 0, got {cfg.ekf_warmup_s}")
         self.autopilot = Autopilot(cfg.flavour, ApController(alloc, self.gains, cfg.dt_s), self.amap, cfg.dt_s,
-                                   home_alt_m=cfg.home[2])
+                                   home_alt_m=cfg.home[2], factory_params=cfg.factory_params,
+                                   ekf_warmup_s=cfg.ekf_warmup_s)
+        self.files = FileStore(cfg.fs_dir)
+        if cfg.flavour == "ardupilot" and not cfg.factory_params:
+            if not self.files.is_dir("scripts"):
+                self.files.mkdir("scripts")
+            if not self.files.exists(HFA_SCRIPT):
+                self.files.write(HFA_SCRIPT, SCRIPT_STAND_IN)
+        self.autopilot.boot(0, self.files.exists(HFA_SCRIPT))
         x0 = list(self.scenario.x0)
         if cfg.start == "ground":
             x0 = [x0[0], x0[1], 0.0, 0, 0, 0, 0, 0, x0[8], 0, 0, 0]
@@ -105,9 +123,10 @@ class Engine:
         self.t_us = 0
         u0 = [0.0, 0.0, 0.0, 0.0] if cfg.start == "air" else [self.amap.dcol_from_thrust01(0.0), 0, 0, 0]
         mix0 = self.amap.mix(u0)
-        self.pwm_us = mix0.pwm_us
+        self.pwm_us = self._with_rsc(mix0.pwm_us)
         self.servos = ServoBank(ServoParams.from_sitl(s), cfg.dt_s, mix0.servo_norm)
         self.u_plant = list(self.amap.servo_norm_to_u(mix0.servo_norm))
+        self._u_rotor = list(self.u_plant)
         self.accel_frd = [0.0, 0.0, -alloc.params.g_m_s2]
         self.est = self.sensors.sample(0, self.rigid(), self.accel_frd)
         if cfg.start == "air":
@@ -117,6 +136,7 @@ class Engine:
             ap.armed = True
             ap.landed = False
             ap._capture_hold()
+            ap.skip_warmup()
 
     # -- state ------------------------------------------------------------------------------
 
@@ -147,18 +167,45 @@ class Engine:
             u_cmd = list(self.u_plant)
         mix = self.amap.mix(u_cmd)
         self.autopilot.ctl.feedback_saturation(mix.saturated)
-        self.pwm_us = mix.pwm_us
-        servo_pos = self.servos.step(mix.servo_norm)
+        self.pwm_us, servo_target = self._with_rsc(mix.pwm_us), mix.servo_norm
+        lua = self.autopilot.lua
+        held = lua.active(t_us) if lua is not None else {}
+        if held:  # heliflight_act.lua holds these outputs; the servos follow the PWM it set
+            self.pwm_us = self.pwm_us | held
+            if any(ch in held for ch in self.amap.channels):
+                servo_target = self.amap.mix(self.amap.unmix_pwm(self.pwm_us)).servo_norm
+        servo_pos = self.servos.step(servo_target)
         self.u_plant = self.amap.servo_norm_to_u(servo_pos).tolist()
+        u_rotor = self._u_rotor = self._rotor_effect(self.u_plant)
         rigid = self.rigid()
         if self.wind.p.active:
             self.wind.step()
             self._wind_frd = self.wind.force_frd_n(rigid)
         t = t_us * 1e-6
-        x = rk4_step(self.plant, t, self.x, self.u_plant, self.dt_s)
+        x = rk4_step(self.plant, t, self.x, u_rotor, self.dt_s)
         self.x = self._ground_contact(x)
         self.t_us = t_us + self.dt_us
         self._update_accel()
+
+    def _with_rsc(self, pwm_us: dict) -> dict:
+        """ArduPilot: SERVO8 is the HeliRSC output (throttle ramp), as SERVO_OUTPUT_RAW shows it."""
+        ap = self.autopilot
+        if not ap.ardupilot:
+            return dict(pwm_us)
+        return dict(pwm_us) | {8: ap.rotor.output_pwm_us(ap.armed, ap.params)}
+
+    def _rotor_effect(self, u) -> list[float]:
+        """Rotor below flight speed: thrust and control power scale with speed squared, so the
+        inputs fade towards minimum collective and zero cyclic/tail (a stand-in for rotor physics)."""
+        k = self.autopilot.lift_scale()
+        if k >= 1.0:
+            return list(u)
+        u_min = float(self.amap.dcol_from_thrust01(0.0))
+        return [u_min + k * (u[0] - u_min), k * u[1], k * u[2], k * u[3]]
+
+    def reboot(self) -> None:
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: the autopilot restarts, the vehicle stays where it is."""
+        self.autopilot.boot(self.t_us, self.files.exists(HFA_SCRIPT))
 
     def _ground_contact(self, x):
         r = [float(v) for v in self.plant.rigid_state(x)]
@@ -175,7 +222,7 @@ class Engine:
         if r[2] >= 0.0 and r[5] == 0.0:
             a_ned = [0.0, 0.0, 0.0]
         else:
-            xd = self.plant(self.time_s, self.x, self.u_plant)
+            xd = self.plant(self.time_s, self.x, self._u_rotor)
             a_ned = [float(xd[3]), float(xd[4]), float(xd[5])]
         f = np.array([a_ned[0], a_ned[1], a_ned[2] - g])
         self.accel_frd = (rotation_body_to_ned(*r[6:9]).T @ f).tolist()

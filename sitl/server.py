@@ -21,8 +21,9 @@ from concurrent.futures import Future
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl.autopilot import ACCEPTED, DENIED, FORCE_DISARM_MAGIC, UNSUPPORTED
-from sitl.links import Link, PtyLink, TcpListener, UdpLink, parse_address
+from sitl.autopilot import ACCEPTED, DENIED, FAILED, FORCE_DISARM_MAGIC, UNSUPPORTED
+from sitl.ftp import FtpServer
+from sitl.links import Link, PtyLink, TcpLink, TcpListener, UdpLink, parse_address
 from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
 
 M = mavlink
@@ -63,6 +64,8 @@ class Server:
         self._last_sp_wall = -math.inf
         self._followups: list = []
         self._anchor = None
+        self._reboot_pending = False
+        self.ftp = FtpServer(engine.files)
         try:
             for text in listen:
                 a = parse_address(text)
@@ -177,7 +180,8 @@ class Server:
                 msg = None
                 for link in self.links:
                     msg = msg or self.tel.build(mid, link.mav)
-                    link.send(msg)
+                    if msg is not None:
+                        link.send(msg)
 
     # -- outgoing -----------------------------------------------------------------------------
 
@@ -259,6 +263,22 @@ class Server:
         self._ack(link, cmd, result)
         for msg in self._followups:
             link.send(msg)
+        if self._reboot_pending:
+            self._reboot()
+
+    def _reboot(self) -> None:
+        """As the firmware SITL: the process restarts, so every TCP client is dropped (the
+        listeners stay); other links keep their endpoint but lose their stream rates."""
+        self._reboot_pending = False
+        self.engine.reboot()
+        self.ftp = FtpServer(self.engine.files)
+        for link in self.links:
+            link.flush()
+            if isinstance(link, TcpLink):
+                link.close()
+            else:
+                link.streams = type(link.streams)(self.flavour)
+        self.links = [link for link in self.links if not link.closed]
 
     def _command(self, link: Link, cmd: int, p: list) -> int:  # noqa: C901 (a dispatch table)
         ap = self.ap
@@ -294,6 +314,13 @@ class Server:
                 return DENIED
             self._followups.append(msg)
             return ACCEPTED
+        if cmd == M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN and ap.ardupilot:
+            if int(p[0]) != 1:
+                return UNSUPPORTED
+            if ap.armed:  # measured: refused while armed
+                return FAILED
+            self._reboot_pending = True
+            return ACCEPTED
         if cmd == M.MAV_CMD_DO_SET_ACTUATOR:
             if ap.ardupilot:
                 return UNSUPPORTED
@@ -321,19 +348,29 @@ class Server:
                                 (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate)
 
     def _on_rc_channels_override(self, link: Link, msg) -> None:
-        ap = self.ap
-        if not ap.ardupilot or msg.get_srcSystem() != int(ap.params["SYSID_MYGCS"]):
-            return
-        amap = self.engine.amap
-        pwm = {ch: getattr(msg, f"chan{ch}_raw", 0) for ch in amap.channels}
-        if any(v in (0, 65535) for v in pwm.values()):  # released channels: no passthrough
-            return
-        ap.actuator_target(amap.unmix_pwm(pwm))
+        """Stick and switch input (ArduPilot), never servo output."""
+        chans = [getattr(msg, f"chan{i}_raw", 0) for i in range(1, 19)]
+        self.ap.rc_override(msg.get_srcSystem(), chans)
 
     def _on_set_actuator_control_target(self, link: Link, msg) -> None:
-        if self.ap.ardupilot or msg.group_mlx != 0:
+        """PX4: normalised group 0 [roll, pitch, yaw, thrust]. ArduPilot: read only by the
+        heliflight_act script, controls[i] = PWM of servo channel i+1 (ignored when it is not running)."""
+        if msg.group_mlx != 0:
             return
-        self.ap.actuator_target(self.engine.amap.controls_to_u(list(msg.controls)[:4]))
+        ap = self.ap
+        if ap.ardupilot:
+            if ap.lua is not None:
+                ap.lua.timeout_ms = ap.params.get("HFA_TIMEOUT_MS", 100.0)
+                ap.lua.apply(ap.t_us, list(msg.controls))
+            return
+        ap.actuator_target(self.engine.amap.controls_to_u(list(msg.controls)[:4]))
+
+    def _on_file_transfer_protocol(self, link: Link, msg) -> None:
+        """MAVLink FTP (sitl.ftp); the reply goes to the requesting system and component."""
+        reply = self.ftp.handle(msg.payload)
+        if reply is not None:
+            link.send(link.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                             list(reply)))
 
     def _on_request_data_stream(self, link: Link, msg) -> None:
         if not self.ap.ardupilot:

@@ -39,12 +39,17 @@ class Simulator:
         start: str = "ground",
         wind_ned_m_s: tuple[float, float, float] | None = None,
         gust_std_m_s: float | None = None,
+        ekf_warmup_s: float = 2.0,
+        factory_params: bool = False,
+        fs_dir: str | Path | None = None,
     ):
         if not isinstance(profile, AirframeProfile):
             profile = load_profile(profile)
         self.profile = profile
         cfg = EngineConfig(flavour=flavour, scenario=scenario, noise=noise, latency_s=latency_s, seed=seed,
-                           home=tuple(home), start=start, wind_ned_m_s=wind_ned_m_s, gust_std_m_s=gust_std_m_s)
+                           home=tuple(home), start=start, wind_ned_m_s=wind_ned_m_s, gust_std_m_s=gust_std_m_s,
+                           ekf_warmup_s=ekf_warmup_s, factory_params=factory_params,
+                           fs_dir=None if fs_dir is None else str(fs_dir))
         self.engine = Engine(profile, cfg)
         self.server = Server(self.engine, listen=tuple(listen), out=tuple(out), serial_pty=serial_pty,
                              lockstep=lockstep, lockstep_dt_s=lockstep_dt_s, speedup=speedup)

@@ -13,6 +13,7 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from heliflight.frames import quaternion_from_euler
+from sitl.ardupilot import RC_CHANCOUNT, RC_RSSI
 
 M = mavlink
 MAX_RATE_HZ = 400.0
@@ -37,11 +38,11 @@ DEFAULT_RATES_HZ = {
 DATA_STREAMS = {
     1: (M.MAVLINK_MSG_ID_HIGHRES_IMU,),  # RAW_SENSORS
     2: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT),  # EXTENDED_STATUS
-    3: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),  # RC_CHANNELS
+    3: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, M.MAVLINK_MSG_ID_RC_CHANNELS),  # RC_CHANNELS
     6: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),  # POSITION
     10: (M.MAVLINK_MSG_ID_ATTITUDE,),  # EXTRA1
     11: (M.MAVLINK_MSG_ID_VFR_HUD,),  # EXTRA2
-    12: (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,),  # EXTRA3
+    12: (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_EKF_STATUS_REPORT, M.MAVLINK_MSG_ID_RPM),  # EXTRA3
 }
 
 
@@ -110,6 +111,10 @@ class TelemetryBuilder:
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            M.MAVLINK_MSG_ID_RC_CHANNELS: self.rc_channels,
+            M.MAVLINK_MSG_ID_RC_CHANNELS_RAW: self.rc_channels_raw,
+            M.MAVLINK_MSG_ID_RPM: self.rpm,
+            M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
         }
 
     def supported(self, msg_id: int) -> bool:
@@ -127,6 +132,13 @@ class TelemetryBuilder:
 
     def _tel(self):
         return self.e.sensors.telemetry() or self.e.est
+
+    def _ekf(self, phase: str) -> bool:
+        """ArduPilot flavour: has the EKF warm-up reached ``phase`` (gps, home, position)?"""
+        ap = self.e.autopilot
+        if not ap.ardupilot:
+            return True
+        return {"gps": ap.ekf.gps_fix, "home": ap.ekf.home_set, "position": ap.ekf.position_ok}[phase](self.e.t_us)
 
     # -- builders ---------------------------------------------------------------------------
 
@@ -149,12 +161,16 @@ class TelemetryBuilder:
         return mav.attitude_quaternion_encode(self._ms, *(float(v) for v in q), *s.rates_frd_rad_s, [0.0] * 4)
 
     def local_position_ned(self, mav):
+        if not self._ekf("position"):  # the firmware sends none before a position estimate
+            return None
         s = self._tel()
         return mav.local_position_ned_encode(self._ms, *s.pos_ned_m, *s.vel_ned_m_s)
 
     def global_position_int(self, mav):
         s = self._tel()
         lat, lon, alt = self.e.global_position(s.pos_ned_m)
+        if not self._ekf("gps"):  # the firmware: lat/lon 0 until the first GPS fix
+            lat, lon = 0.0, 0.0
         hdg = _i(math.degrees(s.euler_rad[2]) % 360.0 * 100, 0, 35999)
         v = s.vel_ned_m_s
         return mav.global_position_int_encode(
@@ -176,6 +192,8 @@ class TelemetryBuilder:
         return mav.servo_output_raw_encode(self.e.t_us & 0xFFFFFFFF, 0, *ch)
 
     def gps_raw_int(self, mav):
+        if not self._ekf("gps"):  # no fix yet: as the firmware before its GPS is detected
+            return mav.gps_raw_int_encode(0, 0, 0, 0, 0, 65535, 65535, 0, 0, 0)
         s = self._tel()
         lat, lon, alt = self.e.global_position(s.pos_ned_m)
         rtk = self.e.cfg.noise != "gnss"
@@ -199,9 +217,35 @@ class TelemetryBuilder:
         return mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, landed)
 
     def home_position(self, mav):
+        if not self._ekf("home"):  # none until the EKF origin (and home) is set
+            return None
         lat, lon, alt = self.e.cfg.home
         return mav.home_position_encode(int(lat * 1e7), int(lon * 1e7), int(alt * 1000), 0.0, 0.0, 0.0,
                                         [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.e.t_us)
+
+    def rc_channels(self, mav):
+        """RC inputs as the flight code sees them (ArduPilot: SITL defaults + overrides, 16 ch, rssi 255)."""
+        ap = self.e.autopilot
+        if not ap.ardupilot:
+            return None
+        ch = ap.rc.channels_us(ap.t_us, ap.params["RC_OVERRIDE_TIME"])
+        return mav.rc_channels_encode(self._ms, RC_CHANCOUNT, *ch, RC_RSSI)
+
+    def rc_channels_raw(self, mav):
+        """Accepted for streaming but never sent on a MAVLink 2 link, as the firmware."""
+        return None
+
+    def rpm(self, mav):
+        ap = self.e.autopilot
+        if not ap.ardupilot:
+            return None
+        return mav.rpm_encode(float(ap.rotor.rpm), -1.0)
+
+    def ekf_status_report(self, mav):
+        ap = self.e.autopilot
+        if not ap.ardupilot:
+            return None
+        return mav.ekf_status_report_encode(ap.ekf.flags(self.e.t_us), 0.008, 0.005, 0.017, 0.019, 0.0)
 
     def autopilot_version(self, mav):
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET

@@ -36,6 +36,13 @@ def register(sub) -> None:
     p.add_argument("--start", choices=("ground", "air"), default="ground",
                    help="start disarmed on the ground, or armed and holding in the air")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--ekf-warmup-s", type=float, default=2.0, metavar="S",
+                   help="ArduPilot: seconds from boot to a position estimate (firmware ~42), default 2")
+    p.add_argument("--factory-params", action="store_true",
+                   help="ArduPilot: firmware defaults (GUID_OPTIONS 0, SCR_ENABLE 0, no script) instead of a "
+                        "vehicle set up for heliflight")
+    p.add_argument("--fs-dir", default=None, metavar="DIR",
+                   help="ArduPilot: the vehicle's files (MAVLink FTP, scripts/) in DIR instead of memory")
     p.set_defaults(func=run)
 
 
@@ -51,6 +58,13 @@ def build(args):
         raise UserError(f"--speedup must be a positive number, got {args.speedup}")
     if args.latency_ms is not None and not 0 <= args.latency_ms <= 1000:
         raise UserError(f"--latency-ms must be in 0..1000, got {args.latency_ms}")
+    if not (math.isfinite(args.ekf_warmup_s) and 0 <= args.ekf_warmup_s <= 600):
+        raise UserError(f"--ekf-warmup-s must be in 0..600 s, got {args.ekf_warmup_s}")
+    if args.fs_dir is not None:
+        import os
+
+        if os.path.exists(args.fs_dir) and not os.path.isdir(args.fs_dir):
+            raise UserError(f"--fs-dir {args.fs_dir}: not a directory")
     try:
         return Simulator(
             args.airframe, flavour=args.flavour, listen=args.listen or ["tcp:127.0.0.1:5760"], out=args.out,
@@ -58,7 +72,8 @@ def build(args):
             speedup=args.speedup, scenario=args.scenario, noise=args.noise,
             latency_s=None if args.latency_ms is None else args.latency_ms / 1000.0, seed=args.seed,
             home=tuple(args.home) if args.home else DEFAULT_HOME, start=args.start,
-            wind_ned_m_s=(args.wind[0], args.wind[1], 0.0) if args.wind else None, gust_std_m_s=args.gusts)
+            wind_ned_m_s=(args.wind[0], args.wind[1], 0.0) if args.wind else None, gust_std_m_s=args.gusts,
+            ekf_warmup_s=args.ekf_warmup_s, factory_params=args.factory_params, fs_dir=args.fs_dir)
     except EndpointError as exc:
         raise UserError(str(exc)) from None
     except ValueError as exc:
