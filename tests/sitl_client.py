@@ -161,3 +161,34 @@ def sitl_factory():
     yield make
     for sim in sims:
         sim.stop()
+
+
+def rc_override(m, chans: dict[int, int]) -> None:
+    """RC_CHANNELS_OVERRIDE: the given channels (1-based), every other of ch1-8 ignored (UINT16_MAX)."""
+    ch = [65535] * 8 + [0] * 10
+    for c, v in chans.items():
+        ch[c - 1] = v
+    m.mav.rc_channels_override_send(1, 1, *ch)
+
+
+def wait_position(m, timeout_s: float = 10.0):
+    """Wait out the EKF warm-up: the first LOCAL_POSITION_NED."""
+    msg = m.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=timeout_s)
+    assert msg is not None, "no LOCAL_POSITION_NED: EKF warm-up not over"
+    return msg
+
+
+def arm_and_run_up(m, timeout_s: float = 30.0) -> None:
+    """The TradHeli start-up: interlock low, arm, interlock high, wait until the rotor is at speed."""
+    wait_position(m)
+    rc_override(m, {8: 1000})
+    drain(m, max_s=0.1)
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    rc_override(m, {8: 1800})
+    command(m, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_RPM, 50_000)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        rpm = m.recv_match(type="RPM", blocking=True, timeout=0.5)
+        if rpm is not None and rpm.rpm1 >= 1500.0:
+            return
+    raise AssertionError("rotor run-up not complete")

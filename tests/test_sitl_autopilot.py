@@ -2,8 +2,8 @@
 import time
 
 import pytest
-from sitl_client import (M, Lockstep, command, connect, drain, gcs_heartbeat, position_setpoint, rates_setpoint, set_mode,
-                         set_mode_px4, set_param, sitl_factory)  # noqa: F401 (fixture)
+from sitl_client import (M, Lockstep, arm_and_run_up, command, connect, drain, gcs_heartbeat, position_setpoint,
+                         rates_setpoint, set_mode, set_mode_px4, set_param, sitl_factory)  # noqa: F401 (fixture)
 
 from sitl.autopilot import ARDUPILOT_MODES, PX4_MODES
 
@@ -27,14 +27,14 @@ def test_ardupilot_guided_arm_takeoff_and_offboard_loss(sitl_factory):
     sim = sitl_factory(flavour="ardupilot", lockstep=True, speedup=10.0, noise="none")
     m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
     gcs_heartbeat(m)
-    # take-off needs GUIDED and armed
-    assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == M.MAV_RESULT_DENIED
+    # take-off needs GUIDED and armed (the firmware answers FAILED)
+    assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == M.MAV_RESULT_FAILED
     m.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED)  # the SET_MODE message
     ack = wait_for(m, "COMMAND_ACK", lambda a: a.command == M.MAVLINK_MSG_ID_SET_MODE)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     hb = wait_for(m, "HEARTBEAT", lambda h: h.custom_mode == GUIDED)
     assert hb.base_mode & M.MAV_MODE_FLAG_GUIDED_ENABLED
-    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    arm_and_run_up(m)
     wait_for(m, "HEARTBEAT", lambda h: h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
     assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == M.MAV_RESULT_ACCEPTED
     lpn = wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z < -4.8, timeout_s=5.0)
@@ -42,6 +42,7 @@ def test_ardupilot_guided_arm_takeoff_and_offboard_loss(sitl_factory):
     # disarm in flight is refused unless forced
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_DENIED
     # rate setpoints in lockstep (climb-rate thrust 0.5 = hold), then silence
+    set_param(m, "GUID_OPTIONS", 0)  # thrust as climb rate (the firmware default)
     lock = Lockstep(m)
     for _ in range(100):
         lock.step(lambda: rates_setpoint(m, thrust=0.5))

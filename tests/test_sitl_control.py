@@ -1,5 +1,5 @@
 """Closed loop over real sockets in lockstep: the SITL autopilot's own position hold and rate loop,
-and actuator-level passthrough through the airframe's swashplate."""
+and the ArduPilot Lua actuator path through the airframe's swashplate."""
 import math
 
 import numpy as np
@@ -67,23 +67,45 @@ def test_body_rate_step_tracked_by_inner_loop(sitl_factory, flavour):
         assert rise < 0.25 and overshoot < 40.0 and abs(final - step) < 0.1 * step
 
 
-def test_ardupilot_rc_override_passthrough(sitl_factory):
+def test_ardupilot_lua_actuator_path(sitl_factory):
+    """heliflight_act.lua emulated: SET_ACTUATOR_CONTROL_TARGET controls[i] = PWM of channel i+1 holds
+    the servo for HFA_TIMEOUT_MS, then the SITL's own mixer has it back; RC override 1-4 is no servo path."""
     sim = sitl_factory(flavour="ardupilot", lockstep=True, noise="none", start="air", scenario="hover")
     m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
     amap = ActuatorMap.from_profile(sim.profile)
     u = np.radians([1.0, 0.5, -0.5, 2.0])
     pwm = amap.mix(u).pwm_us
-    ch = [0] * 8
+    controls = [float("nan")] * 8
     for c, v in pwm.items():
-        ch[c - 1] = v
+        controls[c - 1] = float(v)
     assert command(m, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 10000) == 0
     lock = Lockstep(m, collect={"SERVO_OUTPUT_RAW"})
-    for _ in range(10):
-        lock.step(lambda: m.mav.rc_channels_override_send(1, 1, *ch))
+    hold = lambda: position_setpoint(m, 0.0, 0.0, -5.0)  # noqa: E731
+    for _ in range(3):
+        lock.step(hold)
+    # RC override on 1-4 is stick input (ignored in GUIDED), never servo output
+    lock.step(lambda: m.mav.rc_channels_override_send(1, 1, *[pwm.get(c, 1500) for c in range(1, 9)]))
+    lock.step(hold)
     out = lock.seen[-1]
+    assert [getattr(out, f"servo{c}_raw") for c in amap.channels] != [pwm[c] for c in amap.channels]
+    t_cmd = None
+    for _ in range(5):
+        lock.step(lambda: m.mav.set_actuator_control_target_send(0, 0, 1, 1, controls))
+        t_cmd = lock.last_ms
+    out = lock.seen[-1]  # within one telemetry period (10 ms) of the command
+    assert out.time_usec // 1000 >= t_cmd - 10
     assert [getattr(out, f"servo{c}_raw") for c in amap.channels] == [pwm[c] for c in amap.channels]
-    assert sim.autopilot.setpoint.kind == "actuators"
-    np.testing.assert_allclose(sim.autopilot.setpoint.u_rad, u, atol=math.radians(0.05))
+    assert out.servo8_raw == 1660  # RSC output (H_RSC_SETPOINT 66 %) stays the firmware's
+    np.testing.assert_allclose(sim.engine.amap.unmix_pwm(sim.engine.pwm_us), u, atol=math.radians(0.1))
+    # silence: each channel returns to the SITL's own control HFA_TIMEOUT_MS (100 ms) after its last PWM
+    back_ms = None
+    for _ in range(30):
+        lock.step(hold)
+        out = lock.seen[-1]
+        if back_ms is None and [getattr(out, f"servo{c}_raw") for c in amap.channels] != [pwm[c] for c in amap.channels]:
+            back_ms = out.time_usec // 1000 - t_cmd
+    print(f"Lua path: servos back to the SITL's mixer {back_ms} ms after the last PWM (HFA_TIMEOUT_MS 100)")
+    assert back_ms is not None and 90 <= back_ms <= 120
 
 
 def test_px4_actuator_setpoints(sitl_factory):

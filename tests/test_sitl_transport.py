@@ -3,7 +3,8 @@ import socket
 import time
 
 import pytest
-from sitl_client import M, Lockstep, _stamp_ms, command, connect, drain, gcs_heartbeat, param, rates_setpoint, set_param
+from sitl_client import (M, Lockstep, _stamp_ms, command, connect, drain, gcs_heartbeat, param, rates_setpoint, rc_override,
+                         set_param, wait_position)
 
 from sitl.simulator import Simulator
 
@@ -71,6 +72,7 @@ def count_rates(lock: Lockstep, n_steps: int, mtype: str) -> float:
 def test_message_interval_lockstep(flavour):
     with Simulator(flavour=flavour, lockstep=True, noise="none") as sim:
         m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
+        wait_position(m)  # ArduPilot: no LOCAL_POSITION_NED (the step marker) during the EKF warm-up
         for hz in (10, 100, 400):
             assert command(m, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
                            1e6 / hz) == M.MAV_RESULT_ACCEPTED
@@ -144,6 +146,7 @@ def test_bad_commands_are_acked_and_lose_nothing():
         assert command(m, M.MAV_CMD_SET_MESSAGE_INTERVAL, nan, 1000) == M.MAV_RESULT_DENIED
         assert command(m, 31999) == M.MAV_RESULT_UNSUPPORTED
         assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 77) == M.MAV_RESULT_DENIED  # no such mode
+        rc_override(m, {8: 1000})  # motor interlock off, or arming is refused
         m.write(b"\xfd\x09garbage-bytes\x00\xff" * 20)  # line noise: skipped by the parser
         assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=3,

@@ -84,6 +84,7 @@ def test_ardupilot_thrust_semantics_and_nan_rejection():
     eng = Engine(PROFILE, EngineConfig(start="air", noise="none", scenario="wang2019-nominal"))
     ap = eng.autopilot
     eng.x = eng.plant.initial_state([0, 0, -5.0] + [0.0] * 9)
+    assert ap.param_set("GUID_OPTIONS", 0)  # the firmware default (the SITL starts set up with 8)
     # GUID_OPTIONS bit 3 clear: thrust 0.8 is a climb-rate demand (0.6 * WPNAV_SPEED_UP = 1.5 m/s)
     run_engine(eng, 1600, lambda k: ap.attitude_target(128, [1, 0, 0, 0], (0, 0, 0), 0.8))
     assert -eng.rigid()[5] == pytest.approx(1.5, abs=0.1)
