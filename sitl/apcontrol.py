@@ -11,6 +11,7 @@ collective from Tm by the same model. Gains are per airframe under the profile's
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, fields
 
 from heliflight.control.allocation import LinearAllocation
@@ -48,6 +49,55 @@ class ApGains:
         return cls(**kw)
 
 
+@dataclass(frozen=True)
+class RateResponse:
+    """Closed rate-loop response of the firmware to GUIDED body-rate input, per axis (roll, pitch, yaw):
+    a pure delay, then a second-order low-pass (natural frequency, damping), unit gain.
+
+    Fitted (least squares, 0.5 rad/s doublets in hover, 10 ms samples) to ArduCopter-heli 4.5.7 SITL:
+    delay 75 / 92 / 61 ms, wn 31.1 / 22.0 / 18.6 rad/s, zeta 0.31 / 0.23 / 0.39; fit RMS error
+    0.16 / 0.15 / 0.11 of the step. ``delay_s`` here is the fitted delay minus what the SITL's servo
+    model already adds (about 20 ms), so the vehicle's rate, not the command, matches the firmware.
+    """
+
+    delay_s: tuple = (0.055, 0.072, 0.041)
+    wn_rad_s: tuple = (31.1, 22.0, 18.6)
+    zeta: tuple = (0.31, 0.23, 0.39)
+
+
+FIRMWARE_RATE_RESPONSE = RateResponse()
+
+
+class RateReference:
+    """The firmware-like rate response as a reference model: delayed command -> second order."""
+
+    def __init__(self, resp: RateResponse, dt_s: float):
+        self.r = resp
+        self.dt = dt_s
+        self.active = False
+        self._buf: list[deque] = []
+        self._y = [0.0, 0.0, 0.0]
+        self._yd = [0.0, 0.0, 0.0]
+
+    def start(self, rates_now) -> None:
+        self.active = True
+        self._y = [float(v) for v in rates_now]
+        self._yd = [0.0, 0.0, 0.0]
+        self._buf = [deque([self._y[i]] * max(int(round(self.r.delay_s[i] / self.dt)), 1),
+                           maxlen=max(int(round(self.r.delay_s[i] / self.dt)), 1)) for i in range(3)]
+
+    def step(self, cmd) -> tuple[list[float], list[float]]:
+        """One step: (reference rate, its derivative) per axis."""
+        for i in range(3):
+            u = self._buf[i][0]
+            self._buf[i].append(float(cmd[i]))
+            wn, z = self.r.wn_rad_s[i], self.r.zeta[i]
+            ydd = wn * wn * (u - self._y[i]) - 2.0 * z * wn * self._yd[i]
+            self._yd[i] += ydd * self.dt
+            self._y[i] += self._yd[i] * self.dt
+        return list(self._y), list(self._yd)
+
+
 def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
@@ -60,12 +110,23 @@ class ApController:
         self.g = gains
         self.dt = dt_s
         self.gravity = alloc.params.g_m_s2
+        self.rate_ref = RateReference(FIRMWARE_RATE_RESPONSE, dt_s)
         self.reset()
+
+    def firmware_rates(self, est, rates_cmd, dcol_rad: float) -> list[float]:
+        """ArduPilot GUIDED body-rate input: the firmware's closed-loop rate response
+        (``RateResponse``) as reference, tracked by the rate loop with its derivative as feed-forward."""
+        if not self.rate_ref.active:
+            self.rate_ref.start(est.rates_frd_rad_s)
+        mr = self.g.max_rate_rad_s
+        ref, ref_dot = self.rate_ref.step([_clip(float(v), -mr, mr) for v in rates_cmd])
+        return self.rates(est, ref, dcol_rad, ref_dot)
 
     def reset(self) -> None:
         self._rate_i = [0.0, 0.0, 0.0]
         self._vel_i = [0.0, 0.0, 0.0]
         self._sat = (False, False, False, False)
+        self.rate_ref.active = False
 
     def feedback_saturation(self, saturated) -> None:
         """Mixer limit flags (col, lon, lat, ped): integrators on those axes freeze."""
@@ -73,8 +134,9 @@ class ApController:
 
     # -- rate loop ---------------------------------------------------------------------------
 
-    def rates(self, est, rates_cmd, dcol_rad: float) -> list[float]:
-        """Body-rate PI with model feed-forward; ``dcol_rad`` is passed through."""
+    def rates(self, est, rates_cmd, dcol_rad: float, rate_dot_ff=(0.0, 0.0, 0.0)) -> list[float]:
+        """Body-rate PI with model feed-forward (+ an angular-acceleration feed-forward);
+        ``dcol_rad`` is passed through."""
         g = self.g
         om = est.rates_frd_rad_s
         mr = g.max_rate_rad_s
@@ -86,7 +148,7 @@ class ApController:
         for i in range(3):
             if not sat_axis[i]:
                 self._rate_i[i] = _clip(self._rate_i[i] + ki[i] * err[i] * self.dt, -50.0, 50.0)
-        omega_dot = [kp[i] * err[i] + self._rate_i[i] for i in range(3)]
+        omega_dot = [kp[i] * err[i] + self._rate_i[i] + float(rate_dot_ff[i]) for i in range(3)]
         p = self.alloc.params
         w = est.vel_ned_m_s[2]
         tm = -p.g_m_s2 + p.z_w_1_s * w + p.z_col_m_rad_s2 * dcol_rad

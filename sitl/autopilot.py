@@ -509,6 +509,8 @@ class Autopilot:
         u_off = [float(self.amap.dcol_from_thrust01(0.0)), 0.0, 0.0, 0.0]
         if not self.armed:
             return u_off
+        if not (self.offboard and self.setpoint is not None and self.setpoint.kind == RATES):
+            self.ctl.rate_ref.active = False  # the firmware-like rate reference restarts from the vehicle's rates
         if self.ardupilot and self.landed and not self.rotor.runup_complete:
             self.ctl.reset()  # on the ground until the rotor is at speed (take-off waits for run-up)
             return u_off
@@ -624,6 +626,8 @@ class Autopilot:
             self.ctl.reset()
             return list(sp.u_rad)
         if sp.kind == RATES:
+            if self.ardupilot:
+                return self.ctl.firmware_rates(est, sp.rates_frd_rad_s, self._dcol_for(est, sp.thrust01))
             return self.ctl.rates(est, sp.rates_frd_rad_s, self._dcol_for(est, sp.thrust01))
         if sp.kind == ATTITUDE:
             r = self.ctl.attitude_rates(est, *sp.euler_rad)
