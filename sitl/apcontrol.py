@@ -56,13 +56,15 @@ class RateResponse:
 
     Fitted (least squares, 0.5 rad/s doublets in hover, 10 ms samples) to ArduCopter-heli 4.5.7 SITL:
     delay 75 / 92 / 61 ms, wn 31.1 / 22.0 / 18.6 rad/s, zeta 0.31 / 0.23 / 0.39; fit RMS error
-    0.16 / 0.15 / 0.11 of the step. ``delay_s`` here is the fitted delay minus what the SITL's servo
-    model already adds (about 20 ms), so the vehicle's rate, not the command, matches the firmware.
+    0.16 / 0.15 / 0.11 of the step. The values here are that fit re-tuned (Nelder-Mead on the
+    SITL's xcell60 rate response, servo model and rate PI in the loop, no telemetry latency) so the
+    vehicle's rate, not just the reference, matches the firmware's mean doublet response: RMS error
+    0.19 / 0.13 / 0.11 of the step over 1.2 s.
     """
 
-    delay_s: tuple = (0.055, 0.072, 0.041)
-    wn_rad_s: tuple = (31.1, 22.0, 18.6)
-    zeta: tuple = (0.31, 0.23, 0.39)
+    delay_s: tuple = (0.051, 0.072, 0.049)
+    wn_rad_s: tuple = (29.7, 22.4, 20.0)
+    zeta: tuple = (0.20, 0.23, 0.49)
 
 
 FIRMWARE_RATE_RESPONSE = RateResponse()
@@ -181,10 +183,12 @@ class ApController:
 
     # -- position / velocity loops -----------------------------------------------------------
 
-    def velocity_z(self, est, vel_z_cmd: float, acc_ff: float = 0.0) -> float:
-        """Vertical velocity PI (NED, down positive) -> dcol."""
+    def velocity_z(self, est, vel_z_cmd: float, acc_ff: float = 0.0, limits_m_s: tuple | None = None) -> float:
+        """Vertical velocity PI (NED, down positive) -> dcol; ``limits_m_s`` (up, down) replace
+        WPNAV_SPEED_UP/DN (the pilot's PILOT_SPEED_UP/DN)."""
         g = self.g
-        vz_cmd = _clip(vel_z_cmd, -g.speed_up_m_s, g.speed_dn_m_s)
+        up, dn = limits_m_s if limits_m_s is not None else (g.speed_up_m_s, g.speed_dn_m_s)
+        vz_cmd = _clip(vel_z_cmd, -up, dn)
         err = vz_cmd - est.vel_ned_m_s[2]
         if not self._sat[0]:
             self._vel_i[2] = _clip(self._vel_i[2] + g.vel_z_i_1_s2 * err * self.dt, -4.0, 4.0)
@@ -192,7 +196,8 @@ class ApController:
         return self.dcol_for_accel_z(est, _clip(acc, -0.8 * self.gravity, 0.8 * self.gravity))
 
     def position(self, est, pos_ned_m, vel_ff=(0.0, 0.0, 0.0), acc_ff=(0.0, 0.0, 0.0),
-                 yaw_rad: float | None = None, yaw_rate_ff: float = 0.0, vel_only: bool = False) -> list[float]:
+                 yaw_rad: float | None = None, yaw_rate_ff: float = 0.0, vel_only: bool = False,
+                 vz_limits_m_s: tuple | None = None) -> list[float]:
         """Full cascade to [dcol, dlon, dlat, dped]; ``vel_only`` skips the position P."""
         g = self.g
         p, v = est.pos_ned_m, est.vel_ned_m_s
@@ -211,7 +216,7 @@ class ApController:
             err = vcmd[i] - v[i]
             self._vel_i[i] = _clip(self._vel_i[i] + g.vel_xy_i_1_s2 * err * self.dt, -3.0, 3.0)
             acc[i] = g.vel_xy_p_1_s * err + self._vel_i[i] + acc_ff[i]
-        dcol = self.velocity_z(est, vcmd[2], acc_ff[2])
+        dcol = self.velocity_z(est, vcmd[2], acc_ff[2], vz_limits_m_s)
         # lean angles for the horizontal acceleration (thrust vector tilt, yaw frame)
         amax = self.gravity * math.tan(g.max_lean_rad)
         an = math.hypot(acc[0], acc[1])

@@ -33,7 +33,8 @@ HFA_CHANNELS = 8
 FIRMWARE_PARAMS = {
     "RC_OVERRIDE_TIME": (3.0, False), "H_RSC_RUNUP_TIME": (10, True), "H_RSC_RAMP_TIME": (1, True),
     "H_RSC_SETPOINT": (66, True), "H_RSC_CRITICAL": (50, True), "H_RSC_MODE": (2, True),
-    "PILOT_SPEED_UP": (250.0, False), "PILOT_SPEED_DN": (0.0, False), "THR_DZ": (100, True),
+    "PILOT_SPEED_UP": (250.0, False), "PILOT_SPEED_DN": (0.0, False), "PILOT_ACCEL_Z": (250.0, False),
+    "THR_DZ": (100, True),
     "RC1_DZ": (20, True), "RC2_DZ": (20, True), "RC3_DZ": (10, True), "RC4_DZ": (15, True),
     "RC8_OPTION": (32, True), "ARMING_CHECK": (1, True), "DISARM_DELAY": (10, True),
     "SCR_ENABLE": (0, True), "LOIT_SPEED": (3000.0, False), "ANGLE_MAX": (3000, True),
@@ -108,10 +109,11 @@ class RcInputs:
         self._value_us = [0] * 18
 
     def value_us(self, ch: int, t_us: int, timeout_s: float) -> int:
-        """Channel ``ch`` (1-based): the override while fresh (timeout 0: never expires), else the default."""
+        """Channel ``ch`` (1-based): the override while fresh, else the default. RC_OVERRIDE_TIME
+        ``timeout_s``: 0 disables overrides, < 0 never times out (RC_Channel::has_override)."""
         i = ch - 1
         v = self._value_us[i]
-        if v > 0 and (timeout_s <= 0 or t_us - self._t_us[i] < timeout_s * 1e6):
+        if v > 0 and timeout_s != 0 and (timeout_s < 0 or t_us - self._t_us[i] < timeout_s * 1e6):
             return v
         return self.defaults_us[i] if i < len(self.defaults_us) else 0
 

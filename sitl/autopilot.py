@@ -42,6 +42,7 @@ FLAVOURS = ("ardupilot", "px4")
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
 GPS_MODES = ("GUIDED", "LOITER", "RTL")  # ArduCopter modes with requires_GPS() among ours
+SCRIPT_START_S = 2.0  # boot to the Lua script running (assumed; scripting loads after the vehicle is up)
 PREARM_DISPLAY_S = 30.0  # AP_Arming: failing pre-arm checks are re-announced every 30 s
 STATE_STANDBY, STATE_ACTIVE, STATE_CRITICAL = 3, 4, 5
 FLAG_CUSTOM, FLAG_AUTO, FLAG_GUIDED, FLAG_STABILIZE, FLAG_MANUAL, FLAG_ARMED = 1, 4, 8, 16, 64, 128
@@ -121,6 +122,8 @@ class Autopilot:
     _disarm_since_us: int | None = None
     _prearm_next_us: int = 0
     _stick_vel_ne: list = field(default_factory=lambda: [0.0, 0.0])
+    _script_start_us: int | None = None
+    _climb_m_s: float = 0.0
 
     def __post_init__(self):
         if self.flavour not in FLAVOURS:
@@ -149,17 +152,24 @@ class Autopilot:
         self._switch = ""
         self._prearm_next_us = t_us + int(PREARM_DISPLAY_S * 1e6)
         self.lua = None
-        if self.ardupilot and int(self.params["SCR_ENABLE"]) == 1 and script_present:
-            for k, (v, isint) in HFA_PARAMS.items():  # the script creates its parameter
-                self.param_types.setdefault(k, isint)
-                self.params.setdefault(k, float(v))
-            self.lua = LuaActuators()
-            self.event(f"heliflight_act: ready, timeout {int(self.params['HFA_TIMEOUT_MS'])} ms")
+        run = self.ardupilot and int(self.params["SCR_ENABLE"]) == 1 and script_present
+        self._script_start_us = t_us + int(SCRIPT_START_S * 1e6) if run else None
+
+    def _start_script(self) -> None:
+        """heliflight_act.lua starts: it creates HFA_TIMEOUT_MS and says so."""
+        self._script_start_us = None
+        for k, (v, isint) in HFA_PARAMS.items():
+            self.param_types.setdefault(k, isint)
+            self.params.setdefault(k, float(v))
+        self.lua = LuaActuators(self.params["HFA_TIMEOUT_MS"])
+        self.event(f"heliflight_act: ready, timeout {int(self.params['HFA_TIMEOUT_MS'])} ms")
 
     def skip_warmup(self) -> None:
         """start="air": EKF converged, rotor at speed (interlock as the RC says)."""
         self.ekf = EkfWarmup(0.0, self.t_us)
         self.rotor.set_running()
+        if self._script_start_us is not None:
+            self._start_script()
 
     # -- RC inputs and rotor (ArduPilot flavour) -------------------------------------------
 
@@ -183,6 +193,8 @@ class Autopilot:
         return 1.0 if not self.ardupilot else self.rotor.speed ** 2
 
     def _update_rotor(self) -> None:
+        if self._script_start_us is not None and self.t_us >= self._script_start_us:
+            self._start_script()
         pos = switch_position(self.rc_us(INTERLOCK_CH))
         if pos != self._switch:
             if self._switch:
@@ -295,6 +307,7 @@ class Autopilot:
             self.ctl.reset()
             self._capture_hold()
             self._stick_vel_ne = [0.0, 0.0]
+            self._climb_m_s = 0.0
         if not self.offboard:
             self.setpoint = None
         elif not self.ardupilot and self.stream_ok():
@@ -561,13 +574,18 @@ class Autopilot:
     def _fly_sticks(self, est, name: str) -> list[float]:
         """ArduCopter LOITER / ALT_HOLD flown by the RC sticks (RC_CHANNELS_OVERRIDE or SITL defaults).
 
-        Collective: climb rate (Copter::get_pilot_desired_climb_rate); yaw stick: PILOT_Y_RATE deg/s;
+        Collective: climb rate (Copter::get_pilot_desired_climb_rate) slewed at PILOT_ACCEL_Z; yaw stick: PILOT_Y_RATE deg/s;
         ALT_HOLD roll/pitch: lean angle stick * ANGLE_MAX; LOITER roll/pitch: the lean angle's
         acceleration g tan(angle) integrated to a velocity target up to LOIT_SPEED, braking at
         LOIT_BRK_ACCEL 2.5 m/s^2 when centred (AC_Loiter).
         """
-        roll, pitch, yaw, climb = self._pilot()
+        roll, pitch, yaw, stick_climb = self._pilot()
         p, h, dt, g = self.params, self.hold, self.dt_s, self.ctl.gravity
+        dv = p["PILOT_ACCEL_Z"] / 100.0 * dt  # the climb demand is slewed at PILOT_ACCEL_Z
+        climb = self._climb_m_s + min(max(stick_climb - self._climb_m_s, -dv), dv)
+        self._climb_m_s = climb
+        up = p["PILOT_SPEED_UP"] / 100.0
+        lim = (up, (p["PILOT_SPEED_DN"] / 100.0) or up)
         yaw_rate = math.radians(p["PILOT_Y_RATE"]) * yaw
         pos = list(h.pos_ned_m)
         yaw_t = math.remainder(h.yaw_rad + yaw_rate * dt, 2.0 * math.pi) if yaw else h.yaw_rad
@@ -577,7 +595,7 @@ class Autopilot:
         if name == "ALT_HOLD":
             self.hold = Hold(tuple(pos), yaw_t)
             rates = self.ctl.attitude_rates(est, roll * ang_max, pitch * ang_max, yaw_t, yaw_rate)
-            return self.ctl.rates(est, rates, self.ctl.velocity_z(est, -climb))
+            return self.ctl.rates(est, rates, self.ctl.velocity_z(est, -climb, limits_m_s=lim))
         v = self._stick_vel_ne
         psi = est.euler_rad[2]
         if roll or pitch:
@@ -601,7 +619,7 @@ class Autopilot:
         vcmd = [v[i] if (v[0] or v[1]) else kp * (pos[i] - est.pos_ned_m[i]) for i in range(2)]
         vcmd.append(-climb if climb else self.ctl.g.pos_z_p_1_s * (pos[2] - est.pos_ned_m[2]))
         return self.ctl.position(est, est.pos_ned_m, vel_ff=tuple(vcmd), yaw_rad=yaw_t, yaw_rate_ff=yaw_rate,
-                                 vel_only=True)
+                                 vel_only=True, vz_limits_m_s=lim)
 
     def _land_cmd(self, est, h: Hold, speed: float) -> list[float]:
         if self.landed:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import struct
 import time
 
 import pytest
@@ -192,3 +193,41 @@ def arm_and_run_up(m, timeout_s: float = 30.0) -> None:
         if rpm is not None and rpm.rpm1 >= 1500.0:
             return
     raise AssertionError("rotor run-up not complete")
+
+
+class Ftp:
+    """A minimal MAVLink FTP client (FILE_TRANSFER_PROTOCOL): one request, one reply."""
+
+    HEADER = struct.Struct("<HBBBBBBI")
+
+    def __init__(self, m, session: int = 0):
+        self.m = m
+        self.seq = 1
+        self.session = session
+
+    def request(self, opcode: int, data: bytes = b"", size: int | None = None, offset: int = 0,
+                timeout_s: float = 2.0) -> dict:
+        payload = bytearray(251)
+        payload[:12] = self.HEADER.pack(self.seq, self.session, opcode, len(data) if size is None else size,
+                                        0, 0, 0, offset)
+        payload[12:12 + len(data)] = data
+        want = (self.seq + 1) & 0xFFFF
+        self.seq = (self.seq + 2) & 0xFFFF
+        self.m.mav.file_transfer_protocol_send(0, 1, 1, list(payload))
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = self.m.recv_match(type="FILE_TRANSFER_PROTOCOL", blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            p = bytes(msg.payload)
+            seq, ses, op, n, req, _, _, off = self.HEADER.unpack_from(p)
+            if seq == want:
+                return {"op": op, "size": n, "req": req, "offset": off, "data": p[12:12 + n], "session": ses,
+                        "target": (msg.target_system, msg.target_component)}
+        raise AssertionError(f"no FTP reply to opcode {opcode}")
+
+    def upload(self, path: str, body: bytes) -> None:
+        assert self.request(6, path.encode())["op"] == 128  # CreateFile
+        for off in range(0, len(body), 239):
+            assert self.request(7, body[off:off + 239], offset=off)["op"] == 128  # WriteFile
+        assert self.request(1)["op"] == 128  # TerminateSession
