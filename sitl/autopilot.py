@@ -124,6 +124,7 @@ class Autopilot:
     _stick_vel_ne: list = field(default_factory=lambda: [0.0, 0.0])
     _script_start_us: int | None = None
     _climb_m_s: float = 0.0
+    _hfa_saved: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if self.flavour not in FLAVOURS:
@@ -152,6 +153,9 @@ class Autopilot:
         self._switch = ""
         self._prearm_next_us = t_us + int(PREARM_DISPLAY_S * 1e6)
         self.lua = None
+        for k in HFA_PARAMS:  # the script's parameters exist only while it runs (values kept, as in eeprom)
+            if k in self.params:
+                self._hfa_saved[k] = self.params.pop(k)
         run = self.ardupilot and int(self.params["SCR_ENABLE"]) == 1 and script_present
         self._script_start_us = t_us + int(SCRIPT_START_S * 1e6) if run else None
 
@@ -160,7 +164,7 @@ class Autopilot:
         self._script_start_us = None
         for k, (v, isint) in HFA_PARAMS.items():
             self.param_types.setdefault(k, isint)
-            self.params.setdefault(k, float(v))
+            self.params.setdefault(k, self._hfa_saved.get(k, float(v)))
         self.lua = LuaActuators(self.params["HFA_TIMEOUT_MS"])
         self.event(f"heliflight_act: ready, timeout {int(self.params['HFA_TIMEOUT_MS'])} ms")
 

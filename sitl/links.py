@@ -139,6 +139,15 @@ class TcpLink(Link):
             return len(data)
 
     def close(self) -> None:
+        """Orderly close: FIN after draining what the peer already sent (unread data makes the
+        kernel answer with a reset, which a client sees as an error instead of end of stream)."""
+        if not self.closed:
+            try:
+                self.sock.shutdown(socket.SHUT_WR)
+                while self.sock.recv(65536):
+                    pass
+            except OSError:
+                pass
         super().close()
         self.sock.close()
 

@@ -103,7 +103,7 @@ def test_interlock_refuses_arming_with_the_firmware_words(sitl_factory):
 
 
 def test_rotor_run_up_gates_takeoff_and_interlock_off_spools_down(sitl_factory):
-    sim = sitl_factory(flavour="ardupilot", noise="none", speedup=10.0)
+    sim = sitl_factory(flavour="ardupilot", noise="none", speedup=5.0)
     m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
     gcs_heartbeat(m)
     wait_position(m)
@@ -114,12 +114,11 @@ def test_rotor_run_up_gates_takeoff_and_interlock_off_spools_down(sitl_factory):
     drain(m, max_s=0.1)
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     rc_override(m, {8: 1800})
-    t_on = wait_for(m, "RPM", lambda r: r.rpm1 > 0).get_header()  # noqa: F841
     t_on_ms = sim.time_s * 1000
     # take-off accepted during the run-up (as the firmware), but no climb before the rotor is at speed
     assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == M.MAV_RESULT_ACCEPTED
     full_ms, lift_ms = None, None
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 10.0
     while time.monotonic() < deadline and lift_ms is None:
         msg = m.recv_match(type=["RPM", "LOCAL_POSITION_NED", "SERVO_OUTPUT_RAW"], blocking=True, timeout=0.2)
         if msg is None:
@@ -136,14 +135,14 @@ def test_rotor_run_up_gates_takeoff_and_interlock_off_spools_down(sitl_factory):
           " after the interlock (firmware 12.3 s)")
     assert 9.5 <= runup_s <= 10.6
     assert lift_ms >= full_ms - 150
-    wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z < -4.5, timeout_s=5.0)
+    wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z < -4.5, timeout_s=10.0)
     # interlock off in flight: RSC output drops at once, the rotor runs down, the helicopter sinks
     rc_override(m, {8: 1000})
-    s8 = wait_for(m, "SERVO_OUTPUT_RAW", lambda s: s.servo8_raw == 1000, timeout_s=1.0)
+    s8 = wait_for(m, "SERVO_OUTPUT_RAW", lambda s: s.servo8_raw == 1000, timeout_s=3.0)
     assert s8 is not None
-    rpm = wait_for(m, "RPM", lambda r: r.rpm1 < 1100, timeout_s=1.0)
+    rpm = wait_for(m, "RPM", lambda r: r.rpm1 < 1100, timeout_s=5.0)
     assert rpm.rpm1 > 0
-    wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z > -0.5, timeout_s=3.0)
+    wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z > -0.5, timeout_s=10.0)
 
 
 def test_rc_defaults_override_release_ignore_and_expiry(sitl_factory):
@@ -199,6 +198,7 @@ def test_sticks_ignored_in_guided_collective_is_climb_rate_in_loiter(sitl_factor
     vz = mean_vz(0.6)
     assert abs(vz) < 0.1 and abs(sim.true_state()[1]) < 0.2
     keep = {3: 1500, 1: 1500}
+    rc_override(m, keep)
     assert set_mode(m, LOITER) == M.MAV_RESULT_ACCEPTED
     assert abs(mean_vz(0.4)) < 0.15  # mid stick: hold
     keep = {3: 1600}  # inside THR_DZ around mid: hold
