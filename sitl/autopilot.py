@@ -37,6 +37,7 @@ PX4_MODES = {
     "AUTO.LAND": px4_mode(4, 6), "ACRO": px4_mode(5), "OFFBOARD": px4_mode(6), "STABILIZED": px4_mode(7),
 }
 FLAVOURS = ("ardupilot", "px4")
+RATE_LOOPS = ("firmware", "fast")
 
 # MAV_RESULT, MAV_SEVERITY, MAV_STATE, MAV_MODE_FLAG values (MAVLink common.xml)
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
@@ -114,6 +115,7 @@ class Autopilot:
     # ArduPilot flavour: the firmware's RC inputs, rotor, EKF warm-up and the heliflight_act script
     factory_params: bool = False
     ekf_warmup_s: float = 2.0
+    rate_loop: str = "firmware"  # ArduPilot GUIDED body rates: "firmware" response or our "fast" loop
     rc: RcInputs = field(default_factory=RcInputs)
     rotor: Rotor = field(default_factory=Rotor)
     ekf: EkfWarmup = field(default_factory=EkfWarmup)
@@ -129,6 +131,8 @@ class Autopilot:
     def __post_init__(self):
         if self.flavour not in FLAVOURS:
             raise ValueError(f"flavour must be one of {list(FLAVOURS)}, got {self.flavour!r}")
+        if self.rate_loop not in RATE_LOOPS:
+            raise ValueError(f"rate_loop must be one of {list(RATE_LOOPS)}, got {self.rate_loop!r}")
         table = ARDUPILOT_PARAMS | FIRMWARE_PARAMS if self.flavour == "ardupilot" else PX4_PARAMS
         self.param_types = {k: isint for k, (_, isint) in table.items()}
         self.params = {k: float(v) for k, (v, _) in table.items()} | self.params
@@ -648,7 +652,7 @@ class Autopilot:
             self.ctl.reset()
             return list(sp.u_rad)
         if sp.kind == RATES:
-            if self.ardupilot:
+            if self.ardupilot and self.rate_loop == "firmware":
                 return self.ctl.firmware_rates(est, sp.rates_frd_rad_s, self._dcol_for(est, sp.thrust01))
             return self.ctl.rates(est, sp.rates_frd_rad_s, self._dcol_for(est, sp.thrust01))
         if sp.kind == ATTITUDE:

@@ -64,6 +64,7 @@ class EngineConfig:
     ekf_warmup_s: float = 2.0  # ArduPilot flavour: boot to position estimate (firmware ~42 s)
     factory_params: bool = False  # ArduPilot: firmware defaults, no script (else set up for heliflight)
     fs_dir: str | None = None  # the vehicle's files (FTP, scripts/); None: in memory
+    rate_loop: str = "firmware"  # ArduPilot GUIDED body rates: the firmware's response, or "fast" (ours)
 
 # what `heliflight setup` installs; the SITL only checks that the file exists (it emulates the script)
 SCRIPT_STAND_IN = b"-- heliflight_act.lua: SITL stand-in, the SITL emulates the script's behaviour\n"
@@ -108,7 +109,7 @@ class Engine:
             raise ValueError(f"ekf_warmup_s must be a finite number >= 0, got {cfg.ekf_warmup_s}")
         self.autopilot = Autopilot(cfg.flavour, ApController(alloc, self.gains, cfg.dt_s), self.amap, cfg.dt_s,
                                    home_alt_m=cfg.home[2], factory_params=cfg.factory_params,
-                                   ekf_warmup_s=cfg.ekf_warmup_s)
+                                   ekf_warmup_s=cfg.ekf_warmup_s, rate_loop=cfg.rate_loop)
         self.files = FileStore(cfg.fs_dir)
         if cfg.flavour == "ardupilot" and not cfg.factory_params:
             if not self.files.is_dir("scripts"):

@@ -42,6 +42,7 @@ class Simulator:
         ekf_warmup_s: float = 2.0,
         factory_params: bool = False,
         fs_dir: str | Path | None = None,
+        rate_loop: str = "firmware",
     ):
         if not isinstance(profile, AirframeProfile):
             profile = load_profile(profile)
@@ -49,7 +50,7 @@ class Simulator:
         cfg = EngineConfig(flavour=flavour, scenario=scenario, noise=noise, latency_s=latency_s, seed=seed,
                            home=tuple(home), start=start, wind_ned_m_s=wind_ned_m_s, gust_std_m_s=gust_std_m_s,
                            ekf_warmup_s=ekf_warmup_s, factory_params=factory_params,
-                           fs_dir=None if fs_dir is None else str(fs_dir))
+                           fs_dir=None if fs_dir is None else str(fs_dir), rate_loop=rate_loop)
         self.engine = Engine(profile, cfg)
         self.server = Server(self.engine, listen=tuple(listen), out=tuple(out), serial_pty=serial_pty,
                              lockstep=lockstep, lockstep_dt_s=lockstep_dt_s, speedup=speedup)

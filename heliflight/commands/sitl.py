@@ -43,6 +43,9 @@ def register(sub) -> None:
                         "vehicle set up for heliflight")
     p.add_argument("--fs-dir", default=None, metavar="DIR",
                    help="ArduPilot: the vehicle's files (MAVLink FTP, scripts/) in DIR instead of memory")
+    p.add_argument("--rate-loop", choices=("firmware", "fast"), default="firmware",
+                   help="ArduPilot GUIDED body-rate response: the real firmware's (delay + ringing, default) or "
+                        "the SITL's fast inner loop")
     p.set_defaults(func=run)
 
 
@@ -73,7 +76,8 @@ def build(args):
             latency_s=None if args.latency_ms is None else args.latency_ms / 1000.0, seed=args.seed,
             home=tuple(args.home) if args.home else DEFAULT_HOME, start=args.start,
             wind_ned_m_s=(args.wind[0], args.wind[1], 0.0) if args.wind else None, gust_std_m_s=args.gusts,
-            ekf_warmup_s=args.ekf_warmup_s, factory_params=args.factory_params, fs_dir=args.fs_dir)
+            ekf_warmup_s=args.ekf_warmup_s, factory_params=args.factory_params, fs_dir=args.fs_dir,
+            rate_loop=args.rate_loop)
     except EndpointError as exc:
         raise UserError(str(exc)) from None
     except ValueError as exc:
