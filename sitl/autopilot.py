@@ -233,7 +233,8 @@ class Autopilot:
         if self.interlock:
             return "Motor Interlock Enabled"
         if self._in(*GPS_MODES) and not self.ekf.position_ok(self.t_us):
-            return "Need Position Estimate"
+            # measured: the AHRS check speaks first, until the GPS is detected
+            return "Need Position Estimate" if self.ekf.gps_fix(self.t_us) else "AHRS: EK3 sources require GPS"
         return ""
 
     # -- names -----------------------------------------------------------------------------
@@ -337,6 +338,9 @@ class Autopilot:
             return DENIED
         if name == "AUTO.TAKEOFF":
             return self.takeoff(float("nan"))
+        if self.ardupilot and self.armed and name in GPS_MODES and not self.ekf.position_ok(self.t_us):
+            self.event(f"Mode change to {name} failed: requires position", SEV_WARNING)  # Copter::set_mode
+            return FAILED
         self._enter(custom_mode)
         return ACCEPTED
 
@@ -360,6 +364,8 @@ class Autopilot:
             self.armed = True
             self.ctl.reset()
             self._capture_hold()
+            if self.ardupilot and int(self.params["ARMING_CHECK"]) == 0:
+                self.event("Warning: Arming Checks Disabled", SEV_WARNING)
             self.event("Arming motors")
             return ACCEPTED
         if not self.landed and not force:

@@ -310,6 +310,8 @@ class Server:
         if cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else int(p[0])
             msg = self.tel.build(mid, link.mav)
+            if msg is None and ap.ardupilot and mid == M.MAVLINK_MSG_ID_HOME_POSITION:
+                return ACCEPTED  # measured: accepted before home is set, nothing sent
             if msg is None:
                 return DENIED
             self._followups.append(msg)

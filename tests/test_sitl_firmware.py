@@ -220,8 +220,13 @@ def test_ekf_warmup_sequence(sitl_factory):
     for mid in (M.MAVLINK_MSG_ID_EKF_STATUS_REPORT, M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_HOME_POSITION,
                 M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
         assert command(m, M.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 100_000) == 0
-    assert set_mode(m, GUIDED) == M.MAV_RESULT_ACCEPTED  # disarmed: any mode
     rc_override(m, {8: 1000})
+    # armed in STABILIZE (needs no position), GUIDED is refused until the EKF has a position
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert set_mode(m, GUIDED) == M.MAV_RESULT_FAILED
+    assert (M.MAV_SEVERITY_WARNING, "Mode change to GUIDED failed: requires position") in texts(m, 0.2)
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
+    assert set_mode(m, GUIDED) == M.MAV_RESULT_ACCEPTED  # disarmed: any mode
     first: dict = {}
     flags_seen: list = []
     refused = False
