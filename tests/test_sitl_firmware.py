@@ -1,13 +1,12 @@
 """Our SITL's ArduPilot flavour against numbers measured on the real ArduCopter-heli 4.5.7 firmware
 (docs/sitl.md, "Behaviour modelled on the firmware"): real sockets, pymavlink's codec."""
-import math
 import select
 import struct
 import time
 
 import numpy as np
 import pytest
-from sitl_client import (M, Ftp, Lockstep, arm_and_run_up, command, connect, drain, gcs_heartbeat, position_setpoint,
+from sitl_client import (M, Ftp, Lockstep, command, connect, drain, gcs_heartbeat, position_setpoint,
                          rates_setpoint, rc_override, set_mode, set_param, sitl_factory, wait_position)  # noqa: F401
 
 from heliflight.mixing import ActuatorMap

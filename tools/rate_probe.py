@@ -88,8 +88,11 @@ def fly_to_hover(p: Pilot, alt_m: float) -> None:
     if p.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
         raise SystemExit("rate_probe: arming refused (ARMING_CHECK 0 overlay on the firmware?)")
     p.rc8 = 1800
-    p.pump(0.5)
-    if p.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m) != 0:
+    for _ in range(6):  # the firmware takes a moment to see the interlock
+        p.pump(0.5)
+        if p.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m) == 0:
+            break
+    else:
         raise SystemExit("rate_probe: take-off refused")
     t0 = time.monotonic()
     while p.pos.z > -(alt_m - 0.3):  # run-up (~10 s), then the climb
