@@ -38,7 +38,10 @@ def step_metrics(y: np.ndarray, dt: float, step: float) -> tuple[float, float, f
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
 def test_body_rate_step_tracked_by_inner_loop(sitl_factory, flavour):
-    sim = sitl_factory(flavour=flavour, lockstep=True, noise="none", start="air", scenario="hover", latency_s=0.0)
+    """The SITL's own fast rate loop (ArduPilot: --rate-loop fast; the firmware-like default is checked
+    against the firmware's numbers in test_sitl_firmware.py)."""
+    sim = sitl_factory(flavour=flavour, lockstep=True, noise="none", start="air", scenario="hover", latency_s=0.0,
+                       rate_loop="fast")
     m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
     thrust = ActuatorMap.from_profile(sim.profile).thrust01_from_dcol(0.0)  # hover collective
     if flavour == "ardupilot":
