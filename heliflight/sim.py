@@ -108,7 +108,7 @@ def simulate(
             record.write_cycle(cycle_row(t, est, ref, cmd, DH[k], DT[k], rigid[0:3], (control_dt_s, 0.0, 0.0, 0.0)))
         err = math.dist(rigid[0:3], ref.pos_ned_m[0].tolist())
         tilt = max(abs(rigid[6]), abs(rigid[7]))
-        if not (all(math.isfinite(v) for v in xs) and err < DIVERGENCE_POS_ERR_M and tilt < DIVERGENCE_TILT_RAD):
+        if not (math.isfinite(math.fsum(xs)) and err < DIVERGENCE_POS_ERR_M and tilt < DIVERGENCE_TILT_RAD):
             diverged = True
             k_end = k + 1
             break

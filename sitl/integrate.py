@@ -1,7 +1,9 @@
 """Fixed-step integration. Plants never integrate themselves.
 
 ``rk4_step`` is the classical 4th-order Runge-Kutta step on plain Python lists (the plant states
-are small, and list arithmetic is several times faster than numpy for 12 states).
+are small, and list arithmetic is several times faster than numpy for 12 states). A plant with
+``advance(t, x, u, n, h)`` takes the n equal steps of ``integrate_zoh`` itself in compiled code
+(the same RK4 operations; ``sitl.plants.wang2019_kernel``).
 """
 from __future__ import annotations
 
@@ -25,6 +27,9 @@ def integrate_zoh(f: Deriv, t: float, x: list, u: Sequence[float], duration: flo
     """Advance x over ``duration`` with u held, in equal RK4 steps no longer than ``h_max``."""
     n = max(1, int(round(duration / h_max + 0.4999999)))
     h = duration / n
+    advance = getattr(f, "advance", None)
+    if advance is not None:
+        return advance(t, x, u, n, h)
     for i in range(n):
         x = rk4_step(f, t + i * h, x, u, h)
     return x

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from heliflight.control import bbs_kernel as kernel
 from heliflight.control.observers import GPIO, GPIOBank, NonlinearDO
 from heliflight.models.wang2019 import Wang2019Params
 from heliflight.profile import Arr, Map, MapOf, Num, Str, Vec, register_controller_schema
@@ -120,6 +121,7 @@ class BBSController:
         self._a = a
         self._b = b
         self.measurement_delay_s = float(measurement_delay_s)
+        self._pack()
         self.reset()
 
     @classmethod
@@ -160,6 +162,9 @@ class BBSController:
             self._h_prev = self._model_terms(self._x_prev, self._u_prev)
 
     def observer_status(self) -> ObserverStatus:
+        if self._bank is not None:
+            xe = np.append(self._bank.x, 0.0)
+            return ObserverStatus(names=DISTURBANCE_NAMES, d_hat=xe[self._dhat_idx], d_hat_dot=xe[self._dhat_dot_idx])
         obs = self.observers
         return ObserverStatus(
             names=DISTURBANCE_NAMES,
@@ -249,154 +254,47 @@ class BBSController:
                 break
         return u
 
-    def _law(self, xs: list[float], ref: Reference) -> ControlCommand:  # noqa: C901 (one equation chain)
+    def _pack(self) -> None:
+        """The compiled law's constant vectors (heliflight.control.bbs_kernel)."""
         pr, G = self.params, self.gains
-        g, zw, zcol = pr.g_m_s2, pr.z_w_1_s, pr.z_col_m_rad_s2
-        jx, jy, jz = pr.inertia_kg_m2
-        A, B = self._a, self._b
-        x, y, z, u, v, w, phi, th, psi, p, q, r = xs
-        P = ref.pos_ned_m.tolist()
-        xr = [P[k][0] for k in range(5)]
-        yr = [P[k][1] for k in range(5)]
-        zr = [P[k][2] for k in range(5)]
-        psr = ref.yaw_rad.tolist()
+        self._prm = np.array([pr.g_m_s2, pr.z_w_1_s, pr.z_col_m_rad_s2, *pr.inertia_kg_m2,
+                              *(v for row in self._a for v in row), *(v for row in self._b for v in row),
+                              *self._b1inv[0], *self._b1inv[1]], dtype=float)
+        self._gain_vec = np.array([G.k_z, G.k_w, G.k_psi, G.k_r, *G.k_p1, *G.k_v1, *G.k_r1, *G.k_omega1], dtype=float)
+        self._umin = np.array(self.u_min, dtype=float)
+        self._umax = np.array(self.u_max, dtype=float)
+        self._out = np.zeros(kernel.N_OUT)
+        # dh = [d1, d1', d1'', d3, d3', d3'', d4, d4', d4'', d2, d5, d6] gathered from the observer states
+        if self._bank is not None:
+            idx = []
+            for name, ks in (("d1", 3), ("d3", 3), ("d4", 3), ("d2", 1), ("d5", 1), ("d6", 1)):
+                ob, s0 = self.observers[name], int(self._bank._starts[DISTURBANCE_NAMES.index(name)])
+                idx += [s0 + ob.d_index + k if ob.d_index + k < ob.n else -1 for k in range(ks)]
+            self._dh_idx = np.array(idx)
+            first = [int(s0) + ob.d_index for s0, ob in zip(self._bank._starts, self._bank.observers)]
+            self._dhat_idx = np.array(first)
+            self._dhat_dot_idx = np.array([i + 1 if ob.d_index + 1 < ob.n else -1
+                                           for i, ob in zip(first, self._bank.observers)])
+
+    def _disturbance_vector(self) -> np.ndarray:
+        if self._bank is not None:
+            return np.append(self._bank.x, 0.0)[self._dh_idx]  # index -1: beyond the order, 0
         ob = self.observers
-        d1, d1d, d1dd = (ob["d1"].d_hat_derivative(k) for k in range(3))
-        d3, d3d, d3dd = (ob["d3"].d_hat_derivative(k) for k in range(3))
-        d4, d4d, d4dd = (ob["d4"].d_hat_derivative(k) for k in range(3))
-        d2, d5, d6 = ob["d2"].d_hat, ob["d5"].d_hat, ob["d6"].d_hat
-        umin, umax = self.u_min, self.u_max
+        return np.array([ob["d1"].d, 0.0, 0.0, ob["d3"].d, 0.0, 0.0, ob["d4"].d, 0.0, 0.0,
+                         ob["d2"].d, ob["d5"].d, ob["d6"].d])
 
-        sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
-        sp, cp = math.sin(psi), math.cos(psi)
-        r11, r12, r13 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-        r21, r22, r23 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-        r31, r32, r33 = -st, sf * ct, cf * ct
-        # R' = R S(Omega) (seed 000, after eq. 7)
-        r11d, r12d, r13d = r12 * r - r13 * q, -r11 * r + r13 * p, r11 * q - r12 * p
-        r21d, r22d, r23d = r22 * r - r23 * q, -r21 * r + r23 * p, r21 * q - r22 * p
-        r31d, r32d, r33d = r32 * r - r33 * q, -r31 * r + r33 * p, r31 * q - r32 * p
-
-        # ---- altitude, eq. (22) ----
-        ez, ew = zr[0] - z, zr[1] - w
-        Q = zr[2] - g - d1 + G.k_z * ez + G.k_w * ew
-        dcol_u = Q / (zcol * r33) + (g - zw * w) / zcol
-        dcol = min(max(dcol_u, umin[0]), umax[0])
-        col_free = dcol == dcol_u
-        tm = -g + zw * w + zcol * dcol
-        wd = g + r33 * tm + d1
-        ewd = zr[2] - wd
-        if col_free:  # Tm = Q / r33
-            Qd = zr[3] - d1d + G.k_z * ew + G.k_w * ewd
-            tmd = (Qd - tm * r33d) / r33
-        else:
-            tmd = zw * wd
-        wdd = r33d * tm + r33 * tmd + d1d
-        ewdd = zr[3] - wdd
-        r33dd0 = r31d * q - r32d * p  # r33'' = r33dd0 + (r31 q' - r32 p')
-        if col_free:
-            Qdd = zr[4] - d1dd + G.k_z * ewd + G.k_w * ewdd
-            tmdd0 = (Qdd - 2.0 * tmd * r33d - tm * r33dd0) / r33
-            c_tm = -tm / r33  # Tm'' = tmdd0 + c_tm (r31 q' - r32 p')
-        else:
-            tmdd0, c_tm = zw * wdd, 0.0
-
-        # ---- horizontal, eqs. (30), (33), (36) ----
-        kp, kv, kR, kO = G.k_p1, G.k_v1, G.k_r1, G.k_omega1
-        eP = (xr[0] - x, yr[0] - y)
-        eV = (xr[1] - u, yr[1] - v)
-        dV = (d3, d4)
-        dVd = (d3d, d4d)
-        dVdd = (d3dd, d4dd)
-        R1 = (r13, r23)
-        R1d = (r13d, r23d)
-        refs = (xr, yr)
-        Rs, Rsd, eR, eRd, S, Sd0, cS = [], [], [], [], [], [], []
-        for i in range(2):
-            ref_i = refs[i]
-            v1d = R1[i] * tm + dV[i]  # model V1'
-            eVd = ref_i[2] - v1d
-            N = ref_i[2] - dV[i] + kv[i] * eV[i] + kp[i] * eP[i]
-            Nd = ref_i[3] - dVd[i] + kv[i] * eVd + kp[i] * eV[i]
-            rs = N / tm
-            rsd = (Nd - rs * tmd) / tm
-            v1dd = R1d[i] * tm + R1[i] * tmd + dVd[i]
-            eVdd = ref_i[3] - v1dd
-            Ndd = ref_i[4] - dVdd[i] + kv[i] * eVdd + kp[i] * eVd
-            rsdd0 = (Ndd - 2.0 * rsd * tmd - rs * tmdd0) / tm
-            crs = -rs * c_tm / tm  # R1*'' = rsdd0 + crs (r31 q' - r32 p')
-            er = rs - R1[i]
-            erd = rsd - R1d[i]
-            Rs.append(rs)
-            Rsd.append(rsd)
-            eR.append(er)
-            eRd.append(erd)
-            S.append(rsd + kR[i] * er + (eV[i] + eP[i]) * tm / 5.0)
-            Sd0.append(rsdd0 + kR[i] * erd + (eVd + eV[i]) * tm / 5.0 + (eV[i] + eP[i]) * tmd / 5.0)
-            cS.append(crs)
-        # H1 = [[-r12, r11], [-r22, r21]], det H1 = r33
-        det = -r12 * r21 + r11 * r22
-        h_inv = ((r21 / det, -r11 / det), (r22 / det, -r12 / det))
-        oms = (h_inv[0][0] * S[0] + h_inv[0][1] * S[1], h_inv[1][0] * S[0] + h_inv[1][1] * S[1])
-        # H1' Omega1*
-        hdo = (-r12d * oms[0] + r11d * oms[1], -r22d * oms[0] + r21d * oms[1])
-        t0, t1 = Sd0[0] - hdo[0], Sd0[1] - hdo[1]
-        a_vec = (h_inv[0][0] * t0 + h_inv[0][1] * t1, h_inv[1][0] * t0 + h_inv[1][1] * t1)
-        m_vec = (h_inv[0][0] * cS[0] + h_inv[0][1] * cS[1], h_inv[1][0] * cS[0] + h_inv[1][1] * cS[1])
-        eO = (oms[0] - p, oms[1] - q)
-        # (36): desired Omega1' = Omega1*' + kOmega eOmega + H1^T eR1
-        b_vec = (
-            a_vec[0] + kO[0] * eO[0] + (-r12 * eR[0] - r22 * eR[1]),
-            a_vec[1] + kO[1] * eO[1] + (r11 * eR[0] + r21 * eR[1]),
-        )
-        # Omega1' = b + m s with s = r31 q' - r32 p' (exact solve of the U1 self-dependence)
-        gb = -r32 * b_vec[0] + r31 * b_vec[1]
-        gm = -r32 * m_vec[0] + r31 * m_vec[1]
-        s_impl = gb / (1.0 - gm)
-        omd = (b_vec[0] + m_vec[0] * s_impl, b_vec[1] + m_vec[1] * s_impl)
-        f1 = ((jy - jz) / jx * q * r, (jz - jx) / jy * p * r)
-        rhs = [
-            omd[i] - f1[i] - (A[i][0] * p + A[i][1] * q + A[i][2] * r) - B[i][0] * dcol - (d5, d6)[i]
-            for i in range(2)
-        ]
-        bi = self._b1inv
-        dlon_u = bi[0][0] * rhs[0] + bi[0][1] * rhs[1]
-        dlat_u = bi[1][0] * rhs[0] + bi[1][1] * rhs[1]
-        dlon = min(max(dlon_u, umin[1]), umax[1])
-        dlat = min(max(dlat_u, umin[2]), umax[2])
-
-        # ---- yaw, eqs. (26)-(27) ----
-        tt = st / ct
-        phid = p + sf * tt * q + cf * tt * r
-        thd = cf * q - sf * r
-        psid = (sf * q + cf * r) / ct
-        eps = (psr[0] - psi + math.pi) % (2.0 * math.pi) - math.pi
-        epsd = psr[1] - psid
-        ka, kb = ct / cf, sf / cf
-        kad = (-st * thd * cf + ct * sf * phid) / (cf * cf)
-        kbd = phid / (cf * cf)
-        # q' from the model with the applied cyclic
-        qd = f1[1] + A[1][0] * p + A[1][1] * q + A[1][2] * r + B[1][0] * dcol + B[1][1] * dlon + B[1][2] * dlat + d6
-        base = psr[1] + G.k_psi * eps
-        r_star = ka * base - kb * q
-        r_star_d = kad * base + ka * (psr[2] + G.k_psi * epsd) - kbd * q - kb * qd
-        e_r = r_star - r
-        nr_terms = A[2][0] * p + A[2][1] * q + A[2][2] * r + B[2][0] * dcol + B[2][1] * dlon + B[2][2] * dlat
-        dped_u = (r_star_d + (jy - jx) / jz * p * q - nr_terms - d2 + (cf / ct) * eps + G.k_r * e_r) / B[2][3]
-        dped = min(max(dped_u, umin[3]), umax[3])
-
-        # known model terms h_i with the applied input, for the next observer prediction
-        pd_model = f1[0] + A[0][0] * p + A[0][1] * q + A[0][2] * r + B[0][0] * dcol + B[0][1] * dlon + B[0][2] * dlat
-        qd_model = qd - d6
-        rd_model = (jx - jy) / jz * p * q + nr_terms + B[2][3] * dped
-        self._h_next = [g + r33 * tm, rd_model, r13 * tm, r23 * tm, pd_model, qd_model]
+    def _law(self, xs: list[float], ref: Reference) -> ControlCommand:
+        o = self._out
+        kernel.law(np.array(xs), ref.pos_ned_m, ref.yaw_rad, self._disturbance_vector(), self._prm,
+                   self._gain_vec, self._umin, self._umax, o)
+        vals = o.tolist()
+        self._h_next = vals[16:22]
         # virtual controls and their analytic derivatives, for diagnostics and derivative tests
-        self.internals = (tuple(Rs), tuple(Rsd), oms, (a_vec[0] + m_vec[0] * s_impl, a_vec[1] + m_vec[1] * s_impl))
-        u_cmd = np.array([dcol, dlon, dlat, dped])
+        self.internals = (tuple(vals[22:24]), tuple(vals[24:26]), tuple(vals[26:28]), tuple(vals[28:30]))
         return ControlCommand(
-            u_rad=u_cmd,
-            u_unsat_rad=np.array([dcol_u, dlon_u, dlat_u, dped_u]),
-            rates_sp_frd_rad_s=np.array([oms[0], oms[1], r_star]),
-            thrust_per_mass_m_s2=tm,
-            saturated=(not col_free, dlon != dlon_u, dlat != dlat_u, dped != dped_u),
+            u_rad=o[0:4].copy(),
+            u_unsat_rad=o[4:8].copy(),
+            rates_sp_frd_rad_s=o[8:11].copy(),
+            thrust_per_mass_m_s2=vals[11],
+            saturated=(vals[12] != 0.0, vals[13] != 0.0, vals[14] != 0.0, vals[15] != 0.0),
         )

@@ -18,6 +18,7 @@ import math
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 
 @lru_cache(maxsize=256)
@@ -198,7 +199,22 @@ class GPIOBank:
     def update(self, measurements, inputs, dt_s: float) -> np.ndarray:
         if dt_s != self._dt:
             self._design(dt_s)
-        xm = self._phi @ self.x + self._gam @ inputs
-        innov = np.asarray(measurements) - xm[self._starts]
-        np.add(xm, self._ell @ innov, out=self.x)
+        _bank_step(self._phi, self._gam, self._ell, self._starts, self.x,
+                   np.asarray(measurements, dtype=float), np.asarray(inputs, dtype=float))
         return self.x
+
+
+@njit(cache=True)
+def _bank_step(phi, gam, ell, starts, x, meas, inputs):
+    """x <- x- + L (y - x-[starts]) with x- = Phi x + Gamma h, in place (compiled: the bank is
+    small, and three numpy products cost more in call overhead than in arithmetic)."""
+    n, m = x.size, meas.size
+    xm = phi @ x + gam @ inputs
+    innov = np.empty(m)
+    for j in range(m):
+        innov[j] = meas[j] - xm[starts[j]]
+    for i in range(n):
+        acc = 0.0
+        for j in range(m):
+            acc += ell[i, j] * innov[j]
+        x[i] = xm[i] + acc

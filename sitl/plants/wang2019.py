@@ -11,20 +11,36 @@ trim). As in the paper, Zw multiplies the inertial vertical velocity w.
 """
 from __future__ import annotations
 
-import math
 from typing import Callable, Sequence
 
 import numpy as np
 
 from heliflight.models.wang2019 import Wang2019Params
 
-from sitl.disturbances import DisturbanceCache
+from sitl.disturbance_scaling import ScaledDisturbance
+from sitl.disturbances import DisturbanceCache, NoDisturbance, Wang2019Disturbance
+from sitl.plants import wang2019_kernel as kernel
 
 N_STATES = 12
 STATE_NAMES = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
 
 
 DisturbanceFn = Callable[[float], Sequence[float]]
+_NO_D = np.zeros(6)
+_NO_TABLE = np.zeros((0, 3, 6))
+
+
+def _kernel_disturbance(fn) -> tuple[int, np.ndarray]:
+    """How the compiled kernel evaluates ``fn``: (mode, parameters) (sitl.plants.wang2019_kernel)."""
+    scaled = isinstance(fn, ScaledDisturbance) and isinstance(fn.base, Wang2019Disturbance)
+    base = fn.base if scaled else fn
+    if fn is None or isinstance(fn, NoDisturbance):
+        return kernel.DIST_NONE, np.zeros(8)
+    if isinstance(base, Wang2019Disturbance):
+        fs, ts = (fn.force_scale, fn.torque_scale) if scaled else (1.0, 1.0)
+        return kernel.DIST_WANG2019, np.array([base.t_start_s, base.t1_s, base.t2_s, base.t3_s, base.scale,
+                                               fs, ts, 1.0 if scaled else 0.0])
+    return kernel.DIST_TABLE, np.zeros(8)
 
 
 class Wang2019Plant:
@@ -39,60 +55,26 @@ class Wang2019Plant:
         self.nominal = nominal or params
         self.disturbance = disturbance
         self._dist = DisturbanceCache(disturbance)
+        self._prm = kernel.pack_params(params)
+        self._prm_nominal = kernel.pack_params(self.nominal)
+        self._mode, self._dp = _kernel_disturbance(disturbance)
 
     def __call__(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
-        p_ = self.params
-        g = p_.g_m_s2
-        jx, jy, jz = p_.inertia_kg_m2
-        (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = p_.a_1_s
-        b1, b2, b3 = p_.b_1_s2
-        _, _, _, vx, vy, vz, phi, th, psi, p, q, r = x
-        ucol, ulon, ulat, uped = u
-        sf, cf = math.sin(phi), math.cos(phi)
-        st, ct = math.sin(th), math.cos(th)
-        sp, cp = math.sin(psi), math.cos(psi)
-        r13 = cf * st * cp + sf * sp
-        r23 = cf * st * sp - sf * cp
-        r33 = cf * ct
-        tm = -g + p_.z_w_1_s * vz + p_.z_col_m_rad_s2 * ucol
-        ax = r13 * tm
-        ay = r23 * tm
-        az = g + r33 * tm
-        pd = (jy - jz) / jx * q * r + a11 * p + a12 * q + a13 * r
-        qd = (jz - jx) / jy * p * r + a21 * p + a22 * q + a23 * r
-        rd = (jx - jy) / jz * p * q + a31 * p + a32 * q + a33 * r
-        pd += b1[0] * ucol + b1[1] * ulon + b1[2] * ulat + b1[3] * uped
-        qd += b2[0] * ucol + b2[1] * ulon + b2[2] * ulat + b2[3] * uped
-        rd += b3[0] * ucol + b3[1] * ulon + b3[2] * ulat + b3[3] * uped
         d = self._dist(t)
-        if d is not None:
-            fx, fy, fz, lx, my, nz = d
-            m = p_.mass_kg
-            r11, r21, r31 = ct * cp, ct * sp, -st
-            r12 = sf * st * cp - cf * sp
-            r22 = sf * st * sp + cf * cp
-            r32 = sf * ct
-            ax += (r11 * fx + r12 * fy + r13 * fz) / m
-            ay += (r21 * fx + r22 * fy + r23 * fz) / m
-            az += (r31 * fx + r32 * fy + r33 * fz) / m
-            pd += lx / jx
-            qd += my / jy
-            rd += nz / jz
-        tt = st / ct
-        return [
-            vx,
-            vy,
-            vz,
-            ax,
-            ay,
-            az,
-            p + sf * tt * q + cf * tt * r,
-            cf * q - sf * r,
-            (sf * q + cf * r) / ct,
-            pd,
-            qd,
-            rd,
-        ]
+        out = np.empty(12)
+        kernel.deriv(np.asarray(x, dtype=float), np.asarray(u, dtype=float), self._prm, d is not None,
+                     np.asarray(d if d is not None else _NO_D, dtype=float), out)
+        return out.tolist()
+
+    def advance(self, t: float, x: Sequence[float], u: Sequence[float], n: int, h: float) -> list:
+        """``n`` RK4 steps of length ``h`` with ``u`` held, in one compiled call (sitl.integrate)."""
+        table = _NO_TABLE
+        if self._mode == kernel.DIST_TABLE:
+            fn = self.disturbance
+            table = np.array([[fn(ti), fn(ti + 0.5 * h), fn(ti + h)] for ti in (t + i * h for i in range(n))], dtype=float)
+        xs = kernel.advance(t, np.asarray(x, dtype=float), np.asarray(u, dtype=float), n, h, self._prm,
+                            self._mode, self._dp, table)
+        return xs.tolist()
 
     @staticmethod
     def rigid_state(x: Sequence[float]) -> list:
@@ -108,9 +90,9 @@ class Wang2019Plant:
         d = (true derivative) - (nominal model term h), i.e. external disturbance plus the effect of
         parameter error, on the channels w', r', u', v', p', q' (what the observers estimate).
         """
-        xd = self(t, x, u)
-        h = Wang2019Plant(self.nominal, None)(t, x, u)
-        return np.array([xd[5] - h[5], xd[11] - h[11], xd[3] - h[3], xd[4] - h[4], xd[9] - h[9], xd[10] - h[10]])
+        d_now = np.asarray(self.disturbance(t), dtype=float) if self._mode == kernel.DIST_TABLE else _NO_D
+        return kernel.lumped_disturbances(t, np.asarray(x, dtype=float), np.asarray(u, dtype=float), self._prm,
+                                          self._prm_nominal, self._mode, self._dp, d_now)
 
 
 def make_plant(profile, rng: np.random.Generator, perturb_fraction: float, disturbance) -> Wang2019Plant:
