@@ -1,15 +1,19 @@
 """Benchmark of the core: controller update time and offline simulation speed.
 
-    python tools/bench_core.py [--repeats 5]
+    python tools/bench_core.py [--repeats 5] [--laws bbs-gpio,aflc] [--json [FILE]]
 
-Prints, side by side in one run, the BBS+GPIO and BBS+DO update time (median and p99 in
-microseconds, over the steps of the paper scenario) and the simulation speed (simulated seconds
-per wall second, median of the repeats). Targets (core issue): BBS+GPIO update <= 50 us median,
-simulation >= 100x real time. Reported, not asserted: these machines are shared and noisy.
+Prints, side by side in one run, every law's update time (median and p99 in microseconds, over
+the steps of seed 000's scenario on the X-Cell) and the offline simulation speed of that scenario
+(control dt 0.02 s, plant RK4 2 ms; simulated seconds per wall second, median of the repeats).
+Compiled parts are loaded by one warm-up run first. ``--json FILE`` (``-`` or no FILE: stdout)
+writes {"laws": {LAW: {"update_p50_us", "update_p99_us", "sim_speed_x_realtime"}}}.
+Targets (speed issue): bbs-gpio <= 20 us median, every other law <= 50 us, simulation >= 300x.
+Reported, not asserted: these machines are shared and noisy.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -45,13 +49,22 @@ def update_times_us(profile, name: str, dt: float = 0.02) -> np.ndarray:
     return np.array(times[10:]) / 1e3
 
 
+LAWS = ("bbs-gpio", "bbs-do", "aflc", "aadrc", "zouhuo", "ppc")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--laws", default=",".join(LAWS), help="comma-separated laws (default: all)")
+    ap.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE")
     args = ap.parse_args(argv)
     prof = load_profile("xcell60_wang2019")
-    print(f"{'law':10s} {'update p50 [us]':>16s} {'update p99 [us]':>16s} {'sim speed [x real time]':>24s}")
-    for name in ("bbs-gpio", "bbs-do", "aflc", "aadrc"):
+    laws = [n.strip() for n in args.laws.split(",") if n.strip()]
+    out = {}
+    log = sys.stderr if args.json == "-" else sys.stdout
+    print(f"{'law':10s} {'update p50 [us]':>16s} {'update p99 [us]':>16s} {'sim speed [x real time]':>24s}", file=log)
+    for name in laws:
+        simulate(prof, name, make_scenario("wang2019"), duration_s=1.0)  # warm-up: load compiled code
         med, p99, speeds = [], [], []
         for _ in range(args.repeats):
             us = update_times_us(prof, name)
@@ -59,8 +72,19 @@ def main(argv=None) -> int:
             p99.append(float(np.percentile(us, 99)))
             res = simulate(prof, name, make_scenario("wang2019"))
             speeds.append(res.duration_s / res.wall_time_s)
-        print(f"{name:10s} {statistics.median(med):16.1f} {statistics.median(p99):16.1f} {statistics.median(speeds):24.0f}")
-    print("targets: bbs-gpio update <= 50 us median; simulation >= 100x real time (control dt 0.02 s, plant RK4 2 ms)")
+        row = {"update_p50_us": statistics.median(med), "update_p99_us": statistics.median(p99),
+               "sim_speed_x_realtime": statistics.median(speeds)}
+        out[name] = row
+        print(f"{name:10s} {row['update_p50_us']:16.1f} {row['update_p99_us']:16.1f} {row['sim_speed_x_realtime']:24.0f}",
+              file=log)
+    print("targets: bbs-gpio update <= 20 us median, other laws <= 50 us; simulation >= 300x real time "
+          "(control dt 0.02 s, plant RK4 2 ms)", file=log)
+    if args.json is not None:
+        text = json.dumps({"laws": out}, indent=2)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).write_text(text + "\n")
     return 0
 
 
