@@ -30,6 +30,7 @@ import numpy as np
 
 METRICS = (
     ("rms_err_m", "RMS error [m]"),
+    ("rms_err_window_m", "RMS error in window [m]"),
     ("max_err_m", "max error [m]"),
     ("max_tilt_deg", "max tilt [deg]"),
     ("effort_rms_rad", "effort RMS [rad]"),
@@ -45,6 +46,10 @@ PAPER_SCENARIOS = {
     "trex250_ppc": "trex-figure8",
 }
 SCALED_FIGURE8 = "figure8-scaled"
+# per-run errors over the scenario's evaluation window; each cell: mean over seeds and a 95 % interval
+WINDOW_METRICS = ("rms_err_window_m", "rms_err_window_x_m", "rms_err_window_y_m", "rms_err_window_z_m",
+                  "rms_err_window_yaw_rad")
+INTERVAL_METRICS = ("rms_err_m",) + WINDOW_METRICS
 _REF_MASS_KG = 8.2  # seed 000's X-Cell, whose figure eight (10 m x 6 m, climb 6 m) is the unit
 
 
@@ -57,7 +62,17 @@ class RunSpec:
     duration_s: float | None
     perturb_fraction: float
     control_dt_s: float = 0.02
+    latency_ms: float = 0.0
+    noise: float = 0.0
 
+    def condition(self) -> tuple:
+        """The robustness-sweep coordinates of this run (``SWEEP_KEYS`` order)."""
+        return (self.perturb_fraction, self.latency_ms, self.noise)
+
+
+# --sweep KEY=V1,V2,...: RunSpec field of each key, and the allowed range
+SWEEP_KEYS = {"perturb": ("perturb_fraction", 0.0, 0.99), "latency_ms": ("latency_ms", 0.0, 1000.0),
+              "noise": ("noise", 0.0, 100.0)}
 
 @dataclass
 class RunResult:
@@ -95,11 +110,24 @@ def default_scenario(profile_name: str) -> str:
     return PAPER_SCENARIOS.get(profile_name, SCALED_FIGURE8)
 
 
-def run_metrics(res) -> dict:
-    e = np.linalg.norm(res.x[:, 0:3] - res.ref_pos_ned_m, axis=1)
+def _rms(a: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(a)))) if a.size else math.nan
+
+
+def run_metrics(res, window_s: tuple[float, float] = (0.0, math.inf)) -> dict:
+    """Per-run metrics; ``rms_err_window_*`` over the samples with t in [window_s[0], window_s[1]]."""
+    d = res.ref_pos_ned_m - res.x[:, 0:3]
+    e = np.linalg.norm(d, axis=1)
     tilt = np.arccos(np.clip(np.cos(res.x[:, 6]) * np.cos(res.x[:, 7]), -1.0, 1.0))
+    win = (res.t_s >= window_s[0]) & (res.t_s <= window_s[1])
+    yaw_err = (res.ref_yaw_rad[win] - res.x[win, 8] + np.pi) % (2 * np.pi) - np.pi
     return {
         "rms_err_m": float(np.sqrt(np.mean(e**2))),
+        "rms_err_window_m": _rms(e[win]),
+        "rms_err_window_x_m": _rms(d[win, 0]),
+        "rms_err_window_y_m": _rms(d[win, 1]),
+        "rms_err_window_z_m": _rms(d[win, 2]),
+        "rms_err_window_yaw_rad": _rms(yaw_err),
         "max_err_m": float(np.max(e)),
         "max_tilt_deg": float(np.degrees(np.max(tilt))),
         "effort_rms_rad": float(np.sqrt(np.mean(res.u_rad**2))),
@@ -115,7 +143,9 @@ def run_one(spec: RunSpec) -> RunResult:
     from heliflight.sim import simulate
     from sitl.plants import PLANT_MODULES
 
-    profile = load_profile(spec.profile)
+    path = Path(spec.profile)
+    # a worker on another machine has the project elsewhere: find a bundled profile by its name
+    profile = load_profile(path if path.exists() else path.stem)
     if spec.law not in profile.controllers:
         return RunResult(spec, profile.name, "no gains")
     if profile.model not in PLANT_MODULES:
@@ -127,11 +157,19 @@ def run_one(spec: RunSpec) -> RunResult:
     try:
         sc = dataclasses.replace(scenario_for(profile, spec.scenario), perturb_fraction=spec.perturb_fraction)
         res = simulate(profile, spec.law, sc, seed=spec.seed, duration_s=spec.duration_s,
-                       control_dt_s=spec.control_dt_s)
+                       control_dt_s=spec.control_dt_s, latency_s=spec.latency_ms / 1e3, noise_scale=spec.noise)
     except Exception as exc:  # a law or plant failing is a result of the comparison, not a crash
         return RunResult(spec, profile.name, "error", message=f"{type(exc).__name__}: {exc}",
                          metrics={"traceback": traceback.format_exc(limit=3)})
-    return RunResult(spec, profile.name, "diverged" if res.diverged else "ok", run_metrics(res))
+    m = run_metrics(res, sc.eval_window_s)
+    m["window_s"] = window_label(sc.eval_window_s)
+    return RunResult(spec, profile.name, "diverged" if res.diverged else "ok", m)
+
+
+def window_label(window_s: tuple[float, float]) -> str:
+    """'30-80' for [30, 80] s ('30-end' for an open end)."""
+    a, b = window_s
+    return f"{a:g}-{'end' if math.isinf(b) else f'{b:g}'}"
 
 
 def progress_bar(done: int, total: int, label: str, stream: TextIO, width: int = 30) -> None:
@@ -142,57 +180,107 @@ def progress_bar(done: int, total: int, label: str, stream: TextIO, width: int =
     stream.flush()
 
 
-def run_matrix(specs: list[RunSpec], jobs: int = 1, stream: TextIO | None = sys.stderr) -> list[RunResult]:
-    """Run every spec (in a pool of ``jobs`` processes if > 1); results in spec order."""
+def _label(s: RunSpec) -> str:
+    return f"{s.law} @ {Path(s.profile).stem} seed {s.seed}"
+
+
+def run_matrix(specs: list[RunSpec], jobs: int = 1, stream: TextIO | None = sys.stderr,
+               scheduler: str | None = None) -> list[RunResult]:
+    """Run every spec; results in spec order, so the tables depend neither on ``jobs`` nor on
+    where the runs ran. ``scheduler`` (``tcp://HOST:PORT``): on that Dask distributed cluster
+    (``heliflight.compare`` importable on every worker); else in a pool of ``jobs`` processes
+    if > 1, else here."""
     out: list[RunResult | None] = [None] * len(specs)
-    label = lambda s: f"{s.law} @ {Path(s.profile).stem} seed {s.seed}"  # noqa: E731
     if stream is not None:
         progress_bar(0, len(specs), "", stream)
-    if jobs <= 1:
+
+    def done(n: int, i: int, res: RunResult) -> None:
+        out[i] = res
+        if stream is not None:
+            progress_bar(n, len(specs), _label(specs[i]), stream)
+
+    if scheduler is not None:
+        _run_on_cluster(specs, scheduler, done)
+    elif jobs <= 1:
         for i, s in enumerate(specs):
-            out[i] = run_one(s)
-            if stream is not None:
-                progress_bar(i + 1, len(specs), label(s), stream)
+            done(i + 1, i, run_one(s))
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             futs = {pool.submit(run_one, s): i for i, s in enumerate(specs)}
             for n, f in enumerate(as_completed(futs), 1):
-                i = futs[f]
-                out[i] = f.result()
-                if stream is not None:
-                    progress_bar(n, len(specs), label(specs[i]), stream)
+                done(n, futs[f], f.result())
     return out  # type: ignore[return-value]
+
+
+def _run_on_cluster(specs: list[RunSpec], scheduler: str, done) -> None:
+    """Submit every run to the Dask scheduler at ``scheduler``; ``done(n, index, result)`` as they finish."""
+    from distributed import Client
+    from distributed import as_completed as dask_completed
+
+    with Client(scheduler, timeout="5s") as client:
+        futs = client.map(run_one, specs, pure=False)
+        index = {f.key: i for i, f in enumerate(futs)}
+        for n, f in enumerate(dask_completed(futs), 1):
+            done(n, index[f.key], f.result())
 
 
 def build_specs(laws: Iterable[str], profiles: Iterable[tuple[str, str]], scenarios: dict[str, str],
                 seeds: int, duration_s: float | None, perturb_fraction: float,
-                control_dt_s: float = 0.02) -> list[RunSpec]:
-    """``profiles`` are (name, path); ``scenarios`` maps profile name -> scenario (default per plant)."""
+                control_dt_s: float = 0.02, sweep: dict[str, list[float]] | None = None) -> list[RunSpec]:
+    """``profiles`` are (name, path); ``scenarios`` maps profile name -> scenario (default per plant).
+    ``sweep`` maps ``SWEEP_KEYS`` to values: every combination (a grid) is flown for every cell."""
+    sweep = sweep or {}
+    base = RunSpec("", "", "", 0, duration_s, perturb_fraction, control_dt_s)
+    grid = [base]
+    for key, values in sweep.items():
+        field_name = SWEEP_KEYS[key][0]
+        grid = [dataclasses.replace(g, **{field_name: float(v)}) for g in grid for v in values]
     return [
-        RunSpec(law, path, scenarios.get(name, default_scenario(name)), seed, duration_s, perturb_fraction, control_dt_s)
+        dataclasses.replace(g, law=law, profile=path, scenario=scenarios.get(name, default_scenario(name)), seed=seed)
         for law in laws
         for name, path in profiles
+        for g in grid
         for seed in range(seeds)
     ]
 
 
+def interval95(values: list[float]) -> float:
+    """Half-width of the 95 % confidence interval of the mean (Student t; NaN for fewer than 2)."""
+    if len(values) < 2:
+        return math.nan
+    from scipy.stats import t as student_t
+
+    return float(student_t.ppf(0.975, len(values) - 1) * np.std(values, ddof=1) / math.sqrt(len(values)))
+
+
+CONDITION_COLUMNS = ("perturb", "latency_ms", "noise")
+
+
 def aggregate(results: list[RunResult]) -> list[dict]:
-    """One row per (law, plant, scenario): means over non-diverged runs, divergence rate."""
+    """One row per (law, plant, scenario, sweep condition): means over non-diverged runs (with a
+    95 % interval for ``INTERVAL_METRICS``), divergence rate."""
     cells: dict[tuple, list[RunResult]] = {}
     for r in results:
-        cells.setdefault((r.spec.law, r.plant, r.spec.scenario), []).append(r)
+        cells.setdefault((r.spec.law, r.plant, r.spec.scenario, r.spec.condition()), []).append(r)
     rows = []
-    for (law, plant, scen), rs in cells.items():
+    for (law, plant, scen, cond), rs in cells.items():
         flown = [r for r in rs if r.status in ("ok", "diverged", "error")]
         ok = [r for r in rs if r.status == "ok"]
-        row = {"law": law, "plant": plant, "scenario": scen, "runs": len(flown), "ok": len(ok)}
+        row = {"law": law, "plant": plant, "scenario": scen, **dict(zip(CONDITION_COLUMNS, cond)),
+               "window_s": next((r.metrics["window_s"] for r in flown if "window_s" in r.metrics), ""),
+               "runs": len(flown), "ok": len(ok)}
+        for k in INTERVAL_METRICS:
+            row[f"{k}_ci95"] = math.nan
         if not flown:
             row["status"] = rs[0].status
             row.update({k: math.nan for k, _ in METRICS})
+            row.update({k: math.nan for k in WINDOW_METRICS})
         else:
             row["status"] = "ok" if len(ok) == len(flown) else ("diverged" if ok else "all diverged")
-            for k in ("rms_err_m", "effort_rms_rad", "sat_time_frac", "max_tilt_deg"):
+            for k in ("rms_err_m", "effort_rms_rad", "sat_time_frac", "max_tilt_deg") + WINDOW_METRICS:
                 row[k] = float(np.mean([r.metrics[k] for r in ok])) if ok else math.nan
+            for k in INTERVAL_METRICS:
+                row[f"{k}_ci95"] = interval95([r.metrics[k] for r in ok])
             row["max_err_m"] = float(np.max([r.metrics["max_err_m"] for r in ok])) if ok else math.nan
             row["divergence_rate"] = 1.0 - len(ok) / len(flown)
             errs = [r.message for r in flown if r.status == "error"]
@@ -208,33 +296,94 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _swept(rows: list[dict]) -> list[str]:
+    """The condition columns that take more than one value (the sweep's axes)."""
+    return [c for c in CONDITION_COLUMNS if len({r[c] for r in rows}) > 1]
+
+
+def _pm(r: dict, k: str) -> str:
+    ci = r.get(f"{k}_ci95", math.nan)
+    return _fmt(r[k]) + ("" if math.isnan(ci) else f" ± {_fmt(ci)}")
+
+
+def condition_label(r: dict, keys: list[str]) -> str:
+    return " ".join(f"{k}={r[k]:g}" for k in keys)
+
+
 def write_markdown(rows: list[dict], path: Path, title: str = "heliflight compare") -> None:
-    cols = ["law", "plant", "scenario", "runs"] + [k for k, _ in METRICS] + ["status"]
-    heads = ["law", "plant", "scenario", "runs"] + [h for _, h in METRICS] + ["status"]
+    swept = _swept(rows)
+    cols = ["law", "plant", "scenario", *swept, "window_s", "runs"] + [k for k, _ in METRICS] + ["status"]
+    heads = ["law", "plant", "scenario", *swept, "window [s]", "runs"] + [h for _, h in METRICS] + ["status"]
     lines = [f"# {title}", "", "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r[c]) for c in cols) + " |")
-    laws = sorted({r["law"] for r in rows})
-    plants = sorted({r["plant"] for r in rows})
-    lines += ["", "## RMS position error [m] over the non-diverged runs (law x plant)", "",
-              "| law | " + " | ".join(plants) + " |", "|" + "---|" * (len(plants) + 1)]
-    by = {(r["law"], r["plant"]): r for r in rows}
-    for law in laws:
-        cells = []
-        for p in plants:
-            r = by.get((law, p))
-            if r is None:
-                cells.append("-")
-            elif r["runs"] == 0 or r["ok"] == 0:
-                cells.append(r["status"])
-            else:
-                cells.append(_fmt(r["rms_err_m"]) + (f" ({_fmt(r['divergence_rate'])} div.)" if r["divergence_rate"] else ""))
-        lines.append(f"| {law} | " + " | ".join(cells) + " |")
+    lines += ["", "## RMS error in each scenario's evaluation window (mean over seeds ± 95 % interval)", "",
+              "| law | plant | " + "".join(f"{c} | " for c in swept) + "window [s] | 3-D [m] | x [m] | y [m] | z [m] | yaw [rad] |",
+              "|" + "---|" * (8 + len(swept))]
+    for r in rows:
+        if r["ok"]:
+            lines.append(f"| {r['law']} | {r['plant']} | " + "".join(f"{r[c]:g} | " for c in swept) + f"{r['window_s']} | "
+                         + " | ".join(_pm(r, k) for k in WINDOW_METRICS) + " |")
+    if not swept:
+        laws = sorted({r["law"] for r in rows})
+        plants = sorted({r["plant"] for r in rows})
+        lines += ["", "## RMS position error [m] over the non-diverged runs (law x plant)", "",
+                  "| law | " + " | ".join(plants) + " |", "|" + "---|" * (len(plants) + 1)]
+        by = {(r["law"], r["plant"]): r for r in rows}
+        for law in laws:
+            cells = []
+            for p in plants:
+                r = by.get((law, p))
+                if r is None:
+                    cells.append("-")
+                elif r["runs"] == 0 or r["ok"] == 0:
+                    cells.append(r["status"])
+                else:
+                    cells.append(_fmt(r["rms_err_m"]) + (f" ({_fmt(r['divergence_rate'])} div.)" if r["divergence_rate"] else ""))
+            lines.append(f"| {law} | " + " | ".join(cells) + " |")
     path.write_text("\n".join(lines) + "\n")
 
 
+def write_heatmaps(rows: list[dict], out_dir: Path) -> list[Path]:
+    """Robustness sweep: one heat map per metric (window RMS error, divergence rate), a row per
+    law @ plant and a column per sweep point."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    swept = _swept(rows)
+    conds = sorted({tuple(r[c] for c in CONDITION_COLUMNS) for r in rows})
+    cells = sorted({(r["law"], r["plant"]) for r in rows})
+    by = {(r["law"], r["plant"], tuple(r[c] for c in CONDITION_COLUMNS)): r for r in rows}
+    labels = [" ".join(f"{k}={v:g}" for k, v in zip(CONDITION_COLUMNS, c) if k in swept) for c in conds]
+    paths = []
+    for key, label in (("rms_err_window_m", "RMS error in window [m]"), ("divergence_rate", "divergence rate [-]")):
+        grid = np.array([[by[(law, pl, c)][key] if (law, pl, c) in by else math.nan for c in conds] for law, pl in cells])
+        fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(conds) + 3), max(2.5, 0.45 * len(cells) + 1.5)))
+        im = ax.imshow(np.ma.masked_invalid(grid), aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(conds)), labels, rotation=30, ha="right", fontsize=7)
+        ax.set_yticks(range(len(cells)), [f"{law} @ {pl}" for law, pl in cells], fontsize=7)
+        for i in range(grid.shape[0]):
+            for j in range(grid.shape[1]):
+                ax.text(j, i, _fmt(float(grid[i, j])), ha="center", va="center", fontsize=6, color="w")
+        fig.colorbar(im, ax=ax, label=label)
+        ax.set_title(label, fontsize=9)
+        fig.tight_layout()
+        p = out_dir / f"sweep_{key}.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+CSV_COLUMNS = (["law", "plant", "scenario", *CONDITION_COLUMNS, "window_s", "runs", "ok", "rms_err_m", "rms_err_m_ci95"]
+               + [c for k in WINDOW_METRICS for c in (k, f"{k}_ci95")]
+               + ["max_err_m", "max_tilt_deg", "effort_rms_rad", "sat_time_frac", "divergence_rate", "status"])
+
+
 def write_csv(rows: list[dict], path: Path) -> None:
-    cols = ["law", "plant", "scenario", "runs", "ok"] + [k for k, _ in METRICS] + ["status"]
+    cols = CSV_COLUMNS
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
@@ -243,15 +392,16 @@ def write_csv(rows: list[dict], path: Path) -> None:
 
 
 def write_runs_csv(results: list[RunResult], path: Path) -> None:
-    cols = ["law", "plant", "scenario", "seed", "status", "rms_err_m", "max_err_m", "max_tilt_deg",
-            "effort_rms_rad", "sat_time_frac", "duration_s", "message"]
+    values = ["rms_err_m", *WINDOW_METRICS, "max_err_m", "max_tilt_deg", "effort_rms_rad", "sat_time_frac",
+              "duration_s", "window_s"]
+    cols = ["law", "plant", "scenario", *CONDITION_COLUMNS, "seed", "status", *values, "message"]
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for r in results:
             m = r.metrics
-            w.writerow([r.spec.law, r.plant, r.spec.scenario, r.spec.seed, r.status]
-                       + [m.get(k, "") for k in cols[5:11]] + [r.message])
+            w.writerow([r.spec.law, r.plant, r.spec.scenario, *r.spec.condition(), r.spec.seed, r.status]
+                       + [m.get(k, "") for k in values] + [r.message])
 
 
 def write_plots(rows: list[dict], out_dir: Path) -> list[Path]:
@@ -298,6 +448,6 @@ def write_outputs(results: list[RunResult], out_dir: Path) -> dict[str, Path]:
     except ImportError:
         print("heliflight compare: matplotlib not installed, no plots (pip install heliflight[plots])", file=sys.stderr)
         return files
-    for p in write_plots(rows, out_dir):
+    for p in write_heatmaps(rows, out_dir) if _swept(rows) else write_plots(rows, out_dir):
         files[p.stem] = p
     return files

@@ -17,6 +17,9 @@ from heliflight.scenarios import Scenario, make_scenario  # noqa: F401  (re-expo
 from heliflight.types import DISTURBANCE_NAMES, StateEstimate
 from sitl.integrate import integrate_zoh
 from sitl.plants import make_plant
+from sitl.sensors import NoiseParams
+
+NOISE = NoiseParams()
 
 DIVERGENCE_POS_ERR_M = 50.0
 DIVERGENCE_TILT_RAD = math.radians(80.0)
@@ -66,11 +69,18 @@ def simulate(
     control_dt_s: float = 0.02,
     plant_dt_s: float = 0.002,
     record=None,
+    latency_s: float = 0.0,
+    noise_scale: float = 0.0,
 ) -> SimResult:
     """Run ``controller_name`` (nominal parameters) on the scenario's (perturbed) plant.
 
     ``record``: an open ``heliflight.recorder.RecordWriter`` with ``CYCLE_FIELDS`` to log every
     control cycle into (the estimate is the true state: a simulation has no estimator).
+    ``latency_s``: the law sees the state of that long ago (rounded to whole control periods;
+    before the start, the initial state). ``noise_scale``: white Gaussian noise on the estimate,
+    this many times the SITL's default levels (``sitl.sensors.NoiseParams``: position 0.02 m,
+    velocity 0.02 m/s, attitude 0.002 rad, gyro 0.015 rad/s), from its own stream of ``seed``.
+    Errors and the recorded state are always the true ones.
     """
     plant = make_plant(profile, np.random.default_rng(seed), scenario.perturb_fraction, scenario.disturbance)
     ctrl = make_controller(controller_name, profile)
@@ -87,13 +97,20 @@ def simulate(
     DT = np.zeros((n, 6))
     DH = np.zeros((n, 6))
     diverged = False
+    delay_steps = int(round(latency_s / control_dt_s))
+    noise_rng = np.random.default_rng([seed, 1]) if noise_scale > 0.0 else None
+    noise_std = noise_scale * np.repeat([NOISE.pos_m, NOISE.vel_m_s, NOISE.att_rad, NOISE.gyro_rad_s], 3)
     wall0 = time.perf_counter()
     k_end = n
     for k in range(n):
         t = k * control_dt_s
         ref = scenario.trajectory(t)
         rigid = plant.rigid_state(xs)
-        est = estimate_from_state(t, rigid)
+        X[k] = rigid
+        seen = X[max(k - delay_steps, 0)] if delay_steps else rigid
+        if noise_rng is not None:
+            seen = seen + noise_std * noise_rng.standard_normal(12)
+        est = estimate_from_state(t, seen)
         try:
             cmd = ctrl.update(est, ref, control_dt_s)
         except (FloatingPointError, np.linalg.LinAlgError):  # a law refusing a non-finite command
@@ -101,7 +118,7 @@ def simulate(
             k_end = k
             break
         u = cmd.u_rad.tolist()
-        T[k], X[k], RP[k], RY[k], U[k], US[k] = t, rigid, ref.pos_ned_m[0], ref.yaw_rad[0], u, cmd.saturated
+        T[k], RP[k], RY[k], U[k], US[k] = t, ref.pos_ned_m[0], ref.yaw_rad[0], u, cmd.saturated
         DH[k] = observer_d_hat(ctrl)
         DT[k] = plant.true_disturbances(t, xs, u)
         if record is not None:

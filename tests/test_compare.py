@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from heliflight.cli import main
-from heliflight.compare import RunResult, RunSpec, aggregate, build_specs, run_matrix, scaled_figure8
+from heliflight.compare import (WINDOW_METRICS, RunResult, RunSpec, aggregate, build_specs, interval95, run_matrix,
+                                run_one, scaled_figure8)
 from heliflight.profile import load_profile
 
 DURATION = "8"
@@ -44,7 +45,7 @@ def test_tables_and_plots_are_written(compare_out):
     for metric in ("rms_err_m", "max_err_m", "max_tilt_deg", "effort_rms_rad", "sat_time_frac", "divergence_rate"):
         assert (compare_out / f"compare_{metric}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     md = (compare_out / "compare.md").read_text()
-    assert "| ppc | trex250_noppc | figure8-scaled | 0 |" in md and "no gains" in md
+    assert "| ppc | trex250_noppc | figure8-scaled |  | 0 |" in md and "no gains" in md
 
 
 def test_numbers_are_sane(compare_out):
@@ -83,16 +84,18 @@ def test_progress_bar_on_stderr(tmp_path, capsys):
     assert rc == 0
     cap = capsys.readouterr()
     assert "2/2" in cap.err and "[####" in cap.err
-    assert "| bbs-do | trex250_ppc | hover | 2 |" in cap.out
+    assert "| bbs-do | trex250_ppc | hover | 30-60 | 2 |" in cap.out
 
 
 def test_aggregate_excludes_diverged_runs_from_means():
     spec = RunSpec("law", "p.yaml", "s", 0, 1.0, 0.1)
-    m = {"rms_err_m": 1.0, "max_err_m": 2.0, "max_tilt_deg": 3.0, "effort_rms_rad": 0.1, "sat_time_frac": 0.0}
+    m = {"rms_err_m": 1.0, "max_err_m": 2.0, "max_tilt_deg": 3.0, "effort_rms_rad": 0.1, "sat_time_frac": 0.0,
+         **{k: 0.5 for k in WINDOW_METRICS}, "window_s": "30-80"}
     res = [RunResult(spec, "p", "ok", m), RunResult(spec, "p", "diverged", dict(m, rms_err_m=99.0)),
            RunResult(spec, "p", "error", message="ValueError: boom")]
     (row,) = aggregate(res)
-    assert row["rms_err_m"] == 1.0 and row["runs"] == 3
+    assert row["rms_err_m"] == 1.0 and row["runs"] == 3 and row["rms_err_window_m"] == 0.5
+    assert math.isnan(row["rms_err_window_m_ci95"])  # one flown run: no interval
     assert row["divergence_rate"] == pytest.approx(2 / 3)
     assert "boom" in row["status"]
 
@@ -134,3 +137,44 @@ def test_law_that_cannot_be_built_for_an_airframe_is_no_gains(tmp_path):
     path.write_text(text)
     r = run_one(RunSpec("ppc", str(path), "trex-figure8", 0, 1.0, 0.1))
     assert r.status == "no gains" and "singular" in r.message
+
+
+def test_window_shows_seed_000_result():
+    """After the disturbances set in ([30, 80] s) BBS+GPIO beats BBS+DO clearly in y, z and yaw
+    (seed 000, Figs. 3-6), which the whole-run RMS hides."""
+    prof = str(load_profile("xcell60_wang2019").source_path)
+    gpio, do = (run_one(RunSpec(law, prof, "wang2019", 0, None, 0.1)) for law in ("bbs-gpio", "bbs-do"))
+    assert gpio.status == do.status == "ok" and gpio.metrics["window_s"] == "30-80"
+    for k in ("rms_err_window_y_m", "rms_err_window_z_m", "rms_err_window_yaw_rad"):
+        assert do.metrics[k] > 5.0 * gpio.metrics[k], k
+    assert do.metrics["rms_err_window_m"] > 1.5 * gpio.metrics["rms_err_window_m"]
+    assert abs(do.metrics["rms_err_m"] / gpio.metrics["rms_err_m"] - 1.0) < 0.2  # whole run: no visible difference
+
+
+def test_interval95_is_student_t():
+    assert interval95([1.0, 3.0]) == pytest.approx(12.706204736 * math.sqrt(2.0) / math.sqrt(2.0))
+    assert math.isnan(interval95([1.0]))
+
+
+def test_sweep_grid_and_heat_maps(tmp_path, capsys):
+    rc = main(["compare", "--laws", "bbs-gpio", "--profiles", "xcell60_wang2019", "--seeds", "1", "--duration", "3",
+               "--jobs", "1", "--out", str(tmp_path), "--sweep", "perturb=0.1,0.2", "--sweep", "latency_ms=0,20",
+               "--sweep", "noise=0,1"])
+    assert rc == 0
+    rows = read_csv(tmp_path / "compare.csv")
+    assert sorted((float(r["perturb"]), float(r["latency_ms"]), float(r["noise"])) for r in rows) == [
+        (p, lat, n) for p in (0.1, 0.2) for lat in (0.0, 20.0) for n in (0.0, 1.0)]
+    assert len({r["rms_err_m"] for r in rows}) == 8  # every condition changes the flight
+    for key in ("rms_err_window_m", "divergence_rate"):
+        assert (tmp_path / f"sweep_{key}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("sweep, message", [
+    ("gain=1,2", "--sweep gain=1,2: expected KEY=V1,V2,... with KEY one of"),
+    ("perturb=0.1,x", "values must be numbers"),
+    ("latency_ms=-5", "each value must be in [0, 1000]"),
+    ("wind_m_s=0,5", "no wind model"),
+])
+def test_bad_sweep_is_one_line(sweep, message, capsys):
+    assert main(["compare", "--laws", "bbs-gpio", "--profiles", "xcell60_wang2019", "--sweep", sweep]) == 2
+    assert message in capsys.readouterr().err

@@ -21,14 +21,20 @@ def register(sub) -> None:
     p.add_argument("--perturb", type=float, default=0.1, help="parameter uncertainty fraction (default 0.1 = +-10 %%)")
     p.add_argument("--duration", type=float, default=None, help="seconds per run (default: the scenario's)")
     p.add_argument("--control-dt", type=float, default=0.02, help="control period [s] (default 0.02)")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                   help="local worker processes (default: all cores; ignored with --scheduler)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on this Dask distributed scheduler's workers instead (pip install heliflight[cluster])")
+    p.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="robustness grid (repeatable; every combination): perturb (fraction), latency_ms "
+                        "(state delay), noise (x the SITL's default sensor noise); adds sweep heat maps")
     p.add_argument("--out", default="compare_out", help="output directory (default compare_out)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from heliflight.cli import UserError
-    from heliflight.compare import SCALED_FIGURE8, build_specs, run_matrix, write_outputs
+    from heliflight.compare import SCALED_FIGURE8, SWEEP_KEYS, build_specs, run_matrix, write_outputs
     from heliflight.control.registry import FACTORIES
     from heliflight.profile import PROFILE_DIR, load_profile, resolve_profile_path
     from heliflight.scenarios import SCENARIOS
@@ -63,9 +69,47 @@ def run(args) -> int:
         else:
             scen_all = name
     scenarios = {n: scen_by.get(n, scen_all) for n, _ in profiles if scen_by.get(n, scen_all)}
-    specs = build_specs(laws, profiles, scenarios, args.seeds, args.duration, args.perturb, args.control_dt)
-    results = run_matrix(specs, jobs=min(args.jobs, len(specs)), stream=sys.stderr)
+    sweep = _parse_sweeps(args.sweep, SWEEP_KEYS, UserError)
+    if args.scheduler is not None:
+        _check_scheduler(args.scheduler, UserError)
+    specs = build_specs(laws, profiles, scenarios, args.seeds, args.duration, args.perturb, args.control_dt, sweep)
+    try:
+        results = run_matrix(specs, jobs=min(args.jobs, len(specs)), stream=sys.stderr, scheduler=args.scheduler)
+    except OSError as exc:  # the scheduler is not there (distributed raises OSError on connect timeout)
+        raise UserError(f"--scheduler {args.scheduler}: cannot reach the Dask scheduler ({exc})") from None
     files = write_outputs(results, Path(args.out))
     print(Path(files["markdown"]).read_text(), end="")
     print(f"wrote {', '.join(str(p) for p in files.values())}", file=sys.stderr)
     return 0
+
+
+def _parse_sweeps(items: list[str], keys: dict, user_error) -> dict[str, list[float]]:
+    """--sweep KEY=V1,V2,... -> {KEY: [V1, V2, ...]}, each value checked against its range."""
+    out: dict[str, list[float]] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if key == "wind_m_s":
+            raise user_error("--sweep wind_m_s: the offline plants have no wind model yet; allowed keys: "
+                             f"{sorted(keys)}")
+        if not sep or key not in keys:
+            raise user_error(f"--sweep {item}: expected KEY=V1,V2,... with KEY one of {sorted(keys)}")
+        if key in out:
+            raise user_error(f"--sweep {key} given twice")
+        _, lo, hi = keys[key]
+        try:
+            vals = [float(v) for v in _csv_list(text)]
+        except ValueError:
+            raise user_error(f"--sweep {item}: values must be numbers") from None
+        if not vals or any(not (lo <= v <= hi) for v in vals):
+            raise user_error(f"--sweep {item}: each value must be in [{lo:g}, {hi:g}]")
+        out[key] = vals
+    return out
+
+
+def _check_scheduler(address: str, user_error) -> None:
+    if not address.startswith("tcp://") or ":" not in address[len("tcp://"):]:
+        raise user_error(f"--scheduler {address}: expected tcp://HOST:PORT")
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise user_error("--scheduler needs dask.distributed: pip install heliflight[cluster]") from None
