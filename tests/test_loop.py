@@ -1,6 +1,8 @@
 """Fixed-rate scheduler on an injected clock: absolute deadlines, overruns, lockstep ticks."""
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from heliflight.bridge.loop import FixedRateScheduler, LockstepScheduler
@@ -81,3 +83,83 @@ def test_lockstep_kick_off_tick_is_immediate():
     s.start()  # kick: the first setpoint must go out without a marker (it starts the stepping)
     assert s.wait_next(lambda t: None) == 5.0
     assert s.wait_next(lambda t: setattr(clk, "t", clk.t + t)) is None
+
+
+class FakeTelemetry:
+    """Samples arriving at given clock times; ``service`` advances the clock to the next event."""
+
+    def __init__(self, clk, arrivals):
+        self.clk, self.arrivals, self.newest = clk, sorted(arrivals), math.nan
+
+    def sample_time(self):
+        return self.newest
+
+    def service(self, timeout):
+        """One message: the oldest one queued, else the next to arrive within ``timeout``."""
+        last = -math.inf if math.isnan(self.newest) else self.newest
+        nxt = next((a for a in self.arrivals if a > last), None)
+        if nxt is not None and nxt <= self.clk.t + timeout:
+            self.clk.t = max(self.clk.t, nxt)
+            self.newest = nxt
+        else:
+            self.clk.t += timeout
+
+
+def _run(rate_hz, arrivals, until_s, work_s=0.0002):
+    from heliflight.bridge.loop import TelemetryDrivenScheduler
+
+    clk = FakeClock(0.0)
+    tel = FakeTelemetry(clk, arrivals)
+    s = TelemetryDrivenScheduler(rate_hz, tel.sample_time, clk)
+    s.start()
+    ticks = []  # (tick time, sample used or None)
+    while clk.t < until_s:
+        used = s._used
+        t = s.wait_next(tel.service)
+        ticks.append((t, s._used if s._used != used else None))
+        clk.t += work_s  # work of the cycle
+    return s, ticks
+
+
+def test_telemetry_driven_acts_on_each_sample_when_it_arrives():
+    T = 0.0025
+    arrivals = [0.0007 + k * T + (0.0004 if k % 3 == 0 else 0.0) for k in range(40)]  # 400 Hz, jittery
+    s, ticks = _run(400.0, arrivals, arrivals[-1])
+    assert [t for t, used in ticks] == pytest.approx(arrivals, abs=1e-12)  # zero wait, every sample
+    assert all(used == t for t, used in ticks)
+    assert s.stats.overruns == 0 and s.late_ticks == 0
+
+
+def test_telemetry_faster_than_the_loop_is_decimated_without_delay():
+    """The bridge streams at twice the loop rate: every other sample, each taken on arrival."""
+    arrivals = [0.0013 + k * 0.005 for k in range(100)]  # 200 Hz telemetry, 100 Hz loop
+    s, ticks = _run(100.0, arrivals, arrivals[-1] - 0.006)
+    used = [u for _, u in ticks]
+    assert all(t == u for t, u in ticks)
+    assert len(used) == pytest.approx(50, abs=1)
+    assert s.stats.summary()["period_p50_ms"] == pytest.approx(10.0, abs=1e-6)
+
+
+def test_telemetry_gap_keeps_the_rate_on_the_deadline_grid():
+    T = 0.0025
+    arrivals = [0.0007 + k * T for k in range(40) if not 0.03 < 0.0007 + k * T < 0.045]
+    s, ticks = _run(400.0, arrivals, 0.095)
+    late = [t for t, used in ticks if used is None]
+    assert len(late) == 6 and s.late_ticks == 6
+    assert late[0] == pytest.approx(0.0282 + 1.5 * T)  # first deadline: half a period of grace
+    assert all(b - a == pytest.approx(T) for a, b in zip(late, late[1:]))  # then the rate, no drift
+    assert all(t == u for t, u in ticks if u is not None and t > 0.045)  # back on the samples at once
+
+
+def test_telemetry_driven_counts_overruns():
+    from heliflight.bridge.loop import TelemetryDrivenScheduler
+
+    clk = FakeClock(0.0)
+    tel = FakeTelemetry(clk, [0.001 + 0.01 * k for k in range(10)])
+    s = TelemetryDrivenScheduler(100.0, tel.sample_time, clk)
+    s.start()
+    s.wait_next(tel.service)
+    clk.t += 0.025  # a 25 ms cycle at 100 Hz
+    t = s.wait_next(tel.service)
+    assert s.stats.overruns == 1 and t == pytest.approx(0.026)  # at once, with the newest queued sample
+    assert s._used == pytest.approx(0.021)

@@ -5,24 +5,47 @@ telemetry at the loop rate and flies a hover with BBS+GPIO; reported: achieved l
 p50/p99, period jitter |T - T_nominal| p50/p99, overruns, and telemetry-to-setpoint latency p50/p99
 (receipt of the newest telemetry sample -> setpoint written to the socket). Numbers, not asserts.
 
-    PYTHONPATH=. python tools/bench_loop.py [--rates 100 200 400] [--duration 10] [--output rates] [--json FILE]
+``--scheduler telemetry`` (default) runs the loop with ``TelemetryDrivenScheduler`` (a cycle starts
+when the sample it needs has arrived; the clock grid is the deadline), ``fixed`` with today's
+``FixedRateScheduler`` (ticks on the clock grid), so both can be measured side by side. The bridge
+builds its scheduler in ``heliflight/bridge/flight.py``; until that line switches, this tool swaps
+the class there for the run (same construction, with the newest position sample's time).
+
+    PYTHONPATH=. python tools/bench_loop.py [--rates 100 200 400] [--duration 10] [--output rates]
+        [--scheduler telemetry|fixed] [--json FILE]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from unittest import mock
 
 
-def bench(rate_hz: float, duration_s: float, output: str) -> dict:
+def _telemetry_scheduler(rate_hz, clock):
+    """``FixedRateScheduler(cfg.rate_hz, self.clock)``'s stand-in, built in the bridge's frame:
+    the same line in flight.py would read
+    ``TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock)``."""
+    from heliflight.bridge.loop import TelemetryDrivenScheduler
+
+    caller = sys._getframe(1).f_locals
+    bridge = caller["self"]
+    return TelemetryDrivenScheduler(rate_hz, lambda: bridge.estimator.position_time_s, clock)
+
+
+def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry") -> dict:
     from heliflight.commands.demo import fly_against_sitl
     from heliflight.profile import load_profile
 
     profile = load_profile("xcell60_wang2019")
-    res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s, mission="hover",
-                              scenario="hover", noise="none", latency_s=0.0, log=lambda s: None)
+    patch = (mock.patch("heliflight.bridge.flight.FixedRateScheduler", _telemetry_scheduler)
+             if scheduler == "telemetry" else mock.patch.dict({}))
+    with patch:
+        res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s, mission="hover",
+                                  scenario="hover", noise="none", latency_s=0.0, log=lambda s: None)
     out = dict(res.loop)
     out["failsafe"] = res.failsafe
+    out["scheduler"] = scheduler
     return out
 
 
@@ -31,9 +54,10 @@ def main(argv=None) -> int:
     p.add_argument("--rates", type=float, nargs="+", default=[100.0, 200.0, 400.0])
     p.add_argument("--duration", type=float, default=10.0)
     p.add_argument("--output", choices=("rates", "actuators"), default="rates")
+    p.add_argument("--scheduler", choices=("telemetry", "fixed"), default="telemetry")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
-    rows = [bench(r, a.duration, a.output) for r in a.rates]
+    rows = [bench(r, a.duration, a.output, a.scheduler) for r in a.rates]
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
            f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
     print(head)

@@ -1,11 +1,14 @@
-"""Loop timing: a fixed-rate scheduler with absolute deadlines, and a telemetry-driven one for lockstep.
+"""Loop timing: a fixed-rate scheduler with absolute deadlines, a telemetry-driven one with a clock
+deadline (real time), and a step-marker-driven one for lockstep.
 
 ``FixedRateScheduler``: tick k is due at t0 + k T on an injected monotonic clock, so timing errors
 never accumulate (no drift). While waiting it calls ``service(timeout_s)`` (the link's receive),
 so telemetry is handled up to the deadline. A tick that starts later than the next deadline is an
 overrun: the missed deadlines are counted and skipped (the grid is kept, no burst of catch-up
-cycles: one late tick now, then back on the grid). ``LockstepScheduler`` ticks when the SITL's step-complete marker arrives instead.
-Both record the achieved periods and a telemetry-to-setpoint latency per cycle.
+cycles: one late tick now, then back on the grid). ``TelemetryDrivenScheduler`` ticks as soon as a
+new sample has arrived, so the law acts on it at once, with a clock deadline that keeps the rate
+when telemetry is late. ``LockstepScheduler`` ticks when the SITL's step-complete marker arrives.
+All record the achieved periods and a telemetry-to-setpoint latency per cycle.
 """
 from __future__ import annotations
 
@@ -86,6 +89,97 @@ class FixedRateScheduler:
         self._k += 1
         if self._last_tick is not None:
             self.stats.periods_s.append(now - self._last_tick)
+        self._last_tick = now
+        self.stats.cycles += 1
+        return now
+
+
+class TelemetryDrivenScheduler:
+    """Ticks as soon as a new sample has arrived, with the clock as the deadline.
+
+    ``sample_time()`` is the newest sample's timestamp (the sender's clock, s; NaN before the
+    first). It is the "new sample arrived" predicate kept by the scheduler: a sample is new when
+    its stamp differs from the one the last tick used, and the stamps (free of arrival jitter)
+    also decimate a stream faster than the loop (the bridge asks for twice the loop rate):
+    - a sample stamped at least ``min_spacing_fraction`` T after the last one used starts the
+      next cycle the moment it arrives (T = 1 / rate_hz);
+    - one stamped closer is passed over for the next; if none comes by the deadline it is taken;
+    - with no new sample at all the tick comes at the deadline t + T (1 + ``late_fraction``),
+      t the last tick (the caller then holds); without telemetry the deadlines continue on a
+      grid of period T (the rate is kept, no drift, no catch-up burst).
+    Before a tick the queue is drained (``service(0)`` while that brings newer samples), so the
+    law acts on the newest sample even after an overrun. A cycle whose wait starts more than a
+    period after the previous tick is an overrun. The telemetry-to-setpoint latency is the
+    caller's (it appends to ``stats.latencies_s``).
+    """
+
+    def __init__(self, rate_hz: float, sample_time: Callable[[], float],
+                 clock: Callable[[], float] = time.monotonic, min_spacing_fraction: float = 0.75,
+                 late_fraction: float = 0.5):
+        if not 0 < rate_hz <= 1000:
+            raise ValueError(f"loop rate must be in (0, 1000] Hz, got {rate_hz}")
+        if not (0.0 <= min_spacing_fraction <= 1.0 and 0.0 < late_fraction <= 1.0):
+            raise ValueError("need 0 <= min_spacing_fraction <= 1 and 0 < late_fraction <= 1")
+        self.period_s = 1.0 / rate_hz
+        self.sample_time = sample_time
+        self.clock = clock
+        self.min_spacing_s = min_spacing_fraction * self.period_s
+        self.late_s = late_fraction * self.period_s
+        self.stats = LoopStats(rate_hz)
+        self.late_ticks = 0
+        """Ticks at the deadline, without a new sample."""
+        self._last_tick: float | None = None
+        self._used = math.nan
+        self._deadline = math.inf
+
+    def start(self) -> None:
+        self._last_tick = None
+        self._used = math.nan
+        self._deadline = self.clock() + self.period_s + self.late_s
+
+    def _newest(self) -> float | None:
+        """The newest sample's stamp if it is new (not the one the last tick used), else None."""
+        t = self.sample_time()
+        return None if t != t or t == self._used else t
+
+    def _drain(self, service: Callable[[float], object], newest: float, max_reads: int = 8) -> float:
+        """Read what is already queued (service(0)) while that brings newer samples: a backlog is
+        skipped to its newest sample, and a message completing the sample (attitude right after
+        position) is read before the cycle."""
+        for _ in range(max_reads):
+            service(0.0)
+            t = self._newest()
+            if t is None or t == newest:
+                break
+            newest = t
+        return newest
+
+    def wait_next(self, service: Callable[[float], object]) -> float:
+        """Service I/O until the tick (see the class docstring); returns the tick time (clock)."""
+        if not math.isfinite(self._deadline):
+            self.start()
+        now = self.clock()
+        last = self._last_tick
+        if last is not None and now - last > self.period_s:
+            self.stats.overruns += 1
+        polled = False  # decide on the deadline only after one look at what is queued
+        while True:
+            newest = self._newest()
+            spaced = newest is not None and not (newest - self._used < self.min_spacing_s)  # NaN used: spaced
+            if spaced or (newest is not None and polled and now >= self._deadline):
+                self._used = self._drain(service, newest)
+                self._deadline = now + self.period_s + self.late_s
+                break
+            if polled and now >= self._deadline:
+                self.late_ticks += 1
+                # the grid continues from the missed deadline; one late tick now, no catch-up burst
+                self._deadline += self.period_s * max(1.0, math.floor((now - self._deadline) / self.period_s) + 1.0)
+                break
+            service(max(self._deadline - now, 0.0))
+            polled = True
+            now = self.clock()
+        if last is not None:
+            self.stats.periods_s.append(now - last)
         self._last_tick = now
         self.stats.cycles += 1
         return now
