@@ -1,6 +1,6 @@
 """Cross-comparison of laws x plants x scenarios with a seeded Monte Carlo of parameter uncertainty.
 
-Every law in ``heliflight.control.registry.FACTORIES`` is flown on every profile in
+Every law in ``heliflight.control.registry.LAWS`` is flown on every profile in
 ``hardware_profiles/`` (or the given subsets) with ``simulate``; each run perturbs the plant's
 parameters by U(+-perturb) with its own seed. A law without gains in a profile (or without the
 model knowledge it needs, e.g. a ``linear_model`` section) is reported as "no gains", a profile

@@ -86,3 +86,16 @@ def test_cli_subprocess_bad_profile(tmp_path):
                          capture_output=True, text=True, cwd=Path(__file__).parent.parent)
     assert out.returncode == 2
     assert "missing key 'limits'" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_registry_owns_the_laws_and_loading_a_profile_imports_none():
+    """The law registry holds every law's gain schema as data: validating a profile imports no
+    law module (no registration side effects, no import circle through heliflight.control)."""
+    code = ("import sys, heliflight.profile as p; p.load_profile('xcell60_wang2019'); "
+            "print(sorted(m for m in sys.modules if m.startswith('heliflight.control')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                         cwd=str(Path(__file__).resolve().parent.parent), check=True).stdout
+    assert out.strip() == "['heliflight.control', 'heliflight.control.registry']"
+    from heliflight.control.registry import CONTROLLER_SCHEMAS, FACTORIES, LAWS
+
+    assert set(LAWS) == set(FACTORIES) == set(CONTROLLER_SCHEMAS) == {"bbs-gpio", "bbs-do", "aflc", "aadrc", "zouhuo", "ppc"}

@@ -33,25 +33,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from heliflight.control.aflc import AFLC_GAINS, AFLCController, input_map_for
+from heliflight.control.aflc import AFLCController, input_map_for
 from heliflight.control.eso import NonlinearESO
 from heliflight.frames import wrap_pi
-from heliflight.profile import Map, Num, register_controller_schema
 from heliflight.types import ObserverStatus
 
-register_controller_schema(
-    "aadrc",
-    Map(
-        {
-            **AFLC_GAINS,
-            "eso_bandwidth_pos_rad_s": Num(0.1, 1e4),
-            "eso_bandwidth_yaw_rad_s": Num(0.1, 1e4),
-            "eso_alpha": Num(0.01, 1.0),
-            "eso_delta_pos_m": Num(1e-6, 100.0),
-            "eso_delta_yaw_rad": Num(1e-6, 10.0),
-        }
-    ),
-)
 
 ESO_NAMES = ("f_x", "f_y", "f_z", "f_yaw")
 

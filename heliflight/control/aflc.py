@@ -42,16 +42,9 @@ import numpy as np
 from heliflight.control.allocation import LinearAllocation
 from heliflight.frames import rotation_body_to_ned, wrap_pi
 from heliflight.models.vario2010 import Vario2010Params, derivatives, hover_trim, inputs_for, main_rotor
-from heliflight.profile import Arr, Map, register_controller_schema
 from heliflight.types import ControlCommand, ObserverStatus, Reference, StateEstimate
 
-AFLC_GAINS = {
-    "translation_poles_1_s": Arr((4,), -1e3, -1e-3),
-    "yaw_poles_1_s": Arr((2,), -1e3, -1e-3),
-    "rate_loop_tau_s": Arr((3,), 0.0, 1.0, required=False, default=[0.04, 0.04, 0.08]),
-}
 RATE_REF_BAND_RAD_S = 1.0  # |Omega_ref - Omega| limit of the rates-output rate trajectory
-register_controller_schema("aflc", Map(dict(AFLC_GAINS)))
 
 
 def poly_from_poles(poles) -> np.ndarray:

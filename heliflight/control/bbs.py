@@ -24,30 +24,8 @@ import numpy as np
 from heliflight.control import bbs_kernel as kernel
 from heliflight.control.observers import GPIO, GPIOBank, NonlinearDO
 from heliflight.models.wang2019 import Wang2019Params
-from heliflight.profile import Arr, Map, MapOf, Num, Str, Vec, register_controller_schema
 from heliflight.types import DISTURBANCE_NAMES, ControlCommand, ObserverStatus, Reference, StateEstimate
 
-_GAINS = {
-    "k_z": Num(0.0, 1e3),
-    "k_w": Num(0.0, 1e3),
-    "k_psi": Num(0.0, 1e3),
-    "k_r": Num(0.0, 1e3),
-    "k_p1": Arr((2,), 0.0, 1e3),
-    "k_v1": Arr((2,), 0.0, 1e3),
-    "k_r1": Arr((2,), 0.0, 1e3),
-    "k_omega1": Arr((2,), 0.0, 1e3),
-}
-register_controller_schema(
-    "bbs-gpio",
-    Map(
-        {
-            **_GAINS,
-            "gpio_gains": MapOf(Vec(0.0, 1e6, 2, 12), keys=DISTURBANCE_NAMES),
-            "observer_init": Str(("measured", "zero"), required=False, default="measured"),
-        }
-    ),
-)
-register_controller_schema("bbs-do", Map({**_GAINS, "do_lambda": Arr((6,), 1e-3, 1e3)}))
 
 
 @dataclass(frozen=True)

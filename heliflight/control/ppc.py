@@ -67,40 +67,8 @@ from scipy.linalg import expm
 
 from heliflight.control.allocation import LinearAllocation
 from heliflight.models.wang2019 import Wang2019Params
-from heliflight.profile import Arr, Int, Map, Num, register_controller_schema
 from heliflight.types import DISTURBANCE_NAMES, ControlCommand, ObserverStatus, Reference, StateEstimate
 
-register_controller_schema(
-    "ppc",
-    Map(
-        {
-            "rho0_m": Arr((3,), 1e-3, 1e3),
-            "rho_inf_m": Arr((3,), 1e-3, 1e3),
-            "rho_decay_1_s": Num(0.0, 100.0),
-            "rho0_yaw_rad": Num(1e-3, 3.2),
-            "rho_inf_yaw_rad": Num(1e-3, 3.2),
-            "k_p_1_s": Arr((3,), 0.0, 1e3),
-            "k_v_1_s": Arr((3,), 0.0, 1e3),
-            "k_zeta_1_s": Arr((2,), 0.0, 1e3),
-            "k_psi_1_s": Num(0.0, 1e3),
-            "k_omega_1_s": Arr((3,), 0.0, 1e3),
-            "rbf_nodes": Int(1, 64),
-            "rbf_span": Num(1e-3, 1e3),
-            "rbf_width": Num(1e-3, 1e3),
-            "rbf_gamma_v": Num(0.0, 1e4),
-            "rbf_sigma_v": Num(0.0, 1e3),
-            "rbf_gamma_omega": Num(0.0, 1e4),
-            "rbf_sigma_omega": Num(0.0, 1e3),
-            "do_lambda_v_1_s": Arr((3,), 1e-3, 1e3),
-            "do_lambda_omega_1_s": Arr((3,), 1e-3, 1e3),
-            "filter_omega_rad_s": Num(1.0, 1e3),
-            "max_tilt_rad": Num(0.05, 1.4),
-            "max_rate_rad_s": Num(0.1, 20.0),
-            "tm_min_g": Num(0.0, 1.0, required=False, default=0.2),
-            "c_zeta_g": Num(0.01, 100.0, required=False, default=1.0),
-        }
-    ),
-)
 
 _XI_MAX = 0.995  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
 

@@ -46,33 +46,11 @@ from heliflight.models.zouhuo2016 import (
     hover_trim,
     simplified_torque_model,
 )
-from heliflight.profile import Arr, Map, Num, ProfileError, register_controller_schema
+from heliflight.profile import ProfileError
 from heliflight.types import ControlCommand, ObserverStatus, Reference, StateEstimate
 
 BARRIER_FLOOR = 1e-3
 
-register_controller_schema(
-    "zouhuo",
-    Map(
-        {
-            "c_p": Num(1e-3, 1e3),
-            "c_v": Num(1e-3, 1e3),
-            "c_r": Num(1e-3, 1e3),
-            "b_r": Num(1e-3, 1e3),
-            "c_psi": Num(1e-3, 1e3),
-            "c_omega": Num(1e-3, 1e3),
-            "k_eta": Num(1e-3, 1e3),
-            "l_eta": Num(1e-3, 1e3),
-            "alpha_eta": Num(1e-3, 1e3),
-            "beta_eta": Num(1e-3, 1e3),
-            "epsilon": Num(1e-4, 1e2),
-            "sigma_m_s2": Arr((3,), 0.0, 1e2),
-            "varsigma_nm": Arr((3,), 0.0, 1e3),
-            "filter_omega_rad_s": Num(1.0, 1e4),
-            "filter_zeta": Num(0.1, 5.0),
-        }
-    ),
-)
 
 
 @dataclass(frozen=True)
