@@ -67,21 +67,24 @@ class AADRCController(AFLCController):
         return ObserverStatus(names=ESO_NAMES, d_hat=np.array(est), d_hat_dot=np.zeros(4))
 
     def _derivatives(self, est, rot, dt_s):
-        (y0, y1, y2, y3), (psi, psid) = self._model_outputs(est, rot)
         if dt_s <= 0.0:  # first step: measured Y, Y', model Y'', Y''', no disturbance yet
+            (y0, y1, y2, y3), (psi, psid) = self._model_outputs(est, rot)
             for i, e in enumerate(self.eso_pos):
                 e.reset([y0[i], y1[i], y2[i], y3[i], 0.0])
             self.eso_yaw.reset([psi, psid, 0.0])
         else:
             a_bf = self.imap.body_force_accel_ned(est, rot, rot.T @ est.vel_ned_m_s, self._tm_held, self._u_prev)
+            pos, v_prev, a_bf = est.pos_ned_m.tolist(), self._v_prev.tolist(), a_bf.tolist()
             for i, e in enumerate(self.eso_pos):
-                e.update(float(y0[i]), float(self._v_prev[i]), dt_s, known_accel=float(a_bf[i]))
+                e.update(pos[i], v_prev[i], dt_s, known_accel=a_bf[i])
             # unwrap the measured yaw next to the estimate
             ey = self.eso_yaw
-            ey.update(ey.x[0] + wrap_pi(psi - ey.x[0]), float(self._v_prev[3]), dt_s)
-        ys = tuple(np.array([e.derivative(k) for e in self.eso_pos]) for k in range(4))
-        f_p = np.array([e.f_hat for e in self.eso_pos])
-        return ys, self.eso_yaw.derivative(0), self.eso_yaw.derivative(1), f_p, self.eso_yaw.f_hat
+            y_hat = float(ey.x[0])
+            ey.update(y_hat + wrap_pi(float(est.euler_rad[2]) - y_hat), v_prev[3], dt_s)
+        xs = np.array([e.x for e in self.eso_pos])  # (3, 5) per axis: Y, Y', Y'', Y''', f
+        ys = (xs[:, 0], xs[:, 1], xs[:, 2], xs[:, 3])
+        ey = self.eso_yaw.x
+        return ys, float(ey[0]), float(ey[1]), xs[:, 4], float(ey[-1])
 
     def _after_law(self, v_p, v_psi) -> None:
         self._v_prev = np.concatenate((v_p, [v_psi]))

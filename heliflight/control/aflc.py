@@ -35,8 +35,6 @@ integrator around the yaw chain: yaw rate 3.2 rad/s within 2.4 s on the X-Cell S
 from __future__ import annotations
 
 import math
-from dataclasses import replace
-
 import numpy as np
 
 from heliflight.control.allocation import LinearAllocation
@@ -251,18 +249,22 @@ class AFLCController:
         p, q, r = (float(v) for v in est.rates_frd_rad_s)
         phi, th = float(est.euler_rad[0]), float(est.euler_rad[1])
         sf, cf, ct, tt = math.sin(phi), math.cos(phi), math.cos(th), math.tan(th)
-        tm, m = self.tm, self.m
-        a_e = np.zeros((4, 4))
-        a_e[0:3, 0] = rot[:, 2] / m
-        a_e[0:3, 1] = -tm * rot[:, 1] / m
-        a_e[0:3, 2] = tm * rot[:, 0] / m
-        a_e[3, 2] = sf / ct
-        a_e[3, 3] = cf / ct
-        b_p = (rot @ np.array([r * p, r * q, -(p * p + q * q)]) * tm + 2.0 * rot @ np.array([q, -p, 0.0]) * self.tm_dot) / m
+        tm, m, tmd = self.tm, self.m, self.tm_dot
+        (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = rot.tolist()
+        # b_p = (R (Omega x (Omega x e3)) TM + 2 R (Omega x e3) TM') / m, in scalars
+        o0, o1, o2 = r * p, r * q, -(p * p + q * q)
+        b_p = np.array([((r11 * o0 + r12 * o1 + r13 * o2) * tm + 2.0 * (r11 * q - r12 * p) * tmd) / m,
+                        ((r21 * o0 + r22 * o1 + r23 * o2) * tm + 2.0 * (r21 * q - r22 * p) * tmd) / m,
+                        ((r31 * o0 + r32 * o1 + r33 * o2) * tm + 2.0 * (r31 * q - r32 * p) * tmd) / m])
         phid = p + sf * tt * q + cf * tt * r
         thd = cf * q - sf * r
         b_psi = phid * (cf * q - sf * r) / ct + thd * tt * psid
-        w = np.linalg.solve(a_e, np.concatenate((v_p - b_p, [v_psi - b_psi])))
+        # A_e w = rhs in closed form: the upper block is R diag-permuted (R orthonormal), row 4 is
+        # triangular: w0 = m r3.e, w1 = -m/TM r2.e, w2 = m/TM r1.e (e = v_p - b_p), then r'
+        e0, e1, e2 = (v_p - b_p).tolist()
+        w2 = m * (r11 * e0 + r21 * e1 + r31 * e2) / tm
+        w = np.array([m * (r13 * e0 + r23 * e1 + r33 * e2), -m * (r12 * e0 + r22 * e1 + r32 * e2) / tm, w2,
+                      (v_psi - b_psi - sf / ct * w2) * ct / cf])
         self.tm_ddot = float(w[0])
         omega_dot = w[1:4]
         # Held inputs over the coming interval h (ZOH): realise the interval means of the model's
@@ -273,13 +275,21 @@ class AFLCController:
         h = self._h
         tm_mean = self.tm + 0.5 * h * self.tm_dot + h * h * self.tm_ddot / 6.0
         tm_mean = min(max(tm_mean, self.tm_min), self.tm_max)
-        est_mid = replace(est, rates_frd_rad_s=est.rates_frd_rad_s + 0.5 * h * omega_dot)
+        est_mid = StateEstimate(est.t_s, est.pos_ned_m, est.vel_ned_m_s, est.euler_rad,
+                                est.rates_frd_rad_s + 0.5 * h * omega_dot)
         u_unsat, u = self.imap.inputs(tm_mean, omega_dot, est_mid, vel_frd)
-        if not np.all(np.isfinite(u)):
+        if not math.isfinite(math.fsum(u.tolist())):
             raise FloatingPointError(f"{self.name}: non-finite actuator command {u}")
         self.feedback_applied(u)
         self._tm_held = tm_mean
-        if np.any(u != u_unsat):  # anti-windup: the virtual input the saturated inputs realise
+        sat = (u != u_unsat).tolist()
+        if any(sat):  # anti-windup: the virtual input the saturated inputs realise
+            a_e = np.zeros((4, 4))
+            a_e[0:3, 0] = rot[:, 2] / m
+            a_e[0:3, 1] = -tm * rot[:, 1] / m
+            a_e[0:3, 2] = tm * rot[:, 0] / m
+            a_e[3, 2] = sf / ct
+            a_e[3, 3] = cf / ct
             w_real = np.concatenate(([self.tm_ddot], self.imap.omega_dot_for(u, est_mid, rot)))
             v_real = a_e @ w_real + np.concatenate((b_p, [b_psi]))
             self._after_law(v_real[0:3], float(v_real[3]))
@@ -290,5 +300,5 @@ class AFLCController:
             u_unsat_rad=u_unsat,
             rates_sp_frd_rad_s=self._rates_setpoint(est.rates_frd_rad_s, omega_dot, h),
             thrust_per_mass_m_s2=self.tm / m,
-            saturated=tuple(bool(v) for v in (u != u_unsat)),
+            saturated=tuple(sat),
         )

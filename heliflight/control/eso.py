@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from heliflight.control.observers import _dt_key, _gpio_design
 
@@ -51,6 +52,7 @@ class NonlinearESO:
         self._scale = self.delta ** (1.0 - self.alpha)
         self.x = np.zeros(n)
         self.initialized = False
+        self._dt: float | None = None
 
     def reset(self, initial=None) -> None:
         """Set the states (default zeros), e.g. y and y' measured, f = 0."""
@@ -71,12 +73,13 @@ class NonlinearESO:
         if not self.initialized:
             self.reset([measurement])
             return self.x
-        key = _dt_key(dt_s)
-        phi, gamma, ell = _gpio_design(self.n, self.n - 2, self.gains, key)
-        xm = phi @ self.x + gamma * (self.b * input)
-        if known_accel:
-            xm = xm + _gpio_design(self.n, 1, self.gains, key)[1] * known_accel
-        self.x = xm + ell * self.g(measurement - xm[0])
+        if dt_s != self._dt:  # the design of the last step size is kept (real-time steps jitter)
+            key = _dt_key(dt_s)
+            self._dt = dt_s
+            self._phi, self._gamma, self._ell = _gpio_design(self.n, self.n - 2, self.gains, key)
+            self._gamma_accel = _gpio_design(self.n, 1, self.gains, key)[1]
+        self.x = _eso_step(self._phi, self._gamma, self._gamma_accel, self._ell, self.x, float(measurement),
+                           self.b * input, float(known_accel), self._scale, self.alpha, self.delta)
         return self.x
 
     @property
@@ -87,3 +90,26 @@ class NonlinearESO:
     def derivative(self, k: int) -> float:
         """Estimate of y^(k), k = 0..n-2."""
         return float(self.x[k])
+
+
+@njit(cache=True)
+def _eso_step(phi, gamma, gamma_accel, ell, x, measurement, bu, known_accel, scale, alpha, delta):
+    """One ESO step (compiled; the operations of the prediction and fal-correction above)."""
+    n = x.size
+    xm = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += phi[i, j] * x[j]
+        xm[i] = acc + gamma[i] * bu
+    if known_accel != 0.0:
+        for i in range(n):
+            xm[i] = xm[i] + gamma_accel[i] * known_accel
+    e = measurement - xm[0]
+    if abs(e) > delta:
+        g = scale * math.copysign(abs(e) ** alpha, e)
+    else:
+        g = scale * (e / delta ** (1.0 - alpha))
+    for i in range(n):
+        xm[i] = xm[i] + ell[i] * g
+    return xm
