@@ -11,15 +11,68 @@ when the sample it needs has arrived; the clock grid is the deadline), ``fixed``
 builds its scheduler in ``heliflight/bridge/flight.py``; until that line switches, this tool swaps
 the class there for the run (same construction, with the newest position sample's time).
 
+``--sitl-process`` runs the SITL in its own process (as the real autopilot is another computer):
+the bridge then has the interpreter to itself, without the GIL hand-over to the SITL's thread
+that ``fly_against_sitl`` needs (switch interval 0.5 ms, which alone can delay a cycle by that).
+
     PYTHONPATH=. python tools/bench_loop.py [--rates 100 200 400] [--duration 10] [--output rates]
-        [--scheduler telemetry|fixed] [--json FILE]
+        [--scheduler telemetry|fixed] [--sitl-process] [--json FILE]
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
+import subprocess
 import sys
+from pathlib import Path
 from unittest import mock
+
+ROOT = Path(__file__).resolve().parent.parent
+_SITL_MAIN = """
+import sys, time
+from heliflight.profile import load_profile
+from sitl.simulator import Simulator
+with Simulator(load_profile("xcell60_wang2019"), flavour="ardupilot", listen=("tcp:127.0.0.1:0",), lockstep=False,
+               scenario="hover", seed=0, start="air", noise="none", latency_s=0.0) as sim:
+    sim.set_param("GUID_OPTIONS", 8)
+    print(sim.tcp_port, flush=True)
+    sys.stdin.read()  # until the benchmark closes our stdin
+"""
+
+
+@contextlib.contextmanager
+def sitl_process():
+    """The built-in SITL in a child process on 127.0.0.1; yields its TCP port."""
+    env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    proc = subprocess.Popen([sys.executable, "-c", _SITL_MAIN], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            text=True, env=env, cwd=ROOT)
+    try:
+        line = proc.stdout.readline()
+        if not line.strip().isdigit():
+            raise RuntimeError(f"SITL process did not start (got {line!r})")
+        yield int(line)
+    finally:
+        proc.stdin.close()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+
+
+def _fly_external(profile, port: int, output: str, rate_hz: float, duration_s: float):
+    import gc
+
+    from heliflight.bridge import Bridge, BridgeConfig
+
+    cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{port}", mission="hover", output=output, rate_hz=rate_hz,
+                       controller="bbs-gpio", arm=True, duration_s=duration_s, source="sitl")
+    bridge = Bridge(profile, cfg, log=lambda s: None)
+    gc.collect()
+    gc.freeze()
+    return bridge.run()
 
 
 def _telemetry_scheduler(rate_hz, clock):
@@ -33,7 +86,8 @@ def _telemetry_scheduler(rate_hz, clock):
     return TelemetryDrivenScheduler(rate_hz, lambda: bridge.estimator.position_time_s, clock)
 
 
-def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry") -> dict:
+def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry",
+          separate_sitl: bool = False) -> dict:
     from heliflight.commands.demo import fly_against_sitl
     from heliflight.profile import load_profile
 
@@ -41,8 +95,13 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
     patch = (mock.patch("heliflight.bridge.flight.FixedRateScheduler", _telemetry_scheduler)
              if scheduler == "telemetry" else mock.patch.dict({}))
     with patch:
-        res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s, mission="hover",
-                                  scenario="hover", noise="none", latency_s=0.0, log=lambda s: None)
+        if separate_sitl:
+            with sitl_process() as port:
+                res = _fly_external(profile, port, output, rate_hz, duration_s)
+        else:
+            res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s,
+                                      mission="hover", scenario="hover", noise="none", latency_s=0.0,
+                                      log=lambda s: None)
     out = dict(res.loop)
     out["failsafe"] = res.failsafe
     out["scheduler"] = scheduler
@@ -55,9 +114,10 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, default=10.0)
     p.add_argument("--output", choices=("rates", "actuators"), default="rates")
     p.add_argument("--scheduler", choices=("telemetry", "fixed"), default="telemetry")
+    p.add_argument("--sitl-process", action="store_true", help="run the SITL in its own process")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
-    rows = [bench(r, a.duration, a.output, a.scheduler) for r in a.rates]
+    rows = [bench(r, a.duration, a.output, a.scheduler, a.sitl_process) for r in a.rates]
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
            f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
     print(head)
