@@ -133,8 +133,10 @@ class TelemetryDrivenScheduler:
         self._deadline = math.inf
 
     def start(self) -> None:
+        """The first tick waits for a sample newer than the one at hand now (its estimate is
+        then freshly received, even after a slow start-up such as loading compiled code)."""
         self._last_tick = None
-        self._used = math.nan
+        self._used = self.sample_time()
         self._deadline = self.clock() + self.period_s + self.late_s
 
     def _newest(self) -> float | None:

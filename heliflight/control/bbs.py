@@ -242,6 +242,9 @@ class BBSController:
         self._umin = np.array(self.u_min, dtype=float)
         self._umax = np.array(self.u_max, dtype=float)
         self._out = np.zeros(kernel.N_OUT)
+        # load the compiled law now (hover, no error), not in the first control cycle
+        kernel.law(np.zeros(12), np.zeros((5, 3)), np.zeros(5), np.zeros(12), self._prm, self._gain_vec,
+                   self._umin, self._umax, self._out)
         # dh = [d1, d1', d1'', d3, d3', d3'', d4, d4', d4'', d2, d5, d6] gathered from the observer states
         if self._bank is not None:
             idx = []

@@ -53,6 +53,8 @@ class NonlinearESO:
         self.x = np.zeros(n)
         self.initialized = False
         self._dt: float | None = None
+        z = np.zeros(n)  # load the compiled step now, not in the first control cycle
+        _eso_step(np.zeros((n, n)), z, z, z, z, 0.0, 0.0, 0.0, self._scale, self.alpha, self.delta)
 
     def reset(self, initial=None) -> None:
         """Set the states (default zeros), e.g. y and y' measured, f = 0."""
@@ -76,8 +78,9 @@ class NonlinearESO:
         if dt_s != self._dt:  # the design of the last step size is kept (real-time steps jitter)
             key = _dt_key(dt_s)
             self._dt = dt_s
-            self._phi, self._gamma, self._ell = _gpio_design(self.n, self.n - 2, self.gains, key)
-            self._gamma_accel = _gpio_design(self.n, 1, self.gains, key)[1]
+            # writable copies: the compiled step is specialised (and warmed up) for those
+            self._phi, self._gamma, self._ell = (a.copy() for a in _gpio_design(self.n, self.n - 2, self.gains, key))
+            self._gamma_accel = _gpio_design(self.n, 1, self.gains, key)[1].copy()
         self.x = _eso_step(self._phi, self._gamma, self._gamma_accel, self._ell, self.x, float(measurement),
                            self.b * input, float(known_accel), self._scale, self.alpha, self.delta)
         return self.x

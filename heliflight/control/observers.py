@@ -171,6 +171,10 @@ class GPIOBank:
         self.x = np.zeros(sum(sizes))
         self._attach()
         self._dt = None
+        # load the compiled step now, not in the first control cycle
+        m = len(observers)
+        _bank_step(np.zeros((self.x.size, self.x.size)), np.zeros((self.x.size, m)), np.zeros((self.x.size, m)),
+                   self._starts, np.zeros(self.x.size), np.zeros(m), np.zeros(m))
 
     def _attach(self) -> None:
         for ob, s in zip(self.observers, self._starts):

@@ -58,6 +58,11 @@ class Wang2019Plant:
         self._prm = kernel.pack_params(params)
         self._prm_nominal = kernel.pack_params(self.nominal)
         self._mode, self._dp = _kernel_disturbance(disturbance)
+        # load the compiled kernels now (level hover), not in the first simulation step
+        x0, u0 = np.zeros(12), np.zeros(4)
+        kernel.deriv(x0, u0, self._prm, False, _NO_D, np.empty(12))
+        kernel.advance(0.0, x0, u0, 1, 1e-3, self._prm, kernel.DIST_NONE, self._dp, _NO_TABLE)
+        kernel.lumped_disturbances(0.0, x0, u0, self._prm, self._prm_nominal, kernel.DIST_NONE, self._dp, _NO_D)
 
     def __call__(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         d = self._dist(t)
