@@ -38,7 +38,7 @@ def test_serial_path_through_the_sitl_pseudo_terminal():
 def test_arm_and_take_off_from_the_ground_then_fly():
     """As on the firmware: EKF warm-up, virtual RC, interlock off to arm, on for the run-up, take-off,
     the mission, LAND (no live pilot), disarmed, RC released."""
-    with Simulator(PROFILE, scenario="hover", start="ground", noise="none", latency_s=0.0, ekf_warmup_s=4.0) as sim:
+    with Simulator(PROFILE, scenario="hover", start="ground", noise="none", latency_s=0.0, ekf_warmup_s=12.0) as sim:
         sim.set_param("H_RSC_RUNUP_TIME", 3)
         log = []
         res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="position", arm=True, takeoff_alt_m=3.0,

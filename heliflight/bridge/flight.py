@@ -20,7 +20,7 @@ from heliflight.control.registry import make_controller
 from heliflight.bridge import startup
 from heliflight.bridge.estimate import Estimator
 from heliflight.bridge.link import Link, LinkError, canonical_mode, mavlink
-from heliflight.bridge.loop import FixedRateScheduler, LockstepScheduler
+from heliflight.bridge.loop import LockstepScheduler, TelemetryDrivenScheduler
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
 from heliflight.bridge.output import Output
 from heliflight.bridge.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor, State
@@ -138,6 +138,7 @@ class Bridge:
         self._output: Output | None = None
         self._fallback: tuple[str | None, bool | None] = (None, None)
         self._mission = None
+        self._ctrl = None
 
     @property
     def link(self) -> Link:
@@ -189,6 +190,9 @@ class Bridge:
 
     def run(self) -> FlightResult:
         cfg = self.cfg
+        # built before the link opens: a compiled law's first construction takes a moment, which must
+        # not pause our heartbeat, the virtual RC or the setpoint stream later
+        self._ctrl = make_controller(cfg.controller, self.profile) if cfg.output != "position" else None
         try:
             link = Link(cfg.connect, cfg.baud, clock=self.clock)
         except LinkError as exc:
@@ -283,7 +287,7 @@ class Bridge:
                  f"{[round(float(v), 2) for v in self.estimator.estimate().pos_ned_m]} m, within the envelope")
         output = self._output = Output(cfg.output, self.flavour, self.profile, self.envelope, cfg.slew_full_travel_s)
         f = _Flight(
-            output=output, ctrl=make_controller(cfg.controller, self.profile) if output.uses_law else None,
+            output=output, ctrl=self._ctrl if output.uses_law else None,
             target_mode=self.state.autopilot.TAKEOVER_MODE,
             t_stream0=self.estimator.position_time_s, last_t=self.estimator.position_time_s,
         )
@@ -296,7 +300,7 @@ class Bridge:
                                       cfg.lockstep_timeout_s, self.clock)
             f.last_tick_t = f.last_t
         else:
-            sched = FixedRateScheduler(cfg.rate_hz, self.clock)
+            sched = TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock)
         self._t_commanding = True
         self.log(f"streaming {cfg.output} setpoints at {cfg.rate_hz:g} Hz{' (lockstep)' if cfg.lockstep else ''}; "
                  + ("switching to GUIDED" if f.target_mode == "GUIDED" else f"OFFBOARD after {cfg.px4_prestream_s:.1f} s"))
