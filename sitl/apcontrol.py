@@ -11,6 +11,7 @@ collective from Tm by the same model. Gains are per airframe under the profile's
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, fields
 
 from heliflight.control.allocation import LinearAllocation
@@ -48,6 +49,57 @@ class ApGains:
         return cls(**kw)
 
 
+@dataclass(frozen=True)
+class RateResponse:
+    """Closed rate-loop response of the firmware to GUIDED body-rate input, per axis (roll, pitch, yaw):
+    a pure delay, then a second-order low-pass (natural frequency, damping), unit gain.
+
+    Fitted (least squares, 0.5 rad/s doublets in hover, 10 ms samples) to ArduCopter-heli 4.5.7 SITL:
+    delay 75 / 92 / 61 ms, wn 31.1 / 22.0 / 18.6 rad/s, zeta 0.31 / 0.23 / 0.39; fit RMS error
+    0.16 / 0.15 / 0.11 of the step. The values here are that fit re-tuned (Nelder-Mead on the
+    SITL's xcell60 rate response, servo model and rate PI in the loop, no telemetry latency) so the
+    vehicle's rate, not just the reference, matches the firmware's mean doublet response: RMS error
+    0.19 / 0.13 / 0.11 of the step over 1.2 s.
+    """
+
+    delay_s: tuple = (0.051, 0.072, 0.049)
+    wn_rad_s: tuple = (29.7, 22.4, 20.0)
+    zeta: tuple = (0.20, 0.23, 0.49)
+
+
+FIRMWARE_RATE_RESPONSE = RateResponse()
+
+
+class RateReference:
+    """The firmware-like rate response as a reference model: delayed command -> second order."""
+
+    def __init__(self, resp: RateResponse, dt_s: float):
+        self.r = resp
+        self.dt = dt_s
+        self.active = False
+        self._buf: list[deque] = []
+        self._y = [0.0, 0.0, 0.0]
+        self._yd = [0.0, 0.0, 0.0]
+
+    def start(self, rates_now) -> None:
+        self.active = True
+        self._y = [float(v) for v in rates_now]
+        self._yd = [0.0, 0.0, 0.0]
+        self._buf = [deque([self._y[i]] * max(int(round(self.r.delay_s[i] / self.dt)), 1),
+                           maxlen=max(int(round(self.r.delay_s[i] / self.dt)), 1)) for i in range(3)]
+
+    def step(self, cmd) -> tuple[list[float], list[float]]:
+        """One step: (reference rate, its derivative) per axis."""
+        for i in range(3):
+            u = self._buf[i][0]
+            self._buf[i].append(float(cmd[i]))
+            wn, z = self.r.wn_rad_s[i], self.r.zeta[i]
+            ydd = wn * wn * (u - self._y[i]) - 2.0 * z * wn * self._yd[i]
+            self._yd[i] += ydd * self.dt
+            self._y[i] += self._yd[i] * self.dt
+        return list(self._y), list(self._yd)
+
+
 def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
@@ -60,12 +112,23 @@ class ApController:
         self.g = gains
         self.dt = dt_s
         self.gravity = alloc.params.g_m_s2
+        self.rate_ref = RateReference(FIRMWARE_RATE_RESPONSE, dt_s)
         self.reset()
+
+    def firmware_rates(self, est, rates_cmd, dcol_rad: float) -> list[float]:
+        """ArduPilot GUIDED body-rate input: the firmware's closed-loop rate response
+        (``RateResponse``) as reference, tracked by the rate loop with its derivative as feed-forward."""
+        if not self.rate_ref.active:
+            self.rate_ref.start(est.rates_frd_rad_s)
+        mr = self.g.max_rate_rad_s
+        ref, ref_dot = self.rate_ref.step([_clip(float(v), -mr, mr) for v in rates_cmd])
+        return self.rates(est, ref, dcol_rad, ref_dot)
 
     def reset(self) -> None:
         self._rate_i = [0.0, 0.0, 0.0]
         self._vel_i = [0.0, 0.0, 0.0]
         self._sat = (False, False, False, False)
+        self.rate_ref.active = False
 
     def feedback_saturation(self, saturated) -> None:
         """Mixer limit flags (col, lon, lat, ped): integrators on those axes freeze."""
@@ -73,8 +136,9 @@ class ApController:
 
     # -- rate loop ---------------------------------------------------------------------------
 
-    def rates(self, est, rates_cmd, dcol_rad: float) -> list[float]:
-        """Body-rate PI with model feed-forward; ``dcol_rad`` is passed through."""
+    def rates(self, est, rates_cmd, dcol_rad: float, rate_dot_ff=(0.0, 0.0, 0.0)) -> list[float]:
+        """Body-rate PI with model feed-forward (+ an angular-acceleration feed-forward);
+        ``dcol_rad`` is passed through."""
         g = self.g
         om = est.rates_frd_rad_s
         mr = g.max_rate_rad_s
@@ -86,7 +150,7 @@ class ApController:
         for i in range(3):
             if not sat_axis[i]:
                 self._rate_i[i] = _clip(self._rate_i[i] + ki[i] * err[i] * self.dt, -50.0, 50.0)
-        omega_dot = [kp[i] * err[i] + self._rate_i[i] for i in range(3)]
+        omega_dot = [kp[i] * err[i] + self._rate_i[i] + float(rate_dot_ff[i]) for i in range(3)]
         p = self.alloc.params
         w = est.vel_ned_m_s[2]
         tm = -p.g_m_s2 + p.z_w_1_s * w + p.z_col_m_rad_s2 * dcol_rad
@@ -119,10 +183,12 @@ class ApController:
 
     # -- position / velocity loops -----------------------------------------------------------
 
-    def velocity_z(self, est, vel_z_cmd: float, acc_ff: float = 0.0) -> float:
-        """Vertical velocity PI (NED, down positive) -> dcol."""
+    def velocity_z(self, est, vel_z_cmd: float, acc_ff: float = 0.0, limits_m_s: tuple | None = None) -> float:
+        """Vertical velocity PI (NED, down positive) -> dcol; ``limits_m_s`` (up, down) replace
+        WPNAV_SPEED_UP/DN (the pilot's PILOT_SPEED_UP/DN)."""
         g = self.g
-        vz_cmd = _clip(vel_z_cmd, -g.speed_up_m_s, g.speed_dn_m_s)
+        up, dn = limits_m_s if limits_m_s is not None else (g.speed_up_m_s, g.speed_dn_m_s)
+        vz_cmd = _clip(vel_z_cmd, -up, dn)
         err = vz_cmd - est.vel_ned_m_s[2]
         if not self._sat[0]:
             self._vel_i[2] = _clip(self._vel_i[2] + g.vel_z_i_1_s2 * err * self.dt, -4.0, 4.0)
@@ -130,7 +196,8 @@ class ApController:
         return self.dcol_for_accel_z(est, _clip(acc, -0.8 * self.gravity, 0.8 * self.gravity))
 
     def position(self, est, pos_ned_m, vel_ff=(0.0, 0.0, 0.0), acc_ff=(0.0, 0.0, 0.0),
-                 yaw_rad: float | None = None, yaw_rate_ff: float = 0.0, vel_only: bool = False) -> list[float]:
+                 yaw_rad: float | None = None, yaw_rate_ff: float = 0.0, vel_only: bool = False,
+                 vz_limits_m_s: tuple | None = None) -> list[float]:
         """Full cascade to [dcol, dlon, dlat, dped]; ``vel_only`` skips the position P."""
         g = self.g
         p, v = est.pos_ned_m, est.vel_ned_m_s
@@ -149,7 +216,7 @@ class ApController:
             err = vcmd[i] - v[i]
             self._vel_i[i] = _clip(self._vel_i[i] + g.vel_xy_i_1_s2 * err * self.dt, -3.0, 3.0)
             acc[i] = g.vel_xy_p_1_s * err + self._vel_i[i] + acc_ff[i]
-        dcol = self.velocity_z(est, vcmd[2], acc_ff[2])
+        dcol = self.velocity_z(est, vcmd[2], acc_ff[2], vz_limits_m_s)
         # lean angles for the horizontal acceleration (thrust vector tilt, yaw frame)
         amax = self.gravity * math.tan(g.max_lean_rad)
         an = math.hypot(acc[0], acc[1])

@@ -1,17 +1,17 @@
-"""The real ArduCopter-heli firmware as SITL for tests: start, wait for its heartbeat, stop by PID.
+"""The real ArduCopter-heli firmware as SITL, for tests: start, connect a second client, stop, kill.
 
-Used by the ``test_firmware_*`` modules. The firmware folder comes from the environment variable
-HELIFLIGHT_ARDUPILOT_SITL (the folder holding ``run.sh`` and ``arducopter-heli``); without it the
-tests skip with ``SKIP_REASON``. Each ``Firmware`` runs in its own run directory (cold boot: no
-eeprom.bin = factory parameters) with an overlay file holding only ``ARMING_CHECK 0`` (SITL pre-arm
-checks fail on simulated sensors otherwise). Instance numbers are picked from a range whose TCP
-ports (5760 + 10*N, +2, +3) are free; several instances boot in parallel with ``start_many``.
+The firmware's folder comes from HELIFLIGHT_ARDUPILOT_SITL (``.ci/run`` sets it to
+``../shared/ardupilot-sitl`` when that exists); tests that need it use ``requires_firmware``.
+Each instance gets its own number (free TCP ports 5760 + 10 N, + 2, + 3) and run directory (no
+eeprom.bin: a cold boot with factory parameters), with the SITL-only overlay ``ARMING_CHECK 0``.
 """
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -20,49 +20,36 @@ from pathlib import Path
 import pytest
 
 ENV = "HELIFLIGHT_ARDUPILOT_SITL"
-SKIP_REASON = ("real ArduPilot firmware not available: set HELIFLIGHT_ARDUPILOT_SITL to the folder of "
-               "arducopter-heli (../shared/ardupilot-sitl)")
-OVERLAY = "ARMING_CHECK 0\n"
-
-_claimed: set[int] = set()
-_claim_lock = threading.Lock()
-
-
-def firmware_dir() -> Path | None:
-    d = os.environ.get(ENV)
-    if not d:
-        return None
-    p = Path(d).expanduser().resolve()
-    return p if (p / "run.sh").is_file() and (p / "arducopter-heli").is_file() else None
-
-
-requires_firmware = pytest.mark.skipif(firmware_dir() is None, reason=SKIP_REASON)
+FIRMWARE_DIR = Path(os.environ[ENV]) if os.environ.get(ENV) else None
+requires_firmware = pytest.mark.skipif(
+    FIRMWARE_DIR is None or not (FIRMWARE_DIR / "run.sh").exists(),
+    reason=f"real ArduPilot firmware not available: set {ENV} to the folder of arducopter-heli and run.sh "
+           f"(../shared/ardupilot-sitl)",
+)
+OVERLAY = "ARMING_CHECK 0\n"  # the SITL's simulated accelerometers fail the pre-arm checks otherwise
+_lock = threading.Lock()
+_taken: set[int] = set()
 
 
 def _port_free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
 
 
-def ports_of(instance: int) -> tuple[int, int, int]:
-    base = 5760 + 10 * instance
-    return base, base + 2, base + 3
-
-
-def claim_instance(instances: range) -> int:
-    """A free instance number from ``instances`` (ports free and not claimed by this process)."""
-    with _claim_lock:
-        for n in instances:
-            if n not in _claimed and all(_port_free(p) for p in ports_of(n)):
-                _claimed.add(n)
-                return n
-    raise RuntimeError(f"no free firmware instance in {instances.start}..{instances.stop - 1} (ports busy)")
+def free_instance(first: int = 40, last: int = 99) -> int:
+    """An instance number whose three TCP ports are free (and not handed out in this process)."""
+    with _lock:
+        for i in range(first, last + 1):
+            base = 5760 + 10 * i
+            if i not in _taken and all(_port_free(base + k) for k in (0, 2, 3)):
+                _taken.add(i)
+                return i
+    raise RuntimeError("no free firmware instance number")
 
 
 @dataclass
@@ -71,112 +58,100 @@ class Firmware:
     rundir: Path
     proc: subprocess.Popen
     log_path: Path
-    started_s: float = field(default_factory=time.monotonic)
+    extra_parm: str = ""
+    clients: list = field(default_factory=list)
 
     @property
     def port(self) -> int:
-        return ports_of(self.instance)[0]
+        return 5760 + 10 * self.instance
 
-    @property
-    def conn(self) -> str:
-        return f"tcp:127.0.0.1:{self.port}"
+    def conn(self, serial: int = 0) -> str:
+        """Connection string of SERIAL0 (the bridge) or SERIAL1 (a second client)."""
+        return f"tcp:127.0.0.1:{self.port + (0 if serial == 0 else 2)}"
 
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def wait_heartbeat(self, timeout_s: float = 20.0) -> None:
-        """Connect to SERIAL0, wait for the autopilot's HEARTBEAT, disconnect (one client per port)."""
-        from heliflight.bridge.link import Heartbeat, Link, LinkError
-
-        end = time.monotonic() + timeout_s
-        last = "no connection"
-        while time.monotonic() < end:
-            if not self.alive():
-                raise RuntimeError(f"firmware instance {self.instance} exited ({self.proc.returncode}):\n{self.tail()}")
-            try:
-                link = Link(self.conn)
-            except LinkError as exc:
-                last = str(exc)
-                time.sleep(0.2)
-                continue
-            try:
-                t_end = min(end, time.monotonic() + 5.0)
-                while time.monotonic() < t_end:
-                    m = link.recv(0.2)
-                    if isinstance(m, Heartbeat) and not m.is_gcs:
-                        return
-                last = "connected, no HEARTBEAT"
-            finally:
-                link.close()
-        raise RuntimeError(f"firmware instance {self.instance}: {last} within {timeout_s:g} s\n{self.tail()}")
-
-    def tail(self, lines: int = 30) -> str:
-        try:
-            text = self.log_path.read_text(errors="replace").splitlines()
-        except OSError:
-            return "(no firmware output)"
-        text = [t for t in text if t.strip() and "EOF on TCP socket" not in t]
-        return "\n".join(text[-lines:])
+    def kill(self) -> None:
+        """kill -9, as a crashed autopilot."""
+        if self.alive():
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(5)
 
     def stop(self) -> None:
-        """Stop this firmware process by its PID (SIGTERM, then SIGKILL after 5 s)."""
+        for c in self.clients:
+            c.close()
+        self.clients.clear()
         if self.alive():
-            self.proc.terminate()
+            os.killpg(self.proc.pid, signal.SIGTERM)
             try:
-                self.proc.wait(timeout=5.0)
+                self.proc.wait(5)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=5.0)
-        with _claim_lock:
-            _claimed.discard(self.instance)
+                self.kill()
+
+    def tail(self, n: int = 30) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return ""
+
+    def client(self, serial: int = 1):
+        """A pymavlink connection (sysid 250, another GCS) on SERIAL1, heartbeat seen."""
+        from pymavlink import mavutil
+
+        m = mavutil.mavlink_connection(self.conn(serial), source_system=250, source_component=190,
+                                       autoreconnect=False, retries=3)
+        if m.wait_heartbeat(timeout=10) is None:
+            raise RuntimeError(f"no heartbeat from the firmware on {self.conn(serial)}:\n{self.tail()}")
+        self.clients.append(m)
+        return m
 
 
-def start(rundir: Path, instances: range = range(20, 30), cold: bool = True, overlay: str = OVERLAY,
-          wait: bool = True) -> Firmware:
-    """Start one firmware in ``rundir`` (``cold``: delete eeprom.bin first = factory parameters)."""
-    fw_dir = firmware_dir()
-    if fw_dir is None:
-        pytest.skip(SKIP_REASON)
-    rundir = Path(rundir)
+def start_firmware(tmp_path: Path, extra_parm: str = "") -> Firmware:
+    """Boot a fresh firmware instance (returns once its SERIAL0 port accepts a connection)."""
+    inst = free_instance()
+    rundir = tmp_path / f"fw{inst}"
     rundir.mkdir(parents=True, exist_ok=True)
-    if cold:
-        (rundir / "eeprom.bin").unlink(missing_ok=True)
-    overlay_path = rundir / "overlay.parm"
-    overlay_path.write_text(overlay)
-    n = claim_instance(instances)
+    overlay = rundir / "overlay.parm"
+    overlay.write_text(OVERLAY + extra_parm)
     log_path = rundir / "firmware.log"
-    env = dict(os.environ, HELI_SITL_DEFAULTS=str(overlay_path))
+    env = {**os.environ, "HELI_SITL_DEFAULTS": str(overlay)}
     with open(log_path, "wb") as log:
-        proc = subprocess.Popen([str(fw_dir / "run.sh"), str(n), str(rundir)], stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, env=env)
-    fw = Firmware(n, rundir, proc, log_path)
-    if wait:
-        try:
-            fw.wait_heartbeat()
-        except Exception:
-            fw.stop()
-            raise
-    return fw
+        proc = subprocess.Popen([str(FIRMWARE_DIR / "run.sh"), str(inst), str(rundir)], stdout=log,
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+    fw = Firmware(inst, rundir, proc, log_path, extra_parm)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if not fw.alive():
+            raise RuntimeError(f"firmware instance {inst} exited:\n{fw.tail()}")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", fw.port + 3)) == 0:  # probe SERIAL2, keep SERIAL0/1 for the tests
+                return fw
+        time.sleep(0.2)
+    fw.stop()
+    raise RuntimeError(f"firmware instance {inst} did not open its ports in 30 s:\n{fw.tail()}")
 
 
-def start_many(rundirs: list[Path], instances: range = range(20, 30)) -> list[Firmware]:
-    """Start several firmwares at once and wait for all heartbeats (they boot in parallel)."""
-    fws = [start(d, instances, wait=False) for d in rundirs]
-    errors: list[BaseException] = []
+def heliflight(*args: str, timeout_s: float, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run the CLI as a user would (``python -m heliflight ...``), bounded."""
+    return subprocess.run([sys.executable, "-m", "heliflight", *args], capture_output=True, text=True,
+                          timeout=timeout_s, env={**os.environ, **(env or {})})
 
-    def wait(fw: Firmware) -> None:
-        try:
-            fw.wait_heartbeat()
-        except BaseException as exc:  # reported below
-            errors.append(exc)
 
-    threads = [threading.Thread(target=wait, args=(fw,)) for fw in fws]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    if errors:
-        for fw in fws:
-            fw.stop()
-        raise errors[0]
-    return fws
+def spawn_heliflight(*args: str, log_path: Path) -> subprocess.Popen:
+    """Start the CLI in the background, output to ``log_path`` (read it while it runs)."""
+    log = open(log_path, "w")
+    return subprocess.Popen([sys.executable, "-u", "-m", "heliflight", *args], stdout=log, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+
+
+def wait_for_text(path: Path, text: str, timeout_s: float, proc: subprocess.Popen | None = None) -> float:
+    """Wait until ``text`` appears in the file; returns the monotonic time it was seen."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if text in path.read_text(errors="replace"):
+            return time.monotonic()
+        if proc is not None and proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    raise AssertionError(f"'{text}' not seen in {timeout_s:.0f} s:\n{path.read_text(errors='replace')[-3000:]}")

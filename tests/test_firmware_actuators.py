@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import firmware
-from firmware import requires_firmware
+from firmware import requires_firmware, start_firmware
 
 pytestmark = requires_firmware
 
@@ -32,12 +32,22 @@ RELEASE_MARGIN_S = 0.1
 
 @pytest.fixture(scope="module")
 def firmwares(tmp_path_factory):
-    dirs = [tmp_path_factory.mktemp(f"fw{i}") for i in range(3)]
-    fws = firmware.start_many(dirs)
-    yield fws
-    for fw in fws:
-        fw.stop()
-        print(f"--- firmware instance {fw.instance} ({fw.rundir}), last lines:\n{fw.tail()}")
+    """Three cold-booted firmwares (own instance and run directory each), booting in parallel."""
+    fws = []
+    pick = firmware.free_instance
+    firmware.free_instance = lambda: pick(20, 29)  # this module's instance numbers
+    try:
+        for i in range(3):
+            fws.append(start_firmware(tmp_path_factory.mktemp(f"act{i}")))
+            fws[-1].booted_s = time.monotonic()
+    finally:
+        firmware.free_instance = pick
+    try:
+        yield fws
+    finally:
+        for fw in fws:
+            fw.stop()
+            print(f"--- firmware instance {fw.instance} ({fw.rundir}), last lines:\n{fw.tail()}")
 
 
 def setup_cli(conn: str, *extra: str) -> tuple[int, str]:
@@ -54,11 +64,11 @@ def setup_cli(conn: str, *extra: str) -> tuple[int, str]:
 
 def test_setup_apply_actuators_from_factory_fresh(firmwares):
     fw = firmwares[0]
-    rc, text = setup_cli(fw.conn, "--output", "actuators")
+    rc, text = setup_cli(fw.conn(), "--output", "actuators")
     assert rc == 1, text  # factory parameters: not set up, nothing written without --apply
     assert "run again with --apply" in text
     t0 = time.monotonic()
-    rc, text = setup_cli(fw.conn, "--output", "actuators", "--apply", "--yes")
+    rc, text = setup_cli(fw.conn(), "--output", "actuators", "--apply", "--yes")
     took = time.monotonic() - t0
     print(text, f"apply took {took:.1f} s")
     assert rc == 0, text
@@ -67,11 +77,11 @@ def test_setup_apply_actuators_from_factory_fresh(firmwares):
     assert "uploaded scripts/heliflight_act.lua" in text and "CRC32 verified" in text
     assert "rebooting" in text
     assert "heliflight_act running" in text  # its "heliflight_act: ready" STATUSTEXT seen after the reboot
-    script = fw.rundir / "scripts" / "heliflight_act.lua"
+    script = fw.rundir / "scripts" / "heliflight_act.lua"  # the run directory is the SITL's file system
     from heliflight.bridge.setup import script_bytes
 
     assert script.read_bytes() == script_bytes()
-    rc, text = setup_cli(fw.conn, "--output", "actuators", "--apply", "--yes")
+    rc, text = setup_cli(fw.conn(), "--output", "actuators", "--apply", "--yes")
     assert rc == 0, text
     assert "nothing to change" in text
     assert "rebooting" not in text
@@ -95,10 +105,10 @@ def test_servo_path_follows_within_two_cycles_and_hands_back(firmwares):
     from heliflight.bridge.link import Heartbeat
 
     fw = firmwares[1]
-    rc, text = setup_cli(fw.conn, "--output", "actuators", "--apply", "--yes")
+    rc, text = setup_cli(fw.conn(), "--output", "actuators", "--apply", "--yes")
     assert rc == 0 and "heliflight_act running" in text, text
     time.sleep(3.2)  # no GCS for > 3 s: the next GCS heartbeat is a new connection to the script
-    link = _connect(fw.conn)
+    link = _connect(fw.conn())
     try:
         armed = {"v": False}
 
@@ -152,9 +162,9 @@ def test_servo_path_in_guided_hover_as_before_take_over(firmwares):
     from heliflight.bridge.link import Heartbeat, LocalPosition
 
     fw = firmwares[2]
-    rc, text = setup_cli(fw.conn, "--output", "actuators", "--apply", "--yes")
+    rc, text = setup_cli(fw.conn(), "--output", "actuators", "--apply", "--yes")
     assert rc == 0, text
-    link = _connect(fw.conn)
+    link = _connect(fw.conn())
     st = {"hb": None, "pos": None}
 
     def on_message(m):
@@ -182,7 +192,7 @@ def test_servo_path_in_guided_hover_as_before_take_over(firmwares):
         link.request_message_interval("LOCAL_POSITION_NED", 10)
         link.request_message_interval("SERVO_OUTPUT_RAW", 2 * RATE_HZ)
         # the EKF needs ~40 s from boot for a position the firmware takes off with
-        assert wait(70, lambda: st["pos"] is not None and time.monotonic() - fw.started_s > 48), fw.tail()
+        assert wait(70, lambda: st["pos"] is not None and time.monotonic() - fw.booted_s > 48), fw.tail()
         link.set_mode("ardupilot", "GUIDED")
         assert wait(5, lambda: st["hb"] is not None and st["hb"].mode == "GUIDED"), fw.tail()
         for _ in range(10):  # arm with the interlock low (ARMING_CHECK 0 in the overlay)

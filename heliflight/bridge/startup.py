@@ -102,7 +102,8 @@ def check_mission_from_takeoff(s: Session, cfg, envelope, g_m_s2: float) -> None
         raise BridgeError(f"mission '{mission.name}' from {where} does not fit the envelope: " + "; ".join(problems))
 
 
-def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, state: StartupState) -> None:
+def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, state: StartupState,
+        profile_name: str = "PROFILE") -> None:
     """Steps 1-5, recording in ``state`` what was found and done; BridgeError on any failure."""
     ap = state.autopilot = connect(s, cfg)
     if cfg.virtual_rc and not (is_loopback(cfg.connect) or cfg.confirm_virtual_rc):
@@ -113,13 +114,13 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
     problems = ap.param_problems(params, cfg.output)
     if problems:
         raise BridgeError("the autopilot is not set up for this flight: " + "; ".join(problems)
-                          + f". Run: heliflight setup --connect {cfg.connect} --profile PROFILE --output {cfg.output} --apply")
+                          + f". Run: heliflight setup --connect {cfg.connect} --profile {profile_name} --output {cfg.output} --apply")
     wait_estimate(s, cfg, ap, telemetry_rate_hz)
     verify_rates(s, cfg, telemetry_rate_hz)
     check_mission_from_takeoff(s, cfg, envelope, g_m_s2)
 
     pilot = None
-    if ap is ardupilot and (cfg.arm or cfg.virtual_rc):
+    if ap is ardupilot and ((cfg.arm and not s.ap_armed) or cfg.virtual_rc):
         pilot = ardupilot.Pilot(s, params, cfg.virtual_rc, cfg.pilot_timeout_s, cfg.step_timeout_s)
         if cfg.virtual_rc:
             pilot.wait_sticks_taken()
@@ -129,9 +130,9 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
             pilot_mid, ch = 1500.0, int(params.get("RCMAP_THROTTLE") or 3)
         else:
             pilot_mid, ch = pilot.collective_mid_us(), pilot.stick_channels["RCMAP_THROTTLE"]
-        mode, why = ardupilot.choose_fallback(s, cfg.fallback_mode, cfg.virtual_rc, pilot_mid, ch)
+        mode, why = ardupilot.choose_fallback(s.vehicle, cfg.fallback_mode, cfg.virtual_rc, pilot_mid, ch)
     else:
-        mode, why = px4.choose_fallback(s, cfg.fallback_mode, cfg.virtual_rc)
+        mode, why = px4.choose_fallback(cfg.fallback_mode, cfg.virtual_rc)
     state.fallback_mode = mode
     s.log(f"fallback (failsafe and mission end): {why}")
     s.event("info", f"fallback {mode}", why=why)

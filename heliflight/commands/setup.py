@@ -15,7 +15,7 @@ def register(sub) -> None:
     p.add_argument("--baud", type=int, default=921600, help="serial baud rate (default 921600)")
     p.add_argument("--apply", action="store_true",
                    help="write the parameters, upload the script, reboot if needed, and check again")
-    p.add_argument("--yes", action="store_true", help="with --apply: do not ask for confirmation")
+    p.add_argument("--yes", action="store_true", help="with --apply: do not ask for confirmation in a terminal")
     p.set_defaults(func=run)
 
 
@@ -32,9 +32,7 @@ def run(args) -> int:
         swash = profile.actuators.swashplate
     elif args.output == "actuators":
         raise UserError(f"{profile.source_path}: --output actuators needs the profile's 'actuators' section")
-    if args.apply and not args.yes:
-        if not sys.stdin.isatty():
-            raise UserError("--apply changes the autopilot: add --yes when not running in a terminal")
+    if args.apply and not args.yes and sys.stdin.isatty():  # scripted (no terminal): --apply is the consent
         if input(f"apply changes to the autopilot at {args.connect}? [y/N] ").strip().lower() not in ("y", "yes"):
             print("nothing applied")
             return 1
