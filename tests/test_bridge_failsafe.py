@@ -151,10 +151,10 @@ class CorruptingProxy:
                 if not data:
                     break
                 for m in dec_up.parse_buffer(data) or []:
-                    if m.get_type() == "RC_CHANNELS_OVERRIDE":
+                    if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET":  # servo PWM for heliflight_act.lua
                         self.setpoints += 1
-                        vals = [m.chan1_raw, m.chan2_raw, m.chan3_raw, m.chan4_raw]
-                        if not all(800 <= v <= 2200 or v == 0 for v in vals):
+                        vals = list(m.controls[:4])  # the profile's channels 1..4: always a PWM
+                        if not all(800 <= v <= 2200 for v in vals):  # NaN fails too
                             self.nonfinite_setpoints += 1
                 up.sendall(data)
 
