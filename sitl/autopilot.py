@@ -20,6 +20,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from heliflight.frames import euler_from_quaternion
+from sitl import params as sitl_params
 from sitl.apcontrol import ApController
 
 ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
@@ -43,21 +44,9 @@ STATE_STANDBY, STATE_ACTIVE, STATE_CRITICAL = 3, 4, 5
 FLAG_CUSTOM, FLAG_AUTO, FLAG_GUIDED, FLAG_STABILIZE, FLAG_MANUAL, FLAG_ARMED = 1, 4, 8, 16, 64, 128
 FORCE_DISARM_MAGIC = 21196
 
-# name -> (default, is_integer)
-ARDUPILOT_PARAMS = {
-    "SYSID_THISMAV": (1, True), "SYSID_MYGCS": (255, True), "FRAME_CLASS": (6, True),
-    "GUID_TIMEOUT": (3.0, False), "GUID_OPTIONS": (0, True),
-    "FS_GCS_ENABLE": (0, True), "FS_GCS_TIMEOUT": (5.0, False),
-    "WPNAV_SPEED": (500.0, False), "WPNAV_SPEED_UP": (250.0, False), "WPNAV_SPEED_DN": (150.0, False),
-    "LAND_SPEED": (50.0, False), "H_SW_TYPE": (3, True),
-}
-PX4_PARAMS = {
-    "MAV_SYS_ID": (1, True), "SYSID_MYGCS": (255, True),
-    "COM_OF_LOSS_T": (1.0, False), "COM_OBL_RC_ACT": (0, True),
-    "NAV_DLL_ACT": (0, True), "COM_DL_LOSS_T": (10.0, False),
-    "MIS_TAKEOFF_ALT": (2.5, False), "MPC_XY_CRUISE": (5.0, False),
-    "MPC_Z_VEL_MAX_UP": (2.5, False), "MPC_LAND_SPEED": (0.5, False),
-}
+# name -> (default, is_integer); types, ranges and units: sitl/params.py
+ARDUPILOT_PARAMS = {k: (v.default, v.is_int) for k, v in sitl_params.TABLES["ardupilot"].items()}
+PX4_PARAMS = {k: (v.default, v.is_int) for k, v in sitl_params.TABLES["px4"].items()}
 
 # setpoint kinds
 RATES, ATTITUDE, POSITION, VELOCITY, ACTUATORS = "rates", "attitude", "position", "velocity", "actuators"
@@ -166,10 +155,13 @@ class Autopilot:
     # -- parameters ------------------------------------------------------------------------
 
     def param_set(self, name: str, value: float) -> bool:
-        if name not in self.params or not math.isfinite(value):
-            self.event(f"PARAM_SET: unknown or bad {name}", SEV_WARNING)
+        """Store ``value`` if the table allows it; else keep the old value and say why."""
+        spec = sitl_params.TABLES[self.flavour].get(name)
+        why = "unknown parameter" if spec is None else spec.problem(value)
+        if why is not None:
+            self.event(f"Param denied {name}: {why}", SEV_WARNING)
             return False
-        self.params[name] = float(round(value)) if self.param_types[name] else float(value)
+        self.params[name] = float(value)
         return True
 
     # -- GCS link --------------------------------------------------------------------------

@@ -70,10 +70,20 @@ class Link:
             return []
         return [m for m in msgs if m.get_type() != "BAD_DATA"]
 
+    def pack(self, msg) -> bytes:
+        """Encode ``msg`` for this peer and advance the link's sequence number (MAVLink spec:
+        seq counts every packet a component sends on a link; pymavlink's ``pack`` leaves it to the
+        caller, ``MAVLink.send`` does the same increment)."""
+        data = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.mav.total_packets_sent += 1
+        self.mav.total_bytes_sent += len(data)
+        return data
+
     def send(self, msg) -> None:
         if self.closed:
             return
-        self.write(msg.pack(self.mav))
+        self.write(self.pack(msg))
 
     def write(self, data: bytes) -> None:
         if self._pending:
@@ -208,7 +218,7 @@ class UdpLink(Link):
         if self.peer is None or self.closed:
             return
         try:
-            self.sock.sendto(msg.pack(self.mav), self.peer)
+            self.sock.sendto(self.pack(msg), self.peer)
         except (BlockingIOError, InterruptedError):
             self.bytes_dropped += 1
         except OSError:  # ECONNREFUSED etc.: nobody listening yet

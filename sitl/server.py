@@ -21,6 +21,7 @@ from concurrent.futures import Future
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sitl import params as sitl_params
 from sitl.autopilot import ACCEPTED, DENIED, FORCE_DISARM_MAGIC, UNSUPPORTED
 from sitl.links import Link, PtyLink, TcpListener, UdpLink, parse_address
 from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
@@ -210,9 +211,8 @@ class Server:
 
     def _param_value(self, mav, name: str):
         names = list(self.ap.params)
-        isint = self.ap.param_types[name]
-        ptype = M.MAV_PARAM_TYPE_INT32 if isint else M.MAV_PARAM_TYPE_REAL32
-        return mav.param_value_encode(name.encode(), float(self.ap.params[name]), ptype, len(names), names.index(name))
+        value, ptype = sitl_params.encode(self.flavour, name, self.ap.params[name])
+        return mav.param_value_encode(name.encode(), value, ptype, len(names), names.index(name))
 
     # -- incoming -----------------------------------------------------------------------------
 
@@ -358,8 +358,16 @@ class Server:
     def _on_param_set(self, link: Link, msg) -> None:
         name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
         name = name.rstrip("\x00")
-        if self.ap.param_set(name, float(msg.param_value)):
+        if name not in self.ap.params:
+            self.ap.event(f"Param denied {name}: unknown parameter", 4)
+            return
+        value, why = sitl_params.decode(self.flavour, name, float(msg.param_value), msg.param_type)
+        if why is not None:
+            self.ap.event(f"Param denied {name}: {why}", 4)
+        elif self.ap.param_set(name, value):
             self.broadcast(lambda mav: self._param_value(mav, name))
+            return
+        link.send(self._param_value(link.mav, name))  # refused: the unchanged value
 
     def _on_timesync(self, link: Link, msg) -> None:
         if msg.tc1 == 0:

@@ -206,7 +206,8 @@ class TelemetryBuilder:
     def autopilot_version(self, mav):
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+        caps |= (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST if self.e.autopilot.ardupilot
+                 else M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
         version = (4 << 24) | (5 << 16) | (0 << 8) | 255 if self.e.autopilot.ardupilot else (1 << 24) | (14 << 16) | 255
         return mav.autopilot_version_encode(caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
