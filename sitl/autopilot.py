@@ -9,8 +9,8 @@ Flavours (wire semantics of the SITL <-> bridge contract):
   RTL 6, LAND 9. Setpoints act in GUIDED; rate/attitude/velocity/actuator streams older than
   GUID_TIMEOUT -> hold position, still GUIDED (a position target persists, as in ArduCopter).
   SET_ATTITUDE_TARGET thrust is a climb rate (0.5 = hold) unless GUID_OPTIONS bit 3 (8) is set.
-- PX4: custom_mode = main << 16 | sub << 24. OFFBOARD is refused unless setpoints stream at
-  > 2 Hz; no setpoint for COM_OF_LOSS_T -> COM_OBL_RC_ACT (no RC in SITL: hold = AUTO.LOITER,
+- PX4: custom_mode = main << 16 | sub << 24. OFFBOARD is refused unless a setpoint arrived
+  within COM_OF_LOSS_T; no setpoint for COM_OF_LOSS_T -> COM_OBL_RC_ACT (no RC in SITL: hold = AUTO.LOITER,
   4 = land). Takeoff altitude (param7) is AMSL as in PX4 (NaN -> MIS_TAKEOFF_ALT above home).
 """
 from __future__ import annotations
@@ -192,9 +192,11 @@ class Autopilot:
         self.failsafe = ""
 
     def stream_ok(self) -> bool:
-        """PX4: setpoints already streaming at > 2 Hz (last three within 1 s, newest < 0.5 s old)."""
-        ts = list(self._sp_times)
-        return len(ts) >= 3 and self.t_us - ts[-1] < 500_000 and ts[-1] - ts[-3] < 1_000_000
+        """PX4: offboard control is available while the newest setpoint is younger than
+        COM_OF_LOSS_T (commander's offboard check), so MAVSDK's documented start (one setpoint,
+        then ``offboard.start()``, its 20 Hz resend following) is accepted."""
+        ts = self._sp_times
+        return bool(ts) and self.t_us - ts[-1] <= self.params["COM_OF_LOSS_T"] * 1e6
 
     def set_mode(self, custom_mode: int) -> int:
         if custom_mode not in self.modes.values():
@@ -202,7 +204,7 @@ class Autopilot:
             return DENIED
         name = [k for k, v in self.modes.items() if v == custom_mode][0]
         if name == "OFFBOARD" and not self.stream_ok():
-            self.event("Offboard refused: no setpoint stream >2Hz", SEV_WARNING)
+            self.event("Offboard refused: no offboard setpoint", SEV_WARNING)
             return DENIED
         if name == "AUTO.TAKEOFF":
             return self.takeoff(float("nan"))

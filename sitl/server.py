@@ -259,6 +259,8 @@ class Server:
         self._ack(link, cmd, result)
         for msg in self._followups:
             link.send(msg)
+        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM and result == ACCEPTED and self.ap.armed:
+            self.broadcast(lambda mav: self.tel.build(M.MAVLINK_MSG_ID_HOME_POSITION, mav))  # home set on arming
 
     def _command(self, link: Link, cmd: int, p: list) -> int:  # noqa: C901 (a dispatch table)
         ap = self.ap
@@ -286,6 +288,9 @@ class Server:
         if cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = int(p[0])
             self._followups.append(link.mav.message_interval_encode(mid, link.streams.get_interval_us(mid)))
+            return ACCEPTED
+        if cmd == M.MAV_CMD_GET_HOME_POSITION:
+            self._followups.append(self.tel.build(M.MAVLINK_MSG_ID_HOME_POSITION, link.mav))
             return ACCEPTED
         if cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else int(p[0])

@@ -2,7 +2,8 @@
 
 Default rates approximate the real flavours: ArduPilot's SRx_ stream defaults as MAVProxy sets
 them (4 Hz attitude/position, 2 Hz status), PX4's "onboard" MAVLink mode (attitude 100 Hz class
-streams scaled down to what a Python bridge reads: 50 Hz attitude, 30 Hz local position).
+streams scaled down to what a Python bridge reads: 50 Hz attitude, 30 Hz local position; HOME_POSITION
+0.5 Hz as PX4 streams it). ArduPilot sends HOME_POSITION on request and to every link on arming.
 Every rate is per link and changeable with MAV_CMD_SET_MESSAGE_INTERVAL (up to 400 Hz) or, in the
 ArduPilot flavour, REQUEST_DATA_STREAM.
 """
@@ -30,6 +31,7 @@ DEFAULT_RATES_HZ = {
         M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
         M.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1.0,
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+        M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     },
 }
 
@@ -136,8 +138,23 @@ class TelemetryBuilder:
         return mav.heartbeat_encode(M.MAV_TYPE_HELICOPTER, autopilot, ap.base_mode(), ap.mode, ap.system_status(), 3)
 
     def sys_status(self, mav):
-        sensors = 0x3F | 0x20000 | 0x200000  # gyro..gps, ahrs, prearm
-        return mav.sys_status_encode(sensors, sensors, sensors, 150, 22200, 1200, 90, 0, 0, 0, 0, 0, 0)
+        """Sensor bits as the firmware sets them (ArduPilot GCS.cpp update_sensor_status_flags):
+        GEOFENCE healthy while no fence is breached (present/enabled only with a fence; a GCS reads
+        present-but-unhealthy as a breach); PREARM_CHECK present, enabled unless ARMING_CHECK is 0,
+        healthy when armed or the checks pass (MAVSDK's ``is_armable``)."""
+        s = M
+        present = (s.MAV_SYS_STATUS_SENSOR_3D_GYRO | s.MAV_SYS_STATUS_SENSOR_3D_ACCEL | s.MAV_SYS_STATUS_SENSOR_3D_MAG
+                   | s.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | s.MAV_SYS_STATUS_SENSOR_GPS
+                   | s.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | s.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                   | s.MAV_SYS_STATUS_SENSOR_YAW_POSITION | s.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                   | s.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | s.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+                   | s.MAV_SYS_STATUS_AHRS | s.MAV_SYS_STATUS_SENSOR_BATTERY)
+        enabled, health = present, present | s.MAV_SYS_STATUS_GEOFENCE
+        present |= s.MAV_SYS_STATUS_PREARM_CHECK
+        if int(self.e.autopilot.params.get("ARMING_CHECK", 1)):
+            enabled |= s.MAV_SYS_STATUS_PREARM_CHECK
+            health |= s.MAV_SYS_STATUS_PREARM_CHECK  # the SITL's pre-arm checks always pass
+        return mav.sys_status_encode(present, enabled, health, 150, 22200, 1200, 90, 0, 0, 0, 0, 0, 0)
 
     def attitude(self, mav):
         s = self._tel()
