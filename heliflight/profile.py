@@ -13,7 +13,8 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
+
+from heliflight.yamlfile import YamlFileError, load_yaml
 
 PROFILE_DIR = Path(__file__).resolve().parent.parent / "hardware_profiles"
 
@@ -413,15 +414,9 @@ def load_profile(name_or_path: str | Path) -> AirframeProfile:
     path = resolve_profile_path(name_or_path)
     fname = str(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ProfileError(f"{fname}: cannot read profile: {exc.strerror or exc}") from None
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ProfileError(f"{fname}: not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+        raw = load_yaml(path, "profile")
+    except YamlFileError as exc:
+        raise ProfileError(str(exc)) from None
     if not isinstance(raw, dict):
         raise ProfileError(f"{fname}: expected a YAML mapping at the top level, got {type(raw).__name__}")
     model = raw.get("model")
@@ -444,6 +439,11 @@ def load_profile(name_or_path: str | Path) -> AirframeProfile:
     lim = top.limits
     if np.any(lim.input_min_rad >= lim.input_max_rad):
         raise ProfileError(f"{fname}: key 'limits': every input_min_rad must be below input_max_rad")
+    chans = getattr(top.actuators, "channels", None) if top.actuators is not None else None
+    if chans is not None:
+        used = {k: getattr(chans, k) for k in ("swash1", "swash2", "swash3", "tail")}
+        if len(set(used.values())) < len(used):
+            raise ProfileError(f"{fname}: key 'actuators.channels': each servo needs its own output channel, got {used}")
     return AirframeProfile(
         name=top.name,
         model=top.model,

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from heliflight.frames import wrap_pi
+from heliflight.yamlfile import YamlFileError, load_yaml
 from heliflight.bridge.safety import Envelope
 from heliflight.trajectory import Circle, ClimbingFigureEight, Hover, Trajectory, starting_at
 
@@ -95,18 +95,23 @@ class Waypoints(Trajectory):
 def load_waypoints(path: str | Path, start_ned_m, start_yaw_rad: float) -> Waypoints:
     """Waypoints from a YAML or CSV file, relative to the start position (see module docstring)."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise MissionError(f"{p}: cannot read waypoint file: {exc.strerror or exc}") from None
     speed = 2.0
     if p.suffix.lower() == ".csv":
-        rows = list(csv.DictReader(text.splitlines()))
+        try:
+            text = p.read_bytes().decode("utf-8")
+        except OSError as exc:
+            raise MissionError(f"{p}: cannot read waypoint file: {exc.strerror or exc}") from None
+        except UnicodeDecodeError as exc:
+            raise MissionError(f"{p}: waypoint file is not UTF-8 text (offset {exc.start})") from None
+        try:
+            rows = list(csv.DictReader(text.splitlines()))
+        except csv.Error as exc:
+            raise MissionError(f"{p}: not valid CSV: {exc}") from None
     elif p.suffix.lower() in (".yaml", ".yml"):
         try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise MissionError(f"{p}: not valid YAML: {exc}") from None
+            doc = load_yaml(p, "waypoint file")
+        except YamlFileError as exc:
+            raise MissionError(str(exc)) from None
         if not isinstance(doc, dict) or not isinstance(doc.get("waypoints"), list):
             raise MissionError(f"{p}: expected a mapping with a 'waypoints' list")
         rows = doc["waypoints"]

@@ -35,6 +35,43 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+CONNECT_SCHEMES = ("tcp", "tcpin", "udp", "udpin", "udpout", "udpbcast")
+
+
+def check_connect(text: str) -> str | None:
+    """Why ``--connect`` cannot work (None if it may): SCHEME:HOST:PORT or a serial device."""
+    scheme, sep, rest = text.partition(":")
+    if not sep or scheme.lower() not in CONNECT_SCHEMES:
+        if text.startswith("/dev/") or text.upper().startswith("COM"):
+            return None
+        return f"expected {'|'.join(CONNECT_SCHEMES)}:HOST:PORT or a serial device (/dev/...), got '{text}'"
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host:
+        return f"expected {scheme}:HOST:PORT, got '{text}'"
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        return f"port must be a number in 1..65535, got '{port}'"
+    return None
+
+
+def check_inputs(args) -> None:
+    """Every number and endpoint of ``fly``, checked before the vehicle is touched."""
+    from heliflight.cli import UserError
+
+    why = check_connect(args.connect)
+    if why:
+        raise UserError(f"--connect: {why}")
+    if args.baud <= 0:
+        raise UserError(f"--baud must be a positive number, got {args.baud}")
+    period_ms = 1000.0 / args.rate
+    if not period_ms <= args.telemetry_timeout_ms <= 5000.0:
+        raise UserError(f"--telemetry-timeout-ms must be in {period_ms:g}..5000 ms (at least one loop period), "
+                        f"got {args.telemetry_timeout_ms:g}")
+    if args.duration is not None and not 0.0 < args.duration <= 86400.0:
+        raise UserError(f"--duration must be in (0, 86400] s, got {args.duration:g}")
+    if not 0.0 < args.slew_full_travel_s <= 10.0:
+        raise UserError(f"--slew-full-travel-s must be in (0, 10] s, got {args.slew_full_travel_s:g}")
+
+
 def run(args) -> int:
     from heliflight.bridge import Bridge, BridgeConfig, BridgeError
     from heliflight.cli import UserError
@@ -49,6 +86,7 @@ def run(args) -> int:
         raise UserError(f"--input-delay-ms must be in [0, 500) ms, got {args.input_delay_ms:g}")
     if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
         raise UserError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt:g}")
+    check_inputs(args)
     profile = load_profile(args.profile)
     from heliflight.bridge.missions import MissionError, make_mission
 

@@ -51,6 +51,7 @@ def build(args):
         raise UserError(f"--speedup must be a positive number, got {args.speedup}")
     if args.latency_ms is not None and not 0 <= args.latency_ms <= 1000:
         raise UserError(f"--latency-ms must be in 0..1000, got {args.latency_ms}")
+    check_inputs(args)
     try:
         return Simulator(
             args.airframe, flavour=args.flavour, listen=args.listen or ["tcp:127.0.0.1:5760"], out=args.out,
@@ -63,6 +64,28 @@ def build(args):
         raise UserError(str(exc)) from None
     except ValueError as exc:
         raise UserError(str(exc)) from None
+
+
+def check_inputs(args) -> None:
+    """Every number the SITL takes from the command line, checked before anything starts."""
+    from heliflight.cli import UserError
+
+    if args.home is not None:
+        lat, lon, alt = args.home
+        if not -90.0 <= lat <= 90.0:
+            raise UserError(f"--home: latitude must be in -90..90 deg, got {lat:g}")
+        if not -180.0 <= lon <= 180.0:
+            raise UserError(f"--home: longitude must be in -180..180 deg, got {lon:g}")
+        if not -500.0 <= alt <= 9000.0:
+            raise UserError(f"--home: altitude must be in -500..9000 m AMSL, got {alt:g}")
+    if args.wind is not None and not all(abs(v) <= 50.0 for v in args.wind):
+        raise UserError(f"--wind: each component must be a number in -50..50 m/s, got {args.wind[0]:g} {args.wind[1]:g}")
+    if args.gusts is not None and not 0.0 <= args.gusts <= 20.0:
+        raise UserError(f"--gusts must be in 0..20 m/s, got {args.gusts:g}")
+    if not 0.0 < args.lockstep_dt <= 1.0:
+        raise UserError(f"--lockstep-dt must be in (0, 1] s, got {args.lockstep_dt:g}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be 0 or more, got {args.seed}")
 
 
 def run(args) -> int:
