@@ -8,8 +8,9 @@ Frame types: 1 = header (JSON: format, version, meta, fields), 2 = cycle (float6
 field order), 3 = event (JSON: t_s, kind, message, data), 4 = end (JSON: counts; written by
 ``close``). Frames are buffered in memory and handed to the OS at least every
 ``flush_interval_s`` (and at every event), so a crash or ``kill -9`` loses at most the frames of
-one flush interval; ``fsync=True`` also forces them to the disk (power loss). The reader stops at
-the first truncated or corrupt frame and says how far it got.
+one flush interval; ``fsync=True`` also forces them to the disk (power loss). The reader steps over
+corrupt frames (resynchronising on the next frame whose CRC checks out), stops at a truncated tail
+and says what it skipped and how far it got.
 """
 from __future__ import annotations
 
@@ -238,15 +239,18 @@ def _parse(path: str, buf: mmap.mmap, size: int, progress) -> Record:
     complete = False
     t_last = math.nan
     next_report = 1 << 20
+    skipped: list[tuple[int, int]] = []  # (byte, length) of corrupt regions stepped over
     while pos < size:
         frame, problem = _next_frame(buf, pos, size)
         if frame is None:
-            break
+            nxt = _resync(buf, pos + 1, size)
+            if nxt is None:
+                break  # nothing valid follows: truncated (or corrupt) tail
+            skipped.append((pos, nxt - pos))
+            pos, problem = nxt, None
+            continue
         ftype, start, length = frame
-        if ftype == T_CYCLE:
-            if length != cyc_len:
-                problem = f"cycle frame of {length} bytes (expected {cyc_len})"
-                break
+        if ftype == T_CYCLE and length == cyc_len:
             if n == len(rows):
                 rows = np.resize(rows, (2 * n, nf))
             rows[n] = np.frombuffer(buf, dtype="<f8", count=nf, offset=start)
@@ -256,13 +260,11 @@ def _parse(path: str, buf: mmap.mmap, size: int, progress) -> Record:
             try:
                 events.append(json.loads(bytes(buf[start : start + length])))
             except ValueError:
-                problem = "event frame with invalid JSON"
-                break
+                skipped.append((pos, start + length + CRC.size - pos))
         elif ftype == T_END:
             complete = True
-        else:
-            problem = f"unknown frame type {ftype}"
-            break
+        else:  # a valid frame this reader cannot use (wrong cycle size, unknown type)
+            skipped.append((pos, start + length + CRC.size - pos))
         pos = start + length + CRC.size
         if complete:
             break
@@ -277,8 +279,24 @@ def _parse(path: str, buf: mmap.mmap, size: int, progress) -> Record:
         problem = f"{size - pos} bytes after the end frame ignored"
     elif not complete:
         problem = f"no end frame (writer did not close; crash or kill?) after t={t_last:.3f} s"
+    if skipped:
+        note = (f"{len(skipped)} corrupt region(s) skipped ({sum(k for _, k in skipped)} bytes; "
+                f"first: {skipped[0][1]} bytes at byte {skipped[0][0]})")
+        problem = note if problem is None else f"{note}; {problem}"
+        complete = False
     return Record(path, version, meta, fields, rows[:n].copy() if n < len(rows) // 2 else rows[:n],
                   events, complete, problem, pos, size)
+
+
+def _resync(buf, pos: int, size: int) -> int | None:
+    """Start of the next frame that checks out (sync, length, CRC), as the tlog reader resynchronises."""
+    while True:
+        i = buf.find(SYNC, pos)
+        if i < 0:
+            return None
+        if _next_frame(buf, i, size)[0] is not None:
+            return i
+        pos = i + 1
 
 
 def _next_frame(buf, pos: int, size: int) -> tuple[tuple[int, int, int] | None, str | None]:

@@ -58,15 +58,18 @@ def test_truncated_record_gives_partial_data(tmp_path: Path) -> None:
     assert f"t={data[n - 1, 0]:.3f} s" in rec.problem
 
 
-def test_corrupt_byte_stops_at_frame(tmp_path: Path) -> None:
+def test_corrupt_byte_loses_one_frame_only(tmp_path: Path) -> None:
+    """One flipped byte costs the frame it is in: the reader resynchronises on the next frame."""
     data = _write(tmp_path / "a.hfr")
     raw = bytearray((tmp_path / "a.hfr").read_bytes())
     raw[len(raw) // 2] ^= 0xFF
     (tmp_path / "c.hfr").write_bytes(bytes(raw))
     rec = read_record(tmp_path / "c.hfr")
-    assert not rec.complete and ("CRC" in rec.problem or "sync" in rec.problem)
-    np.testing.assert_array_equal(rec.data, data[: len(rec.data)])
-    assert 50 < len(rec.data) < 150
+    assert not rec.complete and "1 corrupt region(s) skipped" in rec.problem
+    assert len(rec.data) == len(data) - 1
+    kept = np.isin(data[:, 0], rec.data[:, 0])
+    assert kept.sum() == len(data) - 1
+    np.testing.assert_array_equal(rec.data, data[kept])
 
 
 def test_not_a_record(tmp_path: Path) -> None:
