@@ -34,7 +34,9 @@ def test_real_ulog_metrics() -> None:
     m = compute_metrics(log)
     raw = ULG.read_bytes()
     n_data = sum(1 for _, t in _walk(raw) if t == ord("D"))
-    assert m["n_messages"] == n_data  # every data message became a sample
+    # every data message became a sample, except those stamped outside the log's time
+    # (a latched 'mission' topic at 1194 s, a setpoint from 1.4 s, long before the header's start)
+    assert m["n_messages"] + log.meta["samples_outside_log_time"] == n_data
     sc = log.series["sensor_combined"]
     assert m["message_rates_hz"]["sensor_combined"] == pytest.approx((len(sc) - 1) / (sc.t_s[-1] - sc.t_s[0]))
     assert 150 < m["message_rates_hz"]["sensor_combined"] < 250
@@ -43,7 +45,8 @@ def test_real_ulog_metrics() -> None:
     texts = [e["message"] for e in m["events"] if e["kind"] == "statustext"]
     assert texts == ["[commander] Takeoff detected", "[commander] Landing detected", "[commander] Disarmed by landing"]
     assert m["modes"][0]["mode"] == "MANUAL"
-    assert m["duration_s"] == pytest.approx(7.382, abs=0.01)
+    # header start (pyulog start_timestamp 20.309 s) to the newest sample of the streaming topics
+    assert m["duration_s"] == pytest.approx((26_826_731 - 20_309_082) * 1e-6, abs=0.005)
     g = log.signals.gyro_rad_s.values
     assert m["vibration"]["gyro"]["axes"]["x"]["std"] == pytest.approx(np.std(g[:, 0]))
 
@@ -82,3 +85,23 @@ def test_missing_pyulog_is_a_clear_error(monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "pyulog", None)  # as if the optional extra were not installed
     with pytest.raises(LogFormatError, match=r"pip install 'heliflight\[ulog\]'"):
         load_log(str(ULG))
+
+
+@pytest.mark.parametrize("stamp", ["zero", "epoch"])
+def test_ulog_time_base_ignores_odd_topics(tmp_path: Path, stamp: str) -> None:
+    """A topic stamped 0 or in Unix-epoch microseconds leaves the log's start and end alone."""
+    from pyulog import ULog
+
+    ref = load_log(str(ULG))
+    ulog = ULog(str(ULG))
+    for d in ulog.data_list:
+        if d.name in ("airspeed", "ekf2_timestamps"):
+            ts = d.data["timestamp"]
+            d.data["timestamp"] = np.zeros_like(ts) if stamp == "zero" else ts + np.uint64(1_700_000_000_000_000)
+    path = tmp_path / f"{stamp}.ulg"
+    ulog.write_ulog(str(path))
+    log = load_log(str(path))
+    m = compute_metrics(log)
+    assert m["duration_s"] == pytest.approx(ref.t_end_s, abs=0.01)
+    assert all(-0.1 <= e["t_s"] <= log.t_end_s for e in m["events"])
+    assert len(log.series["airspeed"]) == 0 and log.meta["samples_outside_log_time"] > 595

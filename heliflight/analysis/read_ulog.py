@@ -1,7 +1,10 @@
 """Reader for PX4 ULog (.ulg) via pyulog (optional extra ``heliflight[ulog]``).
 
 pyulog decodes each topic into numpy arrays (held once, not copied: the Series share them).
-Times are ``timestamp`` (boot time, us) from the log start. Topics with several instances are
+Times are ``timestamp`` (boot time, us) from the log's own start (pyulog ``start_timestamp``, the
+file header) to its end (see ``_time_base``); initial samples a little before the start keep their
+(negative) times; samples stamped far outside (zero-stamped, latched or epoch-stamped topics) are
+dropped and counted in ``meta["samples_outside_log_time"]``. Topics with several instances are
 named ``topic`` (instance 0) and ``topic[i]``.
 """
 from __future__ import annotations
@@ -38,28 +41,28 @@ def load_ulog(path: str, progress: bool = False) -> LogData:
     with contextlib.redirect_stdout(io.StringIO()) as said:  # pyulog prints its complaints
         ulog = ULog(path)
     complete_bytes, trunc = _framing_check(path, size)
-    # the time base: first sample of any topic with >= 2 samples (single samples are latched
-    # messages, often stamped long before or after the logged interval)
-    multi = [d.data["timestamp"] for d in ulog.data_list if len(d.data["timestamp"]) >= 2]
-    t0 = float(min(ts[0] for ts in multi)) if multi else float(ulog.start_timestamp)
-    t_last = float(max(ts[-1] for ts in multi)) if multi else t0
-    n = 0
+    t0, t_last = _time_base(ulog)
     t_end = (t_last - t0) * 1e-6
+    n = dropped = 0
     for d in ulog.data_list:
         name = d.name if d.multi_id == 0 else f"{d.name}[{d.multi_id}]"
         ts = d.data["timestamp"].astype(float)
-        t = (ts - t0) * 1e-6
-        cols = {k: v for k, v in d.data.items() if k != "timestamp" and v.dtype.kind in "iuf"}
-        log.series[name] = Series(name, t, {k: v.astype(float) for k, v in cols.items()})
+        keep = (ts >= t0 - PLAUSIBLE_US) & (ts <= t_last + PLAUSIBLE_US)
+        dropped += int(len(ts) - keep.sum())
+        t = (ts[keep] - t0) * 1e-6
+        cols = {k: v[keep].astype(float) for k, v in d.data.items() if k != "timestamp" and v.dtype.kind in "iuf"}
+        log.series[name] = Series(name, t, cols)
         log.counts[name] = len(t)
         n += len(t)
     log.n_messages = n
     log.t_start_s, log.t_end_s = 0.0, t_end
     log.bytes_read = complete_bytes
     log.meta.update({"start_timestamp_us": int(t0), "msg_info": dict(ulog.msg_info_dict)})
+    if dropped:
+        log.meta["samples_outside_log_time"] = dropped
     for m in ulog.logged_messages:
         kind = "failsafe" if "failsafe" in m.message.lower() else "statustext"
-        log.events.append({"t_s": (m.timestamp - t0) * 1e-6, "kind": kind, "message": m.message,
+        log.events.append({"t_s": min(max(-PLAUSIBLE_US * 1e-6, (m.timestamp - t0) * 1e-6), t_end), "kind": kind, "message": m.message,
                            "data": {"level": m.log_level_str()}})
     _status_events(log)
     log.events.sort(key=lambda e: e["t_s"])
@@ -74,6 +77,23 @@ def load_ulog(path: str, progress: bool = False) -> LogData:
         log.complete = False
     log.signals = ulog_signals(log)
     return log
+
+
+PLAUSIBLE_US = 10e6  # topics start and stop within seconds of the header's start and of each other
+
+
+def _time_base(ulog) -> tuple[float, float]:
+    """(start, end) in boot microseconds. Start: the file header's timestamp (pyulog
+    ``start_timestamp``). End: the newest sample of the topics that end together; pyulog's
+    ``last_timestamp`` (newest of any sample) is taken only when no stream disagrees, since one
+    latched or epoch-stamped topic would stretch it by hours or decades."""
+    t0 = float(ulog.start_timestamp)
+    ends = sorted(float(d.data["timestamp"][-1]) for d in ulog.data_list
+                  if len(d.data["timestamp"]) >= 2 and d.data["timestamp"][-1] >= t0)
+    if not ends:
+        return t0, max(t0, float(ulog.last_timestamp))
+    median = ends[len(ends) // 2]
+    return t0, max(e for e in ends if e <= median + PLAUSIBLE_US)
 
 
 def _framing_check(path: str, size: int) -> tuple[int, str | None]:
