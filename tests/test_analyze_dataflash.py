@@ -25,6 +25,7 @@ class DFWriter:
         self.f = open(path, "wb")
         self.types: dict[str, tuple[int, str]] = {}
         self.offsets: list[int] = []
+        self.names: list[str] = []
         self.count: dict[str, int] = {}
         self._emit(128, "<BB4s16s64s", (128, 89, b"FMT", b"BBnNZ", b"Type,Length,Name,Format,Columns"), "FMT")
 
@@ -39,6 +40,7 @@ class DFWriter:
 
     def _emit(self, tid: int, st: str, values, name: str) -> None:
         self.offsets.append(self.f.tell())
+        self.names.append(name)
         self.f.write(HEAD + bytes([tid]) + struct.pack(st, *values))
         self.count[name] = self.count.get(name, 0) + 1
 
@@ -178,3 +180,21 @@ def test_real_heli_dataflash_matches_dfreader() -> None:
     assert m["attitude_extremes_rad"]["roll_max_abs"] == pytest.approx(math.radians(max(abs(x) for x in rolls)))
     assert m["duration_s"] == pytest.approx((t_last - t_first) * 1e-6)
     assert m["rms_error_m"]["z"] > 0  # position-controller targets exist in this GUIDED flight
+
+
+def test_overwritten_blocks_do_not_stretch_time(tmp_path: Path) -> None:
+    """Messages of an older, overwritten log (and garbage stamps) in the middle: dropped with a warning."""
+    info = make_bin(tmp_path / "syn.bin")
+    raw = bytearray((tmp_path / "syn.bin").read_bytes())
+    w = info["writer"]
+    att = [o for o, name in zip(w.offsets, w.names) if name == "ATT"]
+    for o, t_us in zip(att[40:45], (18_000_000_000_000_000, 9_000_000_000, 9_000_100_000, 9_000_200_000, 200_000_000)):
+        struct.pack_into("<Q", raw, o + 3, t_us)
+    (tmp_path / "over.bin").write_bytes(bytes(raw))
+    log = load_log(str(tmp_path / "over.bin"))
+    m = compute_metrics(log)
+    assert m["duration_s"] == pytest.approx(9.99, abs=1e-6)
+    assert "5 message(s) with implausible time stamps dropped" in log.problem
+    assert len(log.series["ATT"]) == 95
+    assert np.all(np.diff(log.series["ATT"].t_s) > 0)
+

@@ -106,9 +106,10 @@ def test_synthetic_tlog_metrics(tmp_path: Path) -> None:
     pl = m["packet_loss"]
     assert pl["per_source"]["1/1"]["lost"] == info["lost_vehicle"]
     assert pl["per_source"]["255/190"]["lost"] == info["lost_gcs"]
-    assert pl["lost"] == info["lost_vehicle"] + info["lost_gcs"]
-    rx = sum(info["writer"].written.values())
-    assert pl["received"] == rx
+    # the headline is the vehicle's loss (the GCS numbers its packets across all its links)
+    assert pl["source"] == "1/1" and pl["lost"] == info["lost_vehicle"]
+    rx = pl["per_source"]["1/1"]["received"]
+    assert pl["received"] == rx and rx + pl["per_source"]["255/190"]["received"] == sum(info["writer"].written.values())
     assert pl["loss_pct"] == pytest.approx(100 * pl["lost"] / (rx + pl["lost"]))
     # rates: 10 Hz attitude, 1 Hz heartbeat (two sources), 50 Hz IMU
     assert m["message_rates_hz"]["ATTITUDE"] == pytest.approx(10.0, rel=1e-6)
@@ -181,7 +182,7 @@ def test_real_mavproxy_tlog_matches_pymavlink(tmp_path: Path) -> None:
     assert [a["armed"] for a in m["arming"]] == [True, False]
     att = log.series["ATTITUDE"]
     assert m["message_rates_hz"]["ATTITUDE"] == pytest.approx((len(att) - 1) / (att.t_s[-1] - att.t_s[0]))
-    assert m["packet_loss"]["received"] == sum(counts.values())
+    assert sum(v["received"] for v in m["packet_loss"]["per_source"].values()) == sum(counts.values())
     assert m["attitude_extremes_rad"]["roll_max_abs"] == pytest.approx(np.max(np.abs(att["roll"])))
 
 
@@ -195,3 +196,22 @@ def test_garbage_is_a_clear_error(tmp_path: Path) -> None:
     (tmp_path / "x.tlog").write_bytes((tmp_path / "x.tlog").read_bytes()[:5])
     with pytest.raises(LogFormatError, match="x.tlog"):
         load_log(str(tmp_path / "x.tlog"))
+
+
+def test_zero_position_target_on_guided_entry_ignored(tmp_path: Path) -> None:
+    """ArduCopter reports POSITION_TARGET_LOCAL_NED (0, 0, 0) on GUIDED entry: not a 15 m error."""
+    veh = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    w = TlogWriter(tmp_path / "g.tlog")
+    w.write(T0_US, veh, mav2.MAVLink_heartbeat_message(mav2.MAV_TYPE_HELICOPTER, mav2.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                       ARMED, GUIDED, mav2.MAV_STATE_ACTIVE, 3))
+    for k in range(50):
+        t_us = T0_US + k * 100_000
+        w.write(t_us, veh, mav2.MAVLink_local_position_ned_message(k * 100, 10.0, 5.0, -10.0, 0, 0, 0))
+        target = (0.0, 0.0, 0.0) if k < 3 else (10.1, 5.0, -10.0)
+        mask = 0xFF8 if k != 10 else 0xFFF  # one velocity-only sample: position ignored
+        w.write(t_us, veh, mav2.MAVLink_position_target_local_ned_message(
+            k * 100, mav2.MAV_FRAME_LOCAL_NED, mask, *target, 0, 0, 0, 0, 0, 0, 0, 0))
+    w.close()
+    m = compute_metrics(load_log(str(tmp_path / "g.tlog")))
+    assert m["max_error_m"]["x"] == pytest.approx(0.1, abs=1e-4)
+    assert m["max_error_m"]["z"] == pytest.approx(0.0, abs=1e-4)

@@ -133,10 +133,19 @@ def _to_series(log: LogData, decoded: dict[str, np.ndarray], fmts: dict[int, Fmt
             times[name] = rec["TimeUS"].astype(float) * 1e-6
         elif "TimeMS" in rec.dtype.names:
             times[name] = rec["TimeMS"].astype(float) * 1e-3
-    nonzero = [t[t > 0].min() for t in times.values() if np.any(t > 0)]
-    t0 = min(nonzero) if nonzero else 0.0
-    t_end = max((t.max() for t in times.values() if len(t)), default=t0)
-    log.t_start_s, log.t_end_s = 0.0, float(t_end - t0)
+    lo, hi = _plausible_span(times)
+    dropped = 0
+    for name in list(times):
+        t = times[name]
+        keep = (t == 0) | ((t >= lo) & (t <= hi))  # zero: written before the clock ran
+        if not keep.all():
+            dropped += int((~keep).sum())
+            times[name], decoded[name] = t[keep], decoded[name][keep]
+    if dropped:
+        note = f"{dropped} message(s) with implausible time stamps dropped (outside {lo:.3f}..{hi:.3f} s boot time)"
+        log.problem = note if log.problem is None else f"{log.problem}; {note}"
+    t0 = lo
+    log.t_start_s, log.t_end_s = 0.0, float(hi - lo)
     log.meta["boot_time_start_s"] = t0
     for name, t in times.items():
         rec = decoded[name]
@@ -148,6 +157,23 @@ def _to_series(log: LogData, decoded: dict[str, np.ndarray], fmts: dict[int, Fmt
                 cols[c] = v * sc if sc else v
         log.series[name] = Series(name, t - t0, cols)
     _events(log, decoded, times, t0)
+
+
+MAX_TIME_GAP_S = 60.0  # no message type at all for a minute: not one boot's log (overwritten blocks)
+
+
+def _plausible_span(times: dict[str, np.ndarray]) -> tuple[float, float]:
+    """Boot-time span (s) of the log: the largest run of stamps without a gap over MAX_TIME_GAP_S.
+    Zero stamps (messages written before the clock) and blocks of an older, overwritten log
+    (or garbage like 1.8e13 s) fall outside it."""
+    allt = np.concatenate([t[t > 0] for t in times.values()]) if times else np.zeros(0)
+    if not len(allt):
+        return 0.0, 0.0
+    allt.sort()
+    cuts = np.flatnonzero(np.diff(allt) > MAX_TIME_GAP_S) + 1
+    bounds = np.concatenate([[0], cuts, [len(allt)]])
+    k = int(np.argmax(np.diff(bounds)))
+    return float(allt[bounds[k]]), float(allt[bounds[k + 1] - 1])
 
 
 ERR_SUBSYS = {2: "radio", 3: "compass", 5: "radio failsafe", 6: "battery failsafe", 8: "GCS failsafe",

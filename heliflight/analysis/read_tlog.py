@@ -146,7 +146,7 @@ def _scan(buf, size: int, log: LogData, prog: Progress) -> None:
     if log.problem is not None and log.problem.startswith("truncated"):
         log.problem += f", after t={log.t_end_s:.3f} s"
     log.complete = log.problem is None
-    log.packet_loss = _loss_table(seq_stats)
+    log.packet_loss = _loss_table(seq_stats, ev.vehicle)
     log.signals = tlog_signals(log)
 
 
@@ -169,16 +169,23 @@ def _resync(buf, pos: int, size: int, t_us_last: int, decode) -> int:
     return size
 
 
-def _loss_table(stats: dict[tuple[int, int], list[int]]) -> dict:
+def _loss_table(stats: dict[tuple[int, int], list[int]], vehicle: tuple[int, int] | None) -> dict:
+    """Sequence-gap loss per source ``sys/comp``; the headline is the vehicle's (the first
+    non-GCS HEARTBEAT source), since a GCS logs its own packets too and numbers them across all of
+    its links (its gaps are not loss on this link). ``source`` says which was counted."""
     per = {}
-    tot_rx = tot_lost = 0
     for (sysid, compid), (rx, lost, dup) in sorted(stats.items()):
         per[f"{sysid}/{compid}"] = {"received": rx, "lost": lost, "duplicates": dup,
                                     "loss_pct": 100.0 * lost / (rx + lost) if rx + lost else 0.0}
-        tot_rx += rx
-        tot_lost += lost
-    return {"per_source": per, "received": tot_rx, "lost": tot_lost,
-            "loss_pct": 100.0 * tot_lost / (tot_rx + tot_lost) if tot_rx + tot_lost else 0.0}
+    if vehicle is not None and vehicle in stats:
+        src = f"{vehicle[0]}/{vehicle[1]}"
+        head = per[src]
+        return {"per_source": per, "source": src, "received": head["received"], "lost": head["lost"],
+                "loss_pct": head["loss_pct"]}
+    rx = sum(v["received"] for v in per.values())
+    lost = sum(v["lost"] for v in per.values())
+    return {"per_source": per, "source": "all", "received": rx, "lost": lost,
+            "loss_pct": 100.0 * lost / (rx + lost) if rx + lost else 0.0}
 
 
 _EVENT_TYPES = {"HEARTBEAT", "STATUSTEXT"}
@@ -235,7 +242,7 @@ def tlog_signals(log: LogData) -> Signals:
     s = Signals()
     s.pos_ned_m = signal_from(S("LOCAL_POSITION_NED"), ("x", "y", "z"), "xyz", "m")
     s.vel_ned_m_s = signal_from(S("LOCAL_POSITION_NED"), ("vx", "vy", "vz"), "xyz", "m/s")
-    s.ref_pos_ned_m = signal_from(S("POSITION_TARGET_LOCAL_NED"), ("x", "y", "z"), "xyz", "m")
+    s.ref_pos_ned_m = _position_targets(S("POSITION_TARGET_LOCAL_NED"))
     s.euler_rad = signal_from(S("ATTITUDE"), ("roll", "pitch", "yaw"), ("roll", "pitch", "yaw"), "rad")
     s.rates_frd_rad_s = signal_from(S("ATTITUDE"), ("rollspeed", "pitchspeed", "yawspeed"), "pqr", "rad/s")
     hr = S("HIGHRES_IMU")
@@ -252,3 +259,16 @@ def tlog_signals(log: LogData) -> Signals:
                  and np.any(so.cols[f"servo{i}_raw"] > 0)]
         s.inputs = signal_from(so, chans, [c.replace("_raw", "") for c in chans], "PWM us")
     return s
+
+
+def _position_targets(pt) -> Signal | None:
+    """POSITION_TARGET_LOCAL_NED samples that carry a position: the type_mask does not ignore x/y/z
+    and the target is not exactly (0, 0, 0), which ArduCopter reports on GUIDED entry and in
+    velocity/acceleration control (GCS_Mavlink.cpp send_position_target_local_ned)."""
+    sig = signal_from(pt, ("x", "y", "z"), "xyz", "m")
+    if sig is None:
+        return None
+    ok = np.any(sig.values != 0.0, axis=1)
+    if "type_mask" in pt.cols:
+        ok &= (pt["type_mask"].astype(np.int64) & 0b111) == 0
+    return Signal(sig.t_s[ok], sig.values[ok], sig.labels, sig.unit) if ok.any() else None

@@ -35,7 +35,8 @@ def summary_rows(m: dict) -> list[tuple[str, str]]:
     rows.append(("failsafes / statustexts", f"{m.get('n_failsafes', 0)} / {m.get('n_statustexts', 0)}"))
     pl = m.get("packet_loss")
     if pl is not None:
-        rows.append(("packet loss", f"{pl['lost']} of {pl['received'] + pl['lost']} ({pl['loss_pct']:.2f} %)"))
+        rows.append((f"packet loss ({pl.get('source', 'all')})",
+                     f"{pl['lost']} of {pl['received'] + pl['lost']} ({pl['loss_pct']:.2f} %)"))
     for a in "xyz":
         rows.append((f"RMS error {a} [m]", _num(_get(m, "rms_error_m", a))))
     for a in "xyz":
