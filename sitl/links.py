@@ -7,10 +7,12 @@ stream rates. Endpoints bind to loopback unless an address says otherwise.
 from __future__ import annotations
 
 import errno
+import hashlib
 import os
 import socket
+import time
 import tty
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -47,6 +49,53 @@ def parse_address(text: str) -> Address:
     return Address(kind, parts[1] or "127.0.0.1", port)
 
 
+# -- MAVLink 2 message signing (MAVLink spec "Message Signing") ---------------------------------
+
+SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01 00:00 UTC: signing timestamps count 10 us from here
+NEW_STREAM_WINDOW = 60 * 100_000  # a new stream may start at most 1 min behind our timestamp
+ACCEPT_UNSIGNED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS, mavlink.MAVLINK_MSG_ID_RADIO})  # as ArduPilot
+
+
+def signing_timestamp_now() -> int:
+    """The current time as a signing timestamp (10 us units since 2015-01-01)."""
+    return int(max(time.time() - SIGNING_EPOCH_UNIX_S, 0.0) * 100_000)
+
+
+@dataclass
+class SigningState:
+    """The secret key and the replay table shared by every link (ArduPilot's signing_streams)."""
+
+    key: bytes
+    streams: dict = field(default_factory=dict)  # (link_id, sysid, compid) -> last timestamp
+    rejected: dict = field(default_factory=lambda: {"unsigned": 0, "bad_signature": 0, "replayed": 0})
+
+    def __post_init__(self):
+        if len(self.key) != 32:
+            raise ValueError(f"signing key must be 32 bytes, got {len(self.key)}")
+
+    def accept(self, msg, local_timestamp: int) -> tuple[bool, int]:
+        """(accepted, new local timestamp): signature, then timestamp rules, checked in the spec's
+        order; the stream's timestamp advances only for a valid signature (pymavlink's own check
+        advances it before comparing the signature, so a forged packet could block a stream)."""
+        if msg.get_msgId() in ACCEPT_UNSIGNED:
+            return True, local_timestamp
+        buf = bytes(msg.get_msgbuf())
+        if len(buf) < 25 or buf[0] != 0xFD or not buf[2] & mavlink.MAVLINK_IFLAG_SIGNED:
+            self.rejected["unsigned"] += 1
+            return False, local_timestamp
+        if hashlib.sha256(self.key + buf[:-6]).digest()[:6] != buf[-6:]:
+            self.rejected["bad_signature"] += 1
+            return False, local_timestamp
+        ts = int.from_bytes(buf[-12:-6], "little")
+        stream = (buf[-13], msg.get_srcSystem(), msg.get_srcComponent())
+        last = self.streams.get(stream)
+        if (last is not None and ts <= last) or (last is None and ts + NEW_STREAM_WINDOW < local_timestamp):
+            self.rejected["replayed"] += 1
+            return False, local_timestamp
+        self.streams[stream] = ts
+        return True, max(local_timestamp, ts)
+
+
 class Link:
     """One MAVLink peer: parse incoming bytes, pack outgoing messages, per-link stream rates."""
 
@@ -59,6 +108,17 @@ class Link:
         self.closed = False
         self.bytes_dropped = 0
         self._pending = bytearray()
+        self.signing: SigningState | None = None
+
+    def set_signing(self, state: SigningState | None, link_id: int) -> None:
+        """Sign everything sent and accept only validly signed messages (None: signing off)."""
+        sg = self.mav.signing
+        self.signing = state
+        sg.secret_key = state.key if state else None
+        sg.sign_outgoing = state is not None
+        sg.link_id = link_id & 0xFF
+        sg.timestamp = max(sg.timestamp, signing_timestamp_now())
+        sg.allow_unsigned_callback = (lambda mav, msg_id: True) if state else None  # checked in parse()
 
     def fileno(self) -> int:  # pragma: no cover - overridden
         raise NotImplementedError
@@ -68,12 +128,22 @@ class Link:
             msgs = self.mav.parse_buffer(data) or []
         except mavlink.MAVError:
             return []
-        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+        msgs = [m for m in msgs if m.get_type() != "BAD_DATA"]
+        if self.signing is not None:
+            kept = []
+            for m in msgs:
+                ok, self.mav.signing.timestamp = self.signing.accept(m, self.mav.signing.timestamp)
+                if ok:
+                    kept.append(m)
+            msgs = kept
+        return msgs
 
     def pack(self, msg) -> bytes:
         """Encode ``msg`` for this peer and advance the link's sequence number (MAVLink spec:
         seq counts every packet a component sends on a link; pymavlink's ``pack`` leaves it to the
         caller, ``MAVLink.send`` does the same increment)."""
+        if self.signing is not None:  # timestamps follow the clock (spec), +1 per packet at least
+            self.mav.signing.timestamp = max(self.mav.signing.timestamp, signing_timestamp_now())
         data = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.mav.total_packets_sent += 1

@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl import params as sitl_params
 from sitl.autopilot import ACCEPTED, DENIED, FORCE_DISARM_MAGIC, UNSUPPORTED
-from sitl.links import Link, PtyLink, TcpListener, UdpLink, parse_address
+from sitl.links import Link, PtyLink, SigningState, TcpListener, UdpLink, parse_address
 from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
 
 M = mavlink
@@ -35,7 +35,7 @@ MARKERS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
 
 class Server:
     def __init__(self, engine, listen=(), out=(), serial_pty: bool = False, lockstep: bool = False,
-                 lockstep_dt_s: float = 0.01, speedup: float = 1.0):
+                 lockstep_dt_s: float = 0.01, speedup: float = 1.0, signing_key: bytes | None = None):
         if not speedup > 0 or not math.isfinite(speedup):
             raise ValueError(f"speedup must be a positive number, got {speedup}")
         n_sub = lockstep_dt_s / engine.dt_s
@@ -64,6 +64,8 @@ class Server:
         self._last_sp_wall = -math.inf
         self._followups: list = []
         self._anchor = None
+        self.signing = SigningState(signing_key) if signing_key else None
+        self._n_links = 0
         try:
             for text in listen:
                 a = parse_address(text)
@@ -84,6 +86,15 @@ class Server:
         except Exception:
             self.close()
             raise
+        for link in self.links:
+            self._attach(link)
+
+    def _attach(self, link: Link) -> Link:
+        """A new link: its own signing link id; signed if a key is set."""
+        if self.signing is not None:
+            link.set_signing(self.signing, self._n_links)
+        self._n_links += 1
+        return link
 
     @property
     def tcp_port(self) -> int | None:
@@ -134,7 +145,7 @@ class Server:
             if isinstance(r, TcpListener):
                 new = r.accept(self.flavour)
                 if new is not None:
-                    self.links.append(new)
+                    self.links.append(self._attach(new))
                 continue
             data = r.read()
             if data:
@@ -373,6 +384,20 @@ class Server:
             self.broadcast(lambda mav: self._param_value(mav, name))
             return
         link.send(self._param_value(link.mav, name))  # refused: the unchanged value
+
+    def _on_setup_signing(self, link: Link, msg) -> None:
+        """SETUP_SIGNING as ArduPilot handles it (GCS_Signing.cpp): refused when armed, else the key
+        is active at once on every link; an all-zero key and timestamp turn signing off. With a
+        key already set, only a signed SETUP_SIGNING gets here."""
+        if self.ap.armed:
+            self.ap.event("ERROR: Won't setup signing when armed", 4)
+            return
+        key = bytes(msg.secret_key)
+        self.signing = None if (not any(key) and msg.initial_timestamp == 0) else SigningState(key)
+        for i, other in enumerate(self.links):
+            other.set_signing(self.signing, i)
+            if self.signing is not None:
+                other.mav.signing.timestamp = max(other.mav.signing.timestamp, int(msg.initial_timestamp))
 
     def _on_timesync(self, link: Link, msg) -> None:
         if msg.tc1 == 0:

@@ -39,6 +39,7 @@ class Simulator:
         start: str = "ground",
         wind_ned_m_s: tuple[float, float, float] | None = None,
         gust_std_m_s: float | None = None,
+        signing_key: bytes | None = None,
     ):
         if not isinstance(profile, AirframeProfile):
             profile = load_profile(profile)
@@ -47,7 +48,8 @@ class Simulator:
                            home=tuple(home), start=start, wind_ned_m_s=wind_ned_m_s, gust_std_m_s=gust_std_m_s)
         self.engine = Engine(profile, cfg)
         self.server = Server(self.engine, listen=tuple(listen), out=tuple(out), serial_pty=serial_pty,
-                             lockstep=lockstep, lockstep_dt_s=lockstep_dt_s, speedup=speedup)
+                             lockstep=lockstep, lockstep_dt_s=lockstep_dt_s, speedup=speedup,
+                             signing_key=signing_key)
         self._thread: threading.Thread | None = None
 
     # -- life cycle -----------------------------------------------------------------------

@@ -27,7 +27,7 @@ from heliflight.control.registry import make_controller
 from heliflight.bridge.estimate import Estimator
 from heliflight.bridge.link import (
     Attitude, AttitudeQuaternion, CommandAck, Heartbeat, LocalPosition, Link, LinkError, OUR_COMPID, OUR_SYSID,
-    ParamValue, StatusText, canonical_mode, mavlink,
+    ParamValue, StatusText, canonical_mode, enable_signing, mavlink,
 )
 from heliflight.bridge.loop import FixedRateScheduler, LockstepScheduler
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
@@ -81,6 +81,7 @@ class BridgeConfig:
     source: str = "hardware"
     slew_full_travel_s: float = 0.2  # actuator slew limit: full travel in this time (servo speed class)
     input_delay_s: float = 0.0  # telemetry latency + actuator delay: observers pair inputs with measurements
+    signing_key: bytes | None = None  # MAVLink 2 signing (32-byte secret): sign all, accept only signed
 
 
 @dataclass
@@ -345,6 +346,8 @@ class Bridge:
         cfg = self.cfg
         try:
             self.link = Link(cfg.connect, cfg.baud, clock=self.clock)
+            if cfg.signing_key is not None:
+                enable_signing(self.link, cfg.signing_key)
         except LinkError as exc:
             raise BridgeError(str(exc)) from None
         outcome: Decision | None = None

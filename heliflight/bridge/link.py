@@ -391,3 +391,60 @@ class Link:
             self._m.close()
         except OSError:
             pass
+
+
+# --- MAVLink 2 signing (MAVLink spec "Message Signing") -------------------------------------------
+# A separate block: the bridge's Link stays as it is; ``enable_signing`` switches one on.
+
+SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01 00:00 UTC; timestamps count 10 us from here
+ACCEPT_UNSIGNED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS, mavlink.MAVLINK_MSG_ID_RADIO})  # as ArduPilot
+
+
+def signing_timestamp_now() -> int:
+    """Now as a signing timestamp (10 us units since 2015-01-01)."""
+    return int(max(time.time() - SIGNING_EPOCH_UNIX_S, 0.0) * 100_000)
+
+
+class _ClockSigning(mavlink.MAVLinkSigning):
+    """pymavlink's signing state with a timestamp that never falls behind the wall clock: the
+    spec asks for the current time (pymavlink only adds 1 per packet after the first)."""
+
+    @property
+    def timestamp(self) -> int:
+        return max(self._timestamp, signing_timestamp_now()) if self.secret_key else self._timestamp
+
+    @timestamp.setter
+    def timestamp(self, value: int) -> None:
+        self._timestamp = int(value)
+
+
+def enable_signing(link: Link, key: bytes, link_id: int = 0) -> None:
+    """Sign every message ``link`` sends with ``key`` and drop received messages that are not
+    signed with it (RADIO_STATUS/RADIO excepted, as ArduPilot does) or whose timestamp does not
+    advance (replay)."""
+    if len(key) != 32:
+        raise LinkError(f"signing key must be 32 bytes, got {len(key)}")
+    mav = link._m.mav
+    state = _ClockSigning()
+    state.secret_key = bytes(key)
+    state.sign_outgoing = True
+    state.link_id = link_id & 0xFF
+    state.timestamp = signing_timestamp_now()
+    state.allow_unsigned_callback = lambda _mav, msg_id: msg_id in ACCEPT_UNSIGNED
+    mav.signing = state
+
+
+def send_setup_signing(link: Link, key: bytes, initial_timestamp: int | None = None) -> None:
+    """SETUP_SIGNING (256) to the link's target: ``key`` (32 bytes; all zero with timestamp 0
+    turns signing off) and the initial timestamp (default: now)."""
+    if len(key) != 32:
+        raise LinkError(f"signing key must be 32 bytes, got {len(key)}")
+    ts = signing_timestamp_now() if initial_timestamp is None else int(initial_timestamp)
+    link._m.mav.setup_signing_send(link.target_system, link.target_component, list(key), ts)
+
+
+def signing_counts(link: Link) -> dict[str, int]:
+    """pymavlink's counters of received messages: signed, good, bad, unsigned, rejected."""
+    s = link._m.mav.signing
+    return {"signed": s.sig_count, "good": s.goodsig_count, "bad": s.badsig_count,
+            "unsigned": s.unsigned_count, "rejected": s.reject_count}

@@ -32,6 +32,9 @@ def register(sub) -> None:
                         "delay and lag, ms): the observers pair each measurement with the input acting then")
     p.add_argument("--lockstep", action="store_true", help="drive the loop by the SITL's lockstep telemetry")
     p.add_argument("--json", default=None, help="write loop statistics and the outcome as JSON")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing: sign everything with this key (64 hex digits, "
+                        "'heliflight keygen FILE') and accept only messages signed with it")
     p.set_defaults(func=run)
 
 
@@ -87,6 +90,14 @@ def run(args) -> int:
     if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
         raise UserError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt:g}")
     check_inputs(args)
+    key = None
+    if args.signing_key is not None:
+        from heliflight.bridge.signing import SigningKeyError, read_key_file
+
+        try:
+            key = read_key_file(args.signing_key)
+        except SigningKeyError as exc:
+            raise UserError(f"--signing-key: {exc}") from None
     profile = load_profile(args.profile)
     from heliflight.bridge.missions import MissionError, make_mission
 
@@ -99,7 +110,7 @@ def run(args) -> int:
         baud=args.baud, record_path=args.record, arm=args.arm, takeoff_alt_m=args.takeoff_alt, lockstep=args.lockstep,
         duration_s=args.duration, yaw=args.yaw, fallback_mode=args.fallback,
         telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
-        input_delay_s=args.input_delay_ms * 1e-3,
+        input_delay_s=args.input_delay_ms * 1e-3, signing_key=key,
     )
     try:
         gc.collect()

@@ -36,6 +36,9 @@ def register(sub) -> None:
     p.add_argument("--start", choices=("ground", "air"), default="ground",
                    help="start disarmed on the ground, or armed and holding in the air")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing on every link: sign all sent, ignore unsigned or wrongly signed "
+                        "messages (64 hex digits; 'heliflight keygen FILE' makes one)")
     p.set_defaults(func=run)
 
 
@@ -52,6 +55,14 @@ def build(args):
     if args.latency_ms is not None and not 0 <= args.latency_ms <= 1000:
         raise UserError(f"--latency-ms must be in 0..1000, got {args.latency_ms}")
     check_inputs(args)
+    key = None
+    if args.signing_key is not None:
+        from heliflight.bridge.signing import SigningKeyError, read_key_file
+
+        try:
+            key = read_key_file(args.signing_key)
+        except SigningKeyError as exc:
+            raise UserError(f"--signing-key: {exc}") from None
     try:
         return Simulator(
             args.airframe, flavour=args.flavour, listen=args.listen or ["tcp:127.0.0.1:5760"], out=args.out,
@@ -59,7 +70,8 @@ def build(args):
             speedup=args.speedup, scenario=args.scenario, noise=args.noise,
             latency_s=None if args.latency_ms is None else args.latency_ms / 1000.0, seed=args.seed,
             home=tuple(args.home) if args.home else DEFAULT_HOME, start=args.start,
-            wind_ned_m_s=(args.wind[0], args.wind[1], 0.0) if args.wind else None, gust_std_m_s=args.gusts)
+            wind_ned_m_s=(args.wind[0], args.wind[1], 0.0) if args.wind else None, gust_std_m_s=args.gusts,
+            signing_key=key)
     except EndpointError as exc:
         raise UserError(str(exc)) from None
     except ValueError as exc:
@@ -101,6 +113,8 @@ def run(args) -> int:
         lines.append(f"  UDP out: {out}")
     if sim.pty_path:
         lines.append(f"  serial pty: {sim.pty_path}")
+    if args.signing_key:
+        lines.append(f"  MAVLink 2 signing: key {args.signing_key}; unsigned messages are ignored")
     print("\n".join(lines), flush=True)
     signal.signal(signal.SIGTERM, lambda *_: setattr(sim.server, "running", False))
     try:
