@@ -20,10 +20,12 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from heliflight.frames import euler_from_quaternion
+from sitl import mission as sitl_mission
 from sitl import params as sitl_params
 from sitl.apcontrol import ApController
 
-ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+                   "CIRCLE": 7, "LAND": 9}
 
 
 def px4_mode(main: int, sub: int = 0) -> int:
@@ -32,7 +34,8 @@ def px4_mode(main: int, sub: int = 0) -> int:
 
 PX4_MODES = {
     "MANUAL": px4_mode(1), "ALTCTL": px4_mode(2), "POSCTL": px4_mode(3),
-    "AUTO.TAKEOFF": px4_mode(4, 2), "AUTO.LOITER": px4_mode(4, 3), "AUTO.RTL": px4_mode(4, 5),
+    "AUTO.TAKEOFF": px4_mode(4, 2), "AUTO.LOITER": px4_mode(4, 3), "AUTO.MISSION": px4_mode(4, 4),
+    "AUTO.RTL": px4_mode(4, 5),
     "AUTO.LAND": px4_mode(4, 6), "ACRO": px4_mode(5), "OFFBOARD": px4_mode(6), "STABILIZED": px4_mode(7),
 }
 FLAVOURS = ("ardupilot", "px4")
@@ -95,6 +98,9 @@ class Autopilot:
     _est: object = None
     _last_sp: Setpoint | None = None
     _gcs_lost: bool = False
+    mission_store: object = None  # sitl.mission.MissionStore (set by the server)
+    mission: object = None  # sitl.mission.MissionRunner
+    circle: object = None  # sitl.mission.Circle while in CIRCLE
 
     def __post_init__(self):
         if self.flavour not in FLAVOURS:
@@ -137,7 +143,7 @@ class Autopilot:
         b = FLAG_CUSTOM | FLAG_STABILIZE
         if self.ardupilot:
             b |= FLAG_MANUAL
-            if self._in("GUIDED", "RTL", "LAND"):
+            if self._in("GUIDED", "RTL", "LAND", "AUTO", "CIRCLE"):
                 b |= FLAG_GUIDED
         elif self.mode_name.startswith("AUTO"):
             b |= FLAG_AUTO | FLAG_GUIDED
@@ -185,6 +191,9 @@ class Autopilot:
             self.mode = custom_mode
             self.ctl.reset()
             self._capture_hold()
+            self.circle = None
+            if self.mission is not None:
+                self.mission.generation = -1  # AUTO resumes the current item afresh
         if not self.offboard:
             self.setpoint = None
         elif not self.ardupilot and self.stream_ok():
@@ -218,7 +227,7 @@ class Autopilot:
         if arm == self.armed:
             return ACCEPTED
         if arm:
-            if self._in("LAND", "RTL", "AUTO.LAND", "AUTO.RTL"):
+            if self._in("LAND", "RTL", "AUTO.LAND", "AUTO.RTL", "AUTO", "CIRCLE"):  # ArduCopter: not armable
                 self.event(f"Arm: mode {self.mode_name} not armable", SEV_WARNING)
                 return DENIED
             if self._in("OFFBOARD") and not self.stream_ok():
@@ -258,6 +267,24 @@ class Autopilot:
         self.hold = Hold((h.pos_ned_m[0], h.pos_ned_m[1], -alt), h.yaw_rad)
         self.setpoint = None
         self.event(f"Takeoff to {alt:.1f} m")
+        return ACCEPTED
+
+    def reposition(self, pos_ned_m: tuple, yaw_rad: float | None, change_mode: bool) -> int:
+        """MAV_CMD_DO_REPOSITION: ArduPilot flies there in GUIDED (switching to it only with
+        MAV_DO_REPOSITION_FLAGS_CHANGE_MODE); PX4 holds there in AUTO.LOITER."""
+        if not self.armed or self.landed:
+            self.event("Reposition: not flying", SEV_WARNING)
+            return DENIED
+        yaw = yaw_rad if yaw_rad is not None else (self._est.euler_rad[2] if self._est is not None else 0.0)
+        if not self.ardupilot:
+            self._enter(PX4_MODES["AUTO.LOITER"])
+            self.hold = Hold(tuple(pos_ned_m), yaw)
+            return ACCEPTED
+        if not self._in("GUIDED"):
+            if not change_mode:
+                return DENIED
+            self._enter(ARDUPILOT_MODES["GUIDED"])
+        self.setpoint = Setpoint(POSITION, self.t_us, pos_ned_m=tuple(pos_ned_m), yaw_rad=yaw)
         return ACCEPTED
 
     def land(self) -> int:
@@ -415,8 +442,12 @@ class Autopilot:
                 self._enter(self.modes["LAND" if self.ardupilot else "AUTO.LAND"])
                 return self._fly_mode(est)
             return self.ctl.position(est, (0.0, 0.0, min(h.pos_ned_m[2], -3.0)), yaw_rad=h.yaw_rad)
+        if name in ("AUTO", "AUTO.MISSION") and self.mission is not None:
+            return sitl_mission.fly_auto(self, est)
         if self.landed and h.pos_ned_m[2] > -0.3:
             return self._ground_idle(est)
+        if name == "CIRCLE":
+            return sitl_mission.fly_circle(self, est)
         if name == "AUTO.TAKEOFF" and abs(est.pos_ned_m[2] - h.pos_ned_m[2]) < 0.2:
             self.event("Takeoff complete")
             self._enter(PX4_MODES["AUTO.LOITER"])

@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl import params as sitl_params
 from sitl.autopilot import ACCEPTED, DENIED, FORCE_DISARM_MAGIC, UNSUPPORTED
+from sitl.mission import MissionRunner, MissionService, MissionStore, ned_from_global
 from sitl.links import Link, PtyLink, SigningState, TcpListener, UdpLink, parse_address
 from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
 
@@ -63,8 +64,12 @@ class Server:
         self.lockstep_steps_done = 0
         self._last_sp_wall = -math.inf
         self._followups: list = []
+        self._cmd_frame: int | None = None  # COMMAND_INT's frame while it is answered
         self._anchor = None
         self.signing = SigningState(signing_key) if signing_key else None
+        self.missions = MissionService(MissionStore(self.ap.ardupilot), engine.cfg.home)
+        self.ap.mission_store = self.missions.store
+        self.ap.mission = MissionRunner(self.missions.store, engine.cfg.home, 2.0)
         self._n_links = 0
         try:
             for text in listen:
@@ -177,6 +182,7 @@ class Server:
         self.engine.step()
         self.steps += 1
         self._emit_events()
+        self._emit_mission_progress()
         self._emit_telemetry(skip_markers=send_markers)
 
     def _lockstep_advance(self) -> None:
@@ -209,6 +215,18 @@ class Server:
                 if built[mid] is not None:
                     link.send(built[mid])
 
+    def _emit_mission_progress(self) -> None:
+        """MISSION_ITEM_REACHED then MISSION_CURRENT to every link as AUTO passes items."""
+        run = self.ap.mission
+        if run.reached:
+            for seq in run.reached:
+                self.broadcast(lambda mav, seq=seq: mav.mission_item_reached_encode(seq))
+            run.reached = []
+            self.broadcast(self.missions.current_msg)
+        for link in self.links:  # stalled uploads: ask again
+            for msg in self.missions.poll(id(link), link.mav, self.engine.t_us):
+                link.send(msg)
+
     def _emit_events(self) -> None:
         while self.ap.events:
             sev, text = self.ap.events.pop(0)
@@ -239,6 +257,10 @@ class Server:
             return
         if not self._for_us(msg):
             return
+        if mtype.startswith("MISSION_"):
+            for out in self.missions.handle(id(link), link.mav, msg, self.engine.t_us):
+                link.send(out)
+            return
         handler = getattr(self, "_on_" + mtype.lower(), None)
         is_setpoint = mtype in SETPOINT_TYPES or (
             mtype == "COMMAND_LONG" and msg.command == M.MAV_CMD_DO_SET_ACTUATOR)
@@ -253,10 +275,12 @@ class Server:
 
     def _on_command_long(self, link: Link, msg) -> None:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+        self._cmd_frame = None
         self._answer(link, msg.command, p)
 
     def _on_command_int(self, link: Link, msg) -> None:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
+        self._cmd_frame = int(msg.frame)
         self._answer(link, msg.command, p)
 
     def _answer(self, link: Link, cmd: int, p: list) -> None:
@@ -300,6 +324,17 @@ class Server:
             mid = int(p[0])
             self._followups.append(link.mav.message_interval_encode(mid, link.streams.get_interval_us(mid)))
             return ACCEPTED
+        if cmd == M.MAV_CMD_MISSION_START:
+            if int(p[0]) > 0 and not self.missions.store.set_current(int(p[0])):
+                return DENIED
+            return ap.set_mode(ap.modes["AUTO" if ap.ardupilot else "AUTO.MISSION"])
+        if cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            if not self.missions.store.set_current(int(p[0])):
+                return DENIED
+            self._followups.append(self.missions.current_msg(link.mav))
+            return ACCEPTED
+        if cmd == M.MAV_CMD_DO_REPOSITION:
+            return self._reposition(p)
         if cmd == M.MAV_CMD_GET_HOME_POSITION:
             self._followups.append(self.tel.build(M.MAVLINK_MSG_ID_HOME_POSITION, link.mav))
             return ACCEPTED
@@ -323,6 +358,28 @@ class Server:
             ap.actuator_target(self.engine.amap.servo_norm_to_u(norms))  # flown in OFFBOARD only
             return ACCEPTED
         return UNSUPPORTED
+
+    def _reposition(self, p: list) -> int:
+        """DO_REPOSITION: param2 bit 0 change mode, param4 yaw (deg, NaN = keep), lat/lon/alt in
+        params 5-7 (COMMAND_INT: degE7 and the command's frame; COMMAND_LONG: degrees, AMSL).
+        NaN or 0/0 keeps the current horizontal position, NaN altitude the current height."""
+        est = self.engine.est
+        cur = tuple(est.pos_ned_m)
+        frame = self._cmd_frame
+        scale = 1e-7 if frame is not None else 1.0
+        lat, lon, alt = p[4] * scale, p[5] * scale, p[6]
+        home = self.engine.cfg.home
+        if frame in (3, 6, 11):  # GLOBAL_RELATIVE_ALT(_INT), GLOBAL_TERRAIN_ALT treated as relative
+            alt = alt + home[2]
+        if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0 and lon == 0):
+            n, e = cur[0], cur[1]
+        else:
+            if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+                return DENIED
+            n, e, _ = ned_from_global(home, lat, lon, home[2])
+        d = home[2] - alt if math.isfinite(alt) else cur[2]
+        yaw = math.radians(p[3]) if math.isfinite(p[3]) else None
+        return self.ap.reposition((n, e, d), yaw, bool(int(p[1]) & 1) if math.isfinite(p[1]) else False)
 
     def _on_set_mode(self, link: Link, msg) -> None:
         result = self.ap.set_mode(int(msg.custom_mode))
@@ -402,10 +459,6 @@ class Server:
     def _on_timesync(self, link: Link, msg) -> None:
         if msg.tc1 == 0:
             link.send(link.mav.timesync_encode(self.engine.t_us * 1000, msg.ts1))
-
-    def _on_mission_request_list(self, link: Link, msg) -> None:
-        link.send(link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                getattr(msg, "mission_type", 0)))
 
     # -- cross-thread calls ---------------------------------------------------------------------
 

@@ -23,7 +23,7 @@ DEFAULT_RATES_HZ = {
         M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 2.0, M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
         M.MAVLINK_MSG_ID_ATTITUDE: 4.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 4.0,
         M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 4.0, M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
-        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0,
+        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0, M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     },
     "px4": {
         M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0, M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
@@ -31,14 +31,14 @@ DEFAULT_RATES_HZ = {
         M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
         M.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1.0,
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
-        M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+        M.MAVLINK_MSG_ID_HOME_POSITION: 0.5, M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     },
 }
 
 # ArduPilot REQUEST_DATA_STREAM groups (GCS_MAVLink stream ids) -> messages we send
 DATA_STREAMS = {
     1: (M.MAVLINK_MSG_ID_HIGHRES_IMU,),  # RAW_SENSORS
-    2: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT),  # EXTENDED_STATUS
+    2: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_MISSION_CURRENT),  # EXTENDED_STATUS
     3: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),  # RC_CHANNELS
     6: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),  # POSITION
     10: (M.MAVLINK_MSG_ID_ATTITUDE,),  # EXTRA1
@@ -112,6 +112,7 @@ class TelemetryBuilder:
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
         }
 
     def supported(self, msg_id: int) -> bool:
@@ -228,3 +229,11 @@ class TelemetryBuilder:
                  else M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
         version = (4 << 24) | (5 << 16) | (0 << 8) | 255 if self.e.autopilot.ardupilot else (1 << 24) | (14 << 16) | 255
         return mav.autopilot_version_encode(caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
+
+    def mission_current(self, mav):
+        st = self.e.autopilot.mission_store
+        if st is None:
+            return None
+        from sitl.mission import mission_current
+
+        return mission_current(st, mav)
