@@ -19,6 +19,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl.telemetry import StreamTable
 
 MAX_PENDING_BYTES = 1 << 20  # a peer that stops reading loses telemetry, never blocks the sim
+# Per-link budgets: a flooding peer must never starve the physics or the other links.
+READ_CHUNK = 8192  # bytes read per link per server iteration; the rest waits in the kernel (TCP back-pressure)
+PARAM_RATE_HZ = 1000.0  # PARAM_VALUE answers per second per link (lists are queued, reads beyond are dropped)
+PARAM_BURST = 100
 
 
 class EndpointError(ValueError):
@@ -109,6 +113,20 @@ class Link:
         self.bytes_dropped = 0
         self._pending = bytearray()
         self.signing: SigningState | None = None
+        self.param_queue: list[str] = []  # PARAM_REQUEST_LIST in progress (a new request restarts it)
+        self.param_tokens = float(PARAM_BURST)
+        self.param_dropped = 0
+        self._param_t = time.monotonic()
+
+    def param_budget(self) -> int:
+        """PARAM_VALUE messages this link may send now (token bucket, PARAM_RATE_HZ)."""
+        now = time.monotonic()
+        self.param_tokens = min(PARAM_BURST, self.param_tokens + (now - self._param_t) * PARAM_RATE_HZ)
+        self._param_t = now
+        return int(self.param_tokens)
+
+    def spend_params(self, n: int) -> None:
+        self.param_tokens -= n
 
     def set_signing(self, state: SigningState | None, link_id: int) -> None:
         """Sign everything sent and accept only validly signed messages (None: signing off)."""
@@ -200,7 +218,7 @@ class TcpLink(Link):
 
     def read(self) -> bytes:
         try:
-            data = self.sock.recv(65536)
+            data = self.sock.recv(READ_CHUNK)
         except (BlockingIOError, InterruptedError):
             return b""
         except OSError:
@@ -316,7 +334,7 @@ class PtyLink(Link):
 
     def read(self) -> bytes:
         try:
-            return os.read(self.master, 65536)
+            return os.read(self.master, READ_CHUNK)
         except BlockingIOError:
             return b""
         except OSError as exc:

@@ -131,6 +131,8 @@ class Server:
                 self._anchor = (now, self.engine.t_us)
             due_us = self._anchor[1] + (now - self._anchor[0]) * self.speedup * 1e6
             timeout = max(0.0, (self.engine.t_us + self.engine.dt_us - due_us) / (self.speedup * 1e6))
+        if any(link.param_queue for link in self.links):
+            timeout = min(timeout, 0.002)  # paced parameter lists keep flowing in lockstep idle too
         rlist = [self._wake_r, *self.listeners, *self.links]
         wlist = [link for link in self.links if link.wants_write]
         try:
@@ -162,6 +164,7 @@ class Server:
                         self.ap.event(f"Rejected {msg.get_type()}: {exc}"[:50], 4)
                         self._emit_events()
         self.links = [link for link in self.links if not link.closed]
+        self._send_param_lists()
         self._run_calls()
         if not (self.lockstep and time.monotonic() - self._last_sp_wall < LOCKSTEP_IDLE_S):
             self._free_run()
@@ -416,8 +419,16 @@ class Server:
             link.streams.set_rate(mid, float(msg.req_message_rate) if msg.start_stop else 0.0, self.engine.t_us)
 
     def _on_param_request_list(self, link: Link, msg) -> None:
-        for name in self.ap.params:
-            link.send(self._param_value(link.mav, name))
+        link.param_queue = list(self.ap.params)  # sent paced by _send_param_lists; a repeat restarts
+
+    def _send_param_lists(self) -> None:
+        for link in self.links:
+            if link.param_queue:
+                n = min(link.param_budget(), len(link.param_queue))
+                for name in link.param_queue[:n]:
+                    link.send(self._param_value(link.mav, name))
+                del link.param_queue[:n]
+                link.spend_params(n)
 
     def _on_param_request_read(self, link: Link, msg) -> None:
         names = list(self.ap.params)
@@ -426,6 +437,10 @@ class Server:
         if msg.param_index >= 0:
             name = names[msg.param_index] if msg.param_index < len(names) else ""
         if name in self.ap.params:
+            if link.param_budget() < 1:
+                link.param_dropped += 1  # a read flood: over budget, unanswered (the GCS retries)
+                return
+            link.spend_params(1)
             link.send(self._param_value(link.mav, name))
 
     def _on_param_set(self, link: Link, msg) -> None:
