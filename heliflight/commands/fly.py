@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import gc
 import json
+import os
 
 
 def register(sub) -> None:
@@ -45,9 +46,9 @@ def check_connect(text: str) -> str | None:
     """Why ``--connect`` cannot work (None if it may): SCHEME:HOST:PORT or a serial device."""
     scheme, sep, rest = text.partition(":")
     if not sep or scheme.lower() not in CONNECT_SCHEMES:
-        if text.startswith("/dev/") or text.upper().startswith("COM"):
-            return None
-        return f"expected {'|'.join(CONNECT_SCHEMES)}:HOST:PORT or a serial device (/dev/...), got '{text}'"
+        if text.startswith(("/dev/", "/tmp/", "serial:")) or os.path.exists(text):
+            return None  # a serial device (or the SITL's pty)
+        return f"'{text}' not understood: use {'|'.join(CONNECT_SCHEMES)}:HOST:PORT or a serial device (/dev/...)"
     host, sep, port = rest.rpartition(":")
     if not sep or not host:
         return f"expected {scheme}:HOST:PORT, got '{text}'"
