@@ -106,7 +106,7 @@ class MissionStore:
         """Item ``seq`` as downloaded (ArduPilot: 0 = home, GLOBAL frame)."""
         if self.ardupilot:
             if seq == 0:
-                return Item(0, FRAME_GLOBAL_INT, NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0),
+                return Item(0, FRAME_GLOBAL, NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0),  # as AP_Mission sends home
                             int(round(home[0] * 1e7)), int(round(home[1] * 1e7)), float(home[2]))
             seq -= 1
         if not 0 <= seq < len(self.items):
@@ -162,7 +162,7 @@ class MissionStore:
         if item.command in NAV_COMMANDS and item.frame not in (
                 FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL, FRAME_GLOBAL_REL_INT, FRAME_LOCAL_NED, FRAME_MISSION):
             return MISSION_UNSUPPORTED_FRAME
-        if not all(math.isfinite(v) or math.isnan(v) for v in item.params) or not math.isfinite(item.z):
+        if item.command in NAV_COMMANDS and not math.isfinite(item.z):  # NaN is "unused" in DO_ items
             return MISSION_ERROR
         if item.frame in (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL, FRAME_GLOBAL_REL_INT) and (
                 abs(item.x) > 900_000_000 or abs(item.y) > 1_800_000_000):
@@ -218,11 +218,13 @@ class MissionRunner:
         self.hold_until_us: int | None = None
         self.speed_m_s: float | None = None
         self.reached: list[int] = []  # wire seqs reached since the last call (for MISSION_ITEM_REACHED)
+        self.last_target: tuple | None = None  # where the last NAV item was
         self.finished = False
 
     def _restart(self, pos_ned) -> None:
         self.generation = self.store.generation
         self.target = None
+        self.last_target = None
         self.hold_until_us = None
         self.finished = False
 
@@ -231,9 +233,11 @@ class MissionRunner:
         if self.generation != st.generation:
             self._restart(pos_ned)
         for _ in range(len(st.items) + 1):  # pass over DO items in one step
-            if st.current >= len(st.items):
+            if st.current >= len(st.items):  # done: hold over the last position target
                 self.finished = True
-                return Target(tuple(self.target or pos_ned), yaw_rad)
+                if self.last_target is None:
+                    self.last_target = tuple(pos_ned)
+                return Target(self.last_target, None)
             it = st.items[st.current]
             if it.command not in NAV_COMMANDS:
                 if it.command == DO_CHANGE_SPEED and it.params[1] > 0:
@@ -244,6 +248,8 @@ class MissionRunner:
         return Target(tuple(pos_ned), yaw_rad)
 
     def _advance(self, it: Item) -> None:
+        if self.target is not None:
+            self.last_target = self.target
         self.reached.append(it.seq + (1 if self.store.ardupilot else 0))
         self.store.current += 1
         self.target = None
@@ -263,6 +269,8 @@ class MissionRunner:
         d_xy = math.hypot(tgt[0] - pos_ned[0], tgt[1] - pos_ned[1])
         d_z = abs(tgt[2] - pos_ned[2])
         radius = self.accept_radius_m if it.command != NAV_TAKEOFF else math.inf
+        if it.command == NAV_WAYPOINT and it.params[1] > 0:  # param2: the item's acceptance radius
+            radius = float(it.params[1])
         yaw = math.atan2(tgt[1] - pos_ned[1], tgt[0] - pos_ned[0]) if d_xy > 2.0 else None
         if d_xy <= radius and d_z < 1.0:
             if it.command == NAV_LOITER_UNLIM:
