@@ -1,0 +1,163 @@
+"""MAVProxy (pip package ``MAVProxy``) scripted against our SITL, as a new user would drive it.
+
+Connect, ``link`` with 0 % loss, parameters, modes, arm, take-off, a mission loaded, listed and
+flown in AUTO, and MAVProxy's own signing (``signing key``) against ``--signing-key``. MAVProxy
+runs as a real process reading commands on stdin; its tlog is then read by ``analyze``.
+The ``ftp`` module is left out (the SITL's MAVLink FTP is another branch's work; with it MAVProxy
+waits for FTP before fetching parameters the classic way).
+"""
+from __future__ import annotations
+
+import hashlib
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from heliflight.analysis.metrics import compute_metrics
+from heliflight.analysis.readers import load_log
+from sitl.mission import ned_from_global
+from sitl.simulator import Simulator
+
+MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
+if not Path(MAVPROXY).exists():
+    pytest.skip("mavproxy.py not found: install the test extra (pip install 'heliflight[test]')",
+                allow_module_level=True)
+MODULES = "link,signing,wp,fence,param,arm,mode,cmdlong,misc"
+HOME = (47.397742, 8.545594, 488.0)
+
+
+class MavProxy:
+    """mavproxy.py as a child process: commands on stdin, output collected by a thread."""
+
+    def __init__(self, port: int, cwd: Path):
+        self.p = subprocess.Popen([sys.executable, MAVPROXY, f"--master=tcp:127.0.0.1:{port}",
+                                   f"--default-modules={MODULES}", "--streamrate=10"],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True, cwd=cwd)
+        self.out = ""
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.p.stdout:
+            with self._lock:
+                self.out += line
+
+    def send(self, cmd: str) -> None:
+        self.p.stdin.write(cmd + "\n")
+        self.p.stdin.flush()
+
+    def expect(self, pattern: str, timeout_s: float = 10.0, since: int = 0) -> re.Match:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                m = re.search(pattern, self.out[since:])
+            if m:
+                return m
+            time.sleep(0.05)
+        raise AssertionError(f"MAVProxy: no '{pattern}' within {timeout_s} s; output:\n{self.out[-3000:]}")
+
+    def mark(self) -> int:
+        with self._lock:
+            return len(self.out)
+
+    def close(self) -> None:
+        if self.p.poll() is None:
+            try:
+                self.send("exit")
+                self.p.wait(timeout=5)
+            except (OSError, subprocess.TimeoutExpired):
+                self.p.kill()
+                self.p.wait(timeout=5)
+
+
+def wait(cond, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < deadline, f"timed out: {what}"
+        time.sleep(0.05)
+
+
+def write_wpl(path: Path, points) -> None:
+    """QGC WPL 110: home, take-off to 5 m, waypoints (relative altitude)."""
+    lines = ["QGC WPL 110", f"0\t1\t0\t16\t0\t0\t0\t0\t{HOME[0]:.7f}\t{HOME[1]:.7f}\t{HOME[2]:.2f}\t1",
+             f"1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t5.0\t1"]
+    for i, (lat, lon) in enumerate(points, start=2):
+        lines.append(f"{i}\t0\t3\t16\t0\t1\t0\t0\t{lat:.7f}\t{lon:.7f}\t5.0\t1")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_mavproxy_session(tmp_path: Path):
+    with Simulator(flavour="ardupilot", noise="none", speedup=1.0) as sim:
+        mp = MavProxy(sim.tcp_port, tmp_path)
+        try:
+            mp.expect(r"Received \d+ parameters", 20)
+            assert "fence breach" not in mp.out.lower()
+            mp.send("link")
+            m = mp.expect(r"link 1 OK \((\d+) packets.*?(\d+) lost, ([\d.]+)% loss")
+            assert int(m.group(1)) > 50 and int(m.group(2)) == 0 and float(m.group(3)) == 0.0
+            mp.send("param show SYSID_MYGCS")
+            mp.expect(r"SYSID_MYGCS\s+255")
+            mp.send("param set GUID_OPTIONS 8")
+            wait(lambda: sim.get_param("GUID_OPTIONS") == 8, 5, "GUID_OPTIONS set")
+            k = mp.mark()
+            mp.send("param set GUID_TIMEOUT 99")  # out of range: refused with a STATUSTEXT
+            mp.expect(r"Param denied GUID_TIMEOUT", since=k)
+            assert sim.get_param("GUID_TIMEOUT") == 3.0
+            # a mission: load, list back, fly in AUTO
+            lat1, lon1 = HOME[0] + 10.0 / 111319.5, HOME[1]
+            write_wpl(tmp_path / "m.txt", [(lat1, lon1)])
+            mp.send(f"wp load {tmp_path / 'm.txt'}")
+            mp.expect(r"Sent all 3 waypoints|Loaded 3 waypoints", 10)
+            k = mp.mark()
+            mp.send("wp list")
+            mp.expect(r"Requesting 3 waypoints", since=k)
+            mp.send("mode GUIDED")
+            mp.expect(r"GUIDED>")
+            mp.send("arm throttle")
+            mp.expect(r"ARMED")
+            mp.send("takeoff 3")
+            wait(lambda: -sim.true_state()[2] > 2.5, 15, "take-off")
+            mp.send("mode AUTO")
+            mp.expect(r"AUTO>")
+            want = ned_from_global(HOME, lat1, lon1, HOME[2] + 5.0)
+            wait(lambda: abs(sim.true_state()[0] - want[0]) < 1.0 and abs(sim.true_state()[2] - want[2]) < 1.0,
+                 30, "AUTO flies to the waypoint")
+            mp.expect(r"[Rr]eached waypoint #?2|waypoint 2", 10)
+            mp.send("link")
+            k = mp.mark()
+            mp.send("link")
+            m = mp.expect(r"link 1 OK \((\d+) packets.*?(\d+) lost, ([\d.]+)% loss", since=k)
+            assert int(m.group(2)) == 0
+        finally:
+            mp.close()
+    # MAVProxy's tlog: analyze sees the vehicle's packets without loss
+    log = load_log(str(tmp_path / "mav.tlog"))
+    pl = compute_metrics(log)["packet_loss"]
+    assert pl["source"] == "1/1" and pl["lost"] == 0 and pl["received"] > 100
+
+
+def test_mavproxy_signing(tmp_path: Path):
+    """MAVProxy's ``signing key PASS`` (key = SHA-256 of the passphrase) against --signing-key."""
+    key = hashlib.sha256(b"heliflight").digest()
+    with Simulator(flavour="ardupilot", noise="none", speedup=1.0, signing_key=key) as sim:
+        mp = MavProxy(sim.tcp_port, tmp_path)
+        try:
+            mp.expect(r"Detected vehicle 1:1", 20)  # the SITL's signed heartbeats are decoded
+            mp.send("mode GUIDED")  # unsigned: ignored
+            time.sleep(1.5)
+            assert sim.autopilot.mode_name == "STABILIZE"
+            mp.send("signing key heliflight")
+            mp.expect(r"Setup signing key|signing", 5)
+            mp.send("mode GUIDED")
+            wait(lambda: sim.autopilot.mode_name == "GUIDED", 5, "signed mode change")
+            assert sim.server.signing.rejected["unsigned"] >= 1
+        finally:
+            mp.close()
