@@ -221,7 +221,7 @@ class MissionRunner:
         self.last_target: tuple | None = None  # where the last NAV item was
         self.finished = False
 
-    def _restart(self, pos_ned) -> None:
+    def _restart(self) -> None:
         self.generation = self.store.generation
         self.target = None
         self.last_target = None
@@ -231,7 +231,7 @@ class MissionRunner:
     def update(self, t_us: int, pos_ned, yaw_rad: float) -> Target:
         st = self.store
         if self.generation != st.generation:
-            self._restart(pos_ned)
+            self._restart()
         for _ in range(len(st.items) + 1):  # pass over DO items in one step
             if st.current >= len(st.items):  # done: hold over the last position target
                 self.finished = True
@@ -354,7 +354,6 @@ def fly_circle(ap, est) -> list[float]:
 
 # -- the server side: MISSION_* messages to and from one link -------------------------------------
 
-FLOAT_GLOBAL_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_REL)
 GLOBAL_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL, FRAME_GLOBAL_REL_INT)
 
 

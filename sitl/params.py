@@ -23,8 +23,7 @@ from dataclasses import dataclass
 
 # MAV_PARAM_TYPE (MAVLink common.xml)
 INT8, INT16, INT32, REAL32 = 2, 4, 6, 9
-_INT_LIMITS = {INT8: (-128, 127), INT16: (-32768, 32767), INT32: (-2**31, 2**31 - 1)}
-INT_TYPES = frozenset(_INT_LIMITS) | {1, 3, 5}  # UINT8, UINT16, UINT32 too (on the wire)
+INT_TYPES = frozenset({1, INT8, 3, INT16, 5, INT32})  # UINT8, INT8, UINT16, INT16, UINT32, INT32
 
 
 @dataclass(frozen=True)
