@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from sitl_client import M
+from pymavlink.dialects.v20 import ardupilotmega as M
 
 from heliflight.bridge.link import Heartbeat, Link, enable_signing, signing_counts
 from heliflight.bridge.signing import SigningKeyError, read_key_file, setup_signing, write_key_file

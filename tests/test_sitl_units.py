@@ -68,7 +68,9 @@ def test_stream_table_intervals():
 
 
 def test_mode_numbers_match_the_flavours():
-    assert ARDUPILOT_MODES == {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+    assert ARDUPILOT_MODES == {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+                               "CIRCLE": 7, "LAND": 9}
+    assert PX4_MODES["AUTO.MISSION"] == (4 << 16) | (4 << 24)
     assert PX4_MODES["OFFBOARD"] == 6 << 16 and PX4_MODES["POSCTL"] == 3 << 16
     assert PX4_MODES["AUTO.LOITER"] == (4 << 16) | (3 << 24) and PX4_MODES["AUTO.LAND"] == (4 << 16) | (6 << 24)
 
@@ -186,15 +188,15 @@ def test_ardupilot_velocity_targets_time_out_position_targets_persist():
     assert ap.setpoint.kind == "position" and ap.failsafe == ""
 
 
-def test_px4_refuses_offboard_for_a_slow_stream():
+def test_px4_offboard_needs_a_setpoint_younger_than_com_of_loss_t():
+    """PX4's commander offers OFFBOARD while the newest setpoint is younger than COM_OF_LOSS_T
+    (1 s): MAVSDK's one setpoint, then start, is accepted; a stale one is not."""
     eng, ap = airborne("px4")
-    for _ in range(5):  # 1 Hz: not a stream
-        ap.position_target(1, 0b110111111000, (0, 0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0)
-        run_engine(eng, 400)
+    ap.position_target(1, 0b110111111000, (0, 0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0)
+    run_engine(eng, 440)  # 1.1 s later
     assert ap.set_mode(PX4_MODES["OFFBOARD"]) == 2  # MAV_RESULT_DENIED
-    for _ in range(5):  # 10 Hz
-        ap.position_target(1, 0b110111111000, (0, 0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0)
-        run_engine(eng, 40)
+    ap.position_target(1, 0b110111111000, (0, 0, -5.0), (0, 0, 0), (0, 0, 0), 0.0, 0.0)
+    run_engine(eng, 4)
     assert ap.set_mode(PX4_MODES["OFFBOARD"]) == 0 and ap.setpoint.kind == "position"
 
 

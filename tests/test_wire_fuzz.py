@@ -9,7 +9,8 @@ import threading
 import time
 
 import numpy as np
-from sitl_client import M, command, connect
+from pymavlink.dialects.v20 import ardupilotmega as M
+from sitl_client import command, connect
 
 from heliflight.bridge.link import Heartbeat, Link
 from sitl.simulator import Simulator
