@@ -9,8 +9,8 @@ Flavours (wire semantics of the SITL <-> bridge contract):
   RTL 6, LAND 9. Setpoints act in GUIDED; rate/attitude/velocity/actuator streams older than
   GUID_TIMEOUT -> hold position, still GUIDED (a position target persists, as in ArduCopter).
   SET_ATTITUDE_TARGET thrust is a climb rate (0.5 = hold) unless GUID_OPTIONS bit 3 (8) is set.
-- PX4: custom_mode = main << 16 | sub << 24. OFFBOARD is refused unless setpoints stream at
-  > 2 Hz; no setpoint for COM_OF_LOSS_T -> COM_OBL_RC_ACT (no RC in SITL: hold = AUTO.LOITER,
+- PX4: custom_mode = main << 16 | sub << 24. OFFBOARD is refused unless a setpoint arrived
+  within COM_OF_LOSS_T; no setpoint for COM_OF_LOSS_T -> COM_OBL_RC_ACT (no RC in SITL: hold = AUTO.LOITER,
   4 = land). Takeoff altitude (param7) is AMSL as in PX4 (NaN -> MIS_TAKEOFF_ALT above home).
 """
 from __future__ import annotations
@@ -20,11 +20,14 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from heliflight.frames import euler_from_quaternion
+from sitl import mission as sitl_mission
+from sitl import params as sitl_params
 from sitl.apcontrol import ApController
-from sitl.ardupilot import (FIRMWARE_PARAMS, HELIFLIGHT_SETUP, HFA_PARAMS, INTERLOCK_CH, EkfWarmup, LuaActuators,
+from sitl.ardupilot import (HELIFLIGHT_SETUP, HFA_PARAMS, INTERLOCK_CH, EkfWarmup, LuaActuators,
                             RcInputs, Rotor, climb_rate_from_throttle_m_s, stick_from_pwm, switch_position)
 
-ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+ARDUPILOT_MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+                   "CIRCLE": 7, "LAND": 9}
 
 
 def px4_mode(main: int, sub: int = 0) -> int:
@@ -33,7 +36,8 @@ def px4_mode(main: int, sub: int = 0) -> int:
 
 PX4_MODES = {
     "MANUAL": px4_mode(1), "ALTCTL": px4_mode(2), "POSCTL": px4_mode(3),
-    "AUTO.TAKEOFF": px4_mode(4, 2), "AUTO.LOITER": px4_mode(4, 3), "AUTO.RTL": px4_mode(4, 5),
+    "AUTO.TAKEOFF": px4_mode(4, 2), "AUTO.LOITER": px4_mode(4, 3), "AUTO.MISSION": px4_mode(4, 4),
+    "AUTO.RTL": px4_mode(4, 5),
     "AUTO.LAND": px4_mode(4, 6), "ACRO": px4_mode(5), "OFFBOARD": px4_mode(6), "STABILIZED": px4_mode(7),
 }
 FLAVOURS = ("ardupilot", "px4")
@@ -49,21 +53,9 @@ STATE_STANDBY, STATE_ACTIVE, STATE_CRITICAL = 3, 4, 5
 FLAG_CUSTOM, FLAG_AUTO, FLAG_GUIDED, FLAG_STABILIZE, FLAG_MANUAL, FLAG_ARMED = 1, 4, 8, 16, 64, 128
 FORCE_DISARM_MAGIC = 21196
 
-# name -> (default, is_integer)
-ARDUPILOT_PARAMS = {
-    "SYSID_THISMAV": (1, True), "SYSID_MYGCS": (255, True), "FRAME_CLASS": (6, True),
-    "GUID_TIMEOUT": (3.0, False), "GUID_OPTIONS": (0, True),
-    "FS_GCS_ENABLE": (0, True), "FS_GCS_TIMEOUT": (5.0, False),
-    "WPNAV_SPEED": (500.0, False), "WPNAV_SPEED_UP": (250.0, False), "WPNAV_SPEED_DN": (150.0, False),
-    "LAND_SPEED": (50.0, False), "H_SW_TYPE": (3, True),
-}
-PX4_PARAMS = {
-    "MAV_SYS_ID": (1, True), "SYSID_MYGCS": (255, True),
-    "COM_OF_LOSS_T": (1.0, False), "COM_OBL_RC_ACT": (0, True),
-    "NAV_DLL_ACT": (0, True), "COM_DL_LOSS_T": (10.0, False),
-    "MIS_TAKEOFF_ALT": (2.5, False), "MPC_XY_CRUISE": (5.0, False),
-    "MPC_Z_VEL_MAX_UP": (2.5, False), "MPC_LAND_SPEED": (0.5, False),
-}
+# name -> (default, is_integer); types, ranges and units: sitl/params.py
+ARDUPILOT_PARAMS = {k: (v.default, v.is_int) for k, v in sitl_params.TABLES["ardupilot"].items()}
+PX4_PARAMS = {k: (v.default, v.is_int) for k, v in sitl_params.TABLES["px4"].items()}
 
 # setpoint kinds
 RATES, ATTITUDE, POSITION, VELOCITY, ACTUATORS = "rates", "attitude", "position", "velocity", "actuators"
@@ -127,13 +119,17 @@ class Autopilot:
     _script_start_us: int | None = None
     _climb_m_s: float = 0.0
     _hfa_saved: dict = field(default_factory=dict)
+    mission_store: object = None  # sitl.mission.MissionStore (set by the server)
+    mission: object = None  # sitl.mission.MissionRunner
+    circle: object = None  # sitl.mission.Circle while in CIRCLE
 
     def __post_init__(self):
         if self.flavour not in FLAVOURS:
             raise ValueError(f"flavour must be one of {list(FLAVOURS)}, got {self.flavour!r}")
         if self.rate_loop not in RATE_LOOPS:
             raise ValueError(f"rate_loop must be one of {list(RATE_LOOPS)}, got {self.rate_loop!r}")
-        table = ARDUPILOT_PARAMS | FIRMWARE_PARAMS if self.flavour == "ardupilot" else PX4_PARAMS
+        table = ({k: v for k, v in ARDUPILOT_PARAMS.items() if k not in HFA_PARAMS} if self.flavour == "ardupilot"
+                 else PX4_PARAMS)
         self.param_types = {k: isint for k, (_, isint) in table.items()}
         self.params = {k: float(v) for k, (v, _) in table.items()} | self.params
         if self.ardupilot and not self.factory_params:
@@ -166,9 +162,9 @@ class Autopilot:
     def _start_script(self) -> None:
         """heliflight_act.lua starts: it creates HFA_TIMEOUT_MS and says so."""
         self._script_start_us = None
-        for k, (v, isint) in HFA_PARAMS.items():
-            self.param_types.setdefault(k, isint)
-            self.params.setdefault(k, self._hfa_saved.get(k, float(v)))
+        for k in HFA_PARAMS:
+            self.param_types.setdefault(k, ARDUPILOT_PARAMS[k][1])
+            self.params.setdefault(k, self._hfa_saved.get(k, float(ARDUPILOT_PARAMS[k][0])))
         self.lua = LuaActuators(self.params["HFA_TIMEOUT_MS"])
         self.event(f"heliflight_act: ready, timeout {int(self.params['HFA_TIMEOUT_MS'])} ms")
 
@@ -270,7 +266,7 @@ class Autopilot:
         b = FLAG_CUSTOM | FLAG_STABILIZE
         if self.ardupilot:
             b |= FLAG_MANUAL
-            if self._in("GUIDED", "RTL", "LAND"):
+            if self._in("GUIDED", "RTL", "LAND", "AUTO", "CIRCLE"):
                 b |= FLAG_GUIDED
         elif self.mode_name.startswith("AUTO"):
             b |= FLAG_AUTO | FLAG_GUIDED
@@ -288,10 +284,13 @@ class Autopilot:
     # -- parameters ------------------------------------------------------------------------
 
     def param_set(self, name: str, value: float) -> bool:
-        if name not in self.params or not math.isfinite(value):
-            self.event(f"PARAM_SET: unknown or bad {name}", SEV_WARNING)
+        """Store ``value`` if the table allows it; else keep the old value and say why."""
+        spec = sitl_params.TABLES[self.flavour].get(name)
+        why = "unknown parameter" if spec is None else spec.problem(value)
+        if why is not None:
+            self.event(f"Param denied {name}: {why}", SEV_WARNING)
             return False
-        self.params[name] = float(round(value)) if self.param_types[name] else float(value)
+        self.params[name] = float(value)
         return True
 
     # -- GCS link --------------------------------------------------------------------------
@@ -317,6 +316,9 @@ class Autopilot:
             self._capture_hold()
             self._stick_vel_ne = [0.0, 0.0]
             self._climb_m_s = 0.0
+            self.circle = None
+            if self.mission is not None:
+                self.mission.generation = -1  # AUTO resumes the current item afresh
         if not self.offboard:
             self.setpoint = None
         elif not self.ardupilot and self.stream_ok():
@@ -324,9 +326,11 @@ class Autopilot:
         self.failsafe = ""
 
     def stream_ok(self) -> bool:
-        """PX4: setpoints already streaming at > 2 Hz (last three within 1 s, newest < 0.5 s old)."""
-        ts = list(self._sp_times)
-        return len(ts) >= 3 and self.t_us - ts[-1] < 500_000 and ts[-1] - ts[-3] < 1_000_000
+        """PX4: offboard control is available while the newest setpoint is younger than
+        COM_OF_LOSS_T (commander's offboard check), so MAVSDK's documented start (one setpoint,
+        then ``offboard.start()``, its 20 Hz resend following) is accepted."""
+        ts = self._sp_times
+        return bool(ts) and self.t_us - ts[-1] <= self.params["COM_OF_LOSS_T"] * 1e6
 
     def set_mode(self, custom_mode: int) -> int:
         if custom_mode not in self.modes.values():
@@ -334,7 +338,7 @@ class Autopilot:
             return DENIED
         name = [k for k, v in self.modes.items() if v == custom_mode][0]
         if name == "OFFBOARD" and not self.stream_ok():
-            self.event("Offboard refused: no setpoint stream >2Hz", SEV_WARNING)
+            self.event("Offboard refused: no offboard setpoint", SEV_WARNING)
             return DENIED
         if name == "AUTO.TAKEOFF":
             return self.takeoff(float("nan"))
@@ -351,7 +355,7 @@ class Autopilot:
         if arm == self.armed:
             return ACCEPTED
         if arm:
-            if self._in("LAND", "RTL", "AUTO.LAND", "AUTO.RTL"):
+            if self._in("LAND", "RTL", "AUTO.LAND", "AUTO.RTL", "AUTO", "CIRCLE"):  # ArduCopter: not armable
                 self.event(f"Arm: mode {self.mode_name} not armable", SEV_WARNING)
                 return DENIED
             if self._in("OFFBOARD") and not self.stream_ok():
@@ -400,6 +404,24 @@ class Autopilot:
         self.hold = Hold((h.pos_ned_m[0], h.pos_ned_m[1], -alt), h.yaw_rad)
         self.setpoint = None
         self.event(f"Takeoff to {alt:.1f} m")
+        return ACCEPTED
+
+    def reposition(self, pos_ned_m: tuple, yaw_rad: float | None, change_mode: bool) -> int:
+        """MAV_CMD_DO_REPOSITION: ArduPilot flies there in GUIDED (switching to it only with
+        MAV_DO_REPOSITION_FLAGS_CHANGE_MODE); PX4 holds there in AUTO.LOITER."""
+        if not self.armed or self.landed:
+            self.event("Reposition: not flying", SEV_WARNING)
+            return DENIED
+        yaw = yaw_rad if yaw_rad is not None else (self._est.euler_rad[2] if self._est is not None else 0.0)
+        if not self.ardupilot:
+            self._enter(PX4_MODES["AUTO.LOITER"])
+            self.hold = Hold(tuple(pos_ned_m), yaw)
+            return ACCEPTED
+        if not self._in("GUIDED"):
+            if not change_mode:
+                return DENIED
+            self._enter(ARDUPILOT_MODES["GUIDED"])
+        self.setpoint = Setpoint(POSITION, self.t_us, pos_ned_m=tuple(pos_ned_m), yaw_rad=yaw)
         return ACCEPTED
 
     def land(self) -> int:
@@ -564,8 +586,12 @@ class Autopilot:
                 self._enter(self.modes["LAND" if self.ardupilot else "AUTO.LAND"])
                 return self._fly_mode(est)
             return self.ctl.position(est, (0.0, 0.0, min(h.pos_ned_m[2], -3.0)), yaw_rad=h.yaw_rad)
+        if name in ("AUTO", "AUTO.MISSION") and self.mission is not None:
+            return sitl_mission.fly_auto(self, est)
         if self.landed and h.pos_ned_m[2] > -0.3:
             return self._ground_idle(est)
+        if name == "CIRCLE":
+            return sitl_mission.fly_circle(self, est)
         if name == "AUTO.TAKEOFF" and abs(est.pos_ned_m[2] - h.pos_ned_m[2]) < 0.2:
             self.event("Takeoff complete")
             self._enter(PX4_MODES["AUTO.LOITER"])

@@ -21,9 +21,11 @@ from concurrent.futures import Future
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sitl import params as sitl_params
 from sitl.autopilot import ACCEPTED, DENIED, FAILED, FORCE_DISARM_MAGIC, UNSUPPORTED
 from sitl.ftp import FtpServer
-from sitl.links import Link, PtyLink, TcpLink, TcpListener, UdpLink, parse_address
+from sitl.mission import MissionRunner, MissionService, MissionStore, ned_from_global
+from sitl.links import Link, PtyLink, SigningState, TcpLink, TcpListener, UdpLink, parse_address
 from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
 
 M = mavlink
@@ -35,7 +37,7 @@ MARKERS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
 
 class Server:
     def __init__(self, engine, listen=(), out=(), serial_pty: bool = False, lockstep: bool = False,
-                 lockstep_dt_s: float = 0.01, speedup: float = 1.0):
+                 lockstep_dt_s: float = 0.01, speedup: float = 1.0, signing_key: bytes | None = None):
         if not speedup > 0 or not math.isfinite(speedup):
             raise ValueError(f"speedup must be a positive number, got {speedup}")
         n_sub = lockstep_dt_s / engine.dt_s
@@ -63,9 +65,15 @@ class Server:
         self.lockstep_steps_done = 0
         self._last_sp_wall = -math.inf
         self._followups: list = []
+        self._cmd_frame: int | None = None  # COMMAND_INT's frame while it is answered
         self._anchor = None
         self._reboot_pending = False
         self.ftp = FtpServer(engine.files)
+        self.signing = SigningState(signing_key) if signing_key else None
+        self.missions = MissionService(MissionStore(self.ap.ardupilot), engine.cfg.home)
+        self.ap.mission_store = self.missions.store
+        self.ap.mission = MissionRunner(self.missions.store, engine.cfg.home, 2.0)
+        self._n_links = 0
         try:
             for text in listen:
                 a = parse_address(text)
@@ -86,6 +94,15 @@ class Server:
         except Exception:
             self.close()
             raise
+        for link in self.links:
+            self._attach(link)
+
+    def _attach(self, link: Link) -> Link:
+        """A new link: its own signing link id; signed if a key is set."""
+        if self.signing is not None:
+            link.set_signing(self.signing, self._n_links)
+        self._n_links += 1
+        return link
 
     @property
     def tcp_port(self) -> int | None:
@@ -117,6 +134,8 @@ class Server:
                 self._anchor = (now, self.engine.t_us)
             due_us = self._anchor[1] + (now - self._anchor[0]) * self.speedup * 1e6
             timeout = max(0.0, (self.engine.t_us + self.engine.dt_us - due_us) / (self.speedup * 1e6))
+        if any(link.param_queue for link in self.links):
+            timeout = min(timeout, 0.002)  # paced parameter lists keep flowing in lockstep idle too
         rlist = [self._wake_r, *self.listeners, *self.links]
         wlist = [link for link in self.links if link.wants_write]
         try:
@@ -136,7 +155,7 @@ class Server:
             if isinstance(r, TcpListener):
                 new = r.accept(self.flavour)
                 if new is not None:
-                    self.links.append(new)
+                    self.links.append(self._attach(new))
                 continue
             data = r.read()
             if data:
@@ -148,6 +167,7 @@ class Server:
                         self.ap.event(f"Rejected {msg.get_type()}: {exc}"[:50], 4)
                         self._emit_events()
         self.links = [link for link in self.links if not link.closed]
+        self._send_param_lists()
         self._run_calls()
         if not (self.lockstep and time.monotonic() - self._last_sp_wall < LOCKSTEP_IDLE_S):
             self._free_run()
@@ -168,6 +188,7 @@ class Server:
         self.engine.step()
         self.steps += 1
         self._emit_events()
+        self._emit_mission_progress()
         self._emit_telemetry(skip_markers=send_markers)
 
     def _lockstep_advance(self) -> None:
@@ -201,6 +222,18 @@ class Server:
                 if built[mid] is not None:
                     link.send(built[mid])
 
+    def _emit_mission_progress(self) -> None:
+        """MISSION_ITEM_REACHED then MISSION_CURRENT to every link as AUTO passes items."""
+        run = self.ap.mission
+        if run.reached:
+            for seq in run.reached:
+                self.broadcast(lambda mav, seq=seq: mav.mission_item_reached_encode(seq))
+            run.reached = []
+            self.broadcast(self.missions.current_msg)
+        for link in self.links:  # stalled uploads: ask again
+            for msg in self.missions.poll(id(link), link.mav, self.engine.t_us):
+                link.send(msg)
+
     def _emit_events(self) -> None:
         while self.ap.events:
             sev, text = self.ap.events.pop(0)
@@ -214,9 +247,8 @@ class Server:
 
     def _param_value(self, mav, name: str):
         names = list(self.ap.params)
-        isint = self.ap.param_types[name]
-        ptype = M.MAV_PARAM_TYPE_INT32 if isint else M.MAV_PARAM_TYPE_REAL32
-        return mav.param_value_encode(name.encode(), float(self.ap.params[name]), ptype, len(names), names.index(name))
+        value, ptype = sitl_params.encode(self.flavour, name, self.ap.params[name])
+        return mav.param_value_encode(name.encode(), value, ptype, len(names), names.index(name))
 
     # -- incoming -----------------------------------------------------------------------------
 
@@ -232,6 +264,10 @@ class Server:
             return
         if not self._for_us(msg):
             return
+        if mtype.startswith("MISSION_"):
+            for out in self.missions.handle(id(link), link.mav, msg, self.engine.t_us):
+                link.send(out)
+            return
         handler = getattr(self, "_on_" + mtype.lower(), None)
         is_setpoint = mtype in SETPOINT_TYPES or (
             mtype == "COMMAND_LONG" and msg.command == M.MAV_CMD_DO_SET_ACTUATOR)
@@ -246,10 +282,12 @@ class Server:
 
     def _on_command_long(self, link: Link, msg) -> None:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+        self._cmd_frame = None
         self._answer(link, msg.command, p)
 
     def _on_command_int(self, link: Link, msg) -> None:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
+        self._cmd_frame = int(msg.frame)
         self._answer(link, msg.command, p)
 
     def _answer(self, link: Link, cmd: int, p: list) -> None:
@@ -263,6 +301,8 @@ class Server:
         self._ack(link, cmd, result)
         for msg in self._followups:
             link.send(msg)
+        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM and result == ACCEPTED and self.ap.armed:
+            self.broadcast(lambda mav: self.tel.build(M.MAVLINK_MSG_ID_HOME_POSITION, mav))  # home set on arming
         if self._reboot_pending:
             self._reboot()
 
@@ -307,6 +347,20 @@ class Server:
             mid = int(p[0])
             self._followups.append(link.mav.message_interval_encode(mid, link.streams.get_interval_us(mid)))
             return ACCEPTED
+        if cmd == M.MAV_CMD_MISSION_START:
+            if int(p[0]) > 0 and not self.missions.store.set_current(int(p[0])):
+                return DENIED
+            return ap.set_mode(ap.modes["AUTO" if ap.ardupilot else "AUTO.MISSION"])
+        if cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            if not self.missions.store.set_current(int(p[0])):
+                return DENIED
+            self._followups.append(self.missions.current_msg(link.mav))
+            return ACCEPTED
+        if cmd == M.MAV_CMD_DO_REPOSITION:
+            return self._reposition(p)
+        if cmd == M.MAV_CMD_GET_HOME_POSITION:
+            self._followups.append(self.tel.build(M.MAVLINK_MSG_ID_HOME_POSITION, link.mav))
+            return ACCEPTED
         if cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else int(p[0])
             msg = self.tel.build(mid, link.mav)
@@ -336,6 +390,28 @@ class Server:
             ap.actuator_target(self.engine.amap.servo_norm_to_u(norms))  # flown in OFFBOARD only
             return ACCEPTED
         return UNSUPPORTED
+
+    def _reposition(self, p: list) -> int:
+        """DO_REPOSITION: param2 bit 0 change mode, param4 yaw (deg, NaN = keep), lat/lon/alt in
+        params 5-7 (COMMAND_INT: degE7 and the command's frame; COMMAND_LONG: degrees, AMSL).
+        NaN or 0/0 keeps the current horizontal position, NaN altitude the current height."""
+        est = self.engine.est
+        cur = tuple(est.pos_ned_m)
+        frame = self._cmd_frame
+        scale = 1e-7 if frame is not None else 1.0
+        lat, lon, alt = p[4] * scale, p[5] * scale, p[6]
+        home = self.engine.cfg.home
+        if frame in (3, 6, 11):  # GLOBAL_RELATIVE_ALT(_INT), GLOBAL_TERRAIN_ALT treated as relative
+            alt = alt + home[2]
+        if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0 and lon == 0):
+            n, e = cur[0], cur[1]
+        else:
+            if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+                return DENIED
+            n, e, _ = ned_from_global(home, lat, lon, home[2])
+        d = home[2] - alt if math.isfinite(alt) else cur[2]
+        yaw = math.radians(p[3]) if math.isfinite(p[3]) else None
+        return self.ap.reposition((n, e, d), yaw, bool(int(p[1]) & 1) if math.isfinite(p[1]) else False)
 
     def _on_set_mode(self, link: Link, msg) -> None:
         result = self.ap.set_mode(int(msg.custom_mode))
@@ -382,8 +458,16 @@ class Server:
             link.streams.set_rate(mid, float(msg.req_message_rate) if msg.start_stop else 0.0, self.engine.t_us)
 
     def _on_param_request_list(self, link: Link, msg) -> None:
-        for name in self.ap.params:
-            link.send(self._param_value(link.mav, name))
+        link.param_queue = list(self.ap.params)  # sent paced by _send_param_lists; a repeat restarts
+
+    def _send_param_lists(self) -> None:
+        for link in self.links:
+            if link.param_queue:
+                n = min(link.param_budget(), len(link.param_queue))
+                for name in link.param_queue[:n]:
+                    link.send(self._param_value(link.mav, name))
+                del link.param_queue[:n]
+                link.spend_params(n)
 
     def _on_param_request_read(self, link: Link, msg) -> None:
         names = list(self.ap.params)
@@ -392,21 +476,43 @@ class Server:
         if msg.param_index >= 0:
             name = names[msg.param_index] if msg.param_index < len(names) else ""
         if name in self.ap.params:
+            if link.param_budget() < 1:
+                link.param_dropped += 1  # a read flood: over budget, unanswered (the GCS retries)
+                return
+            link.spend_params(1)
             link.send(self._param_value(link.mav, name))
 
     def _on_param_set(self, link: Link, msg) -> None:
         name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
         name = name.rstrip("\x00")
-        if self.ap.param_set(name, float(msg.param_value)):
+        if name not in self.ap.params:
+            self.ap.event(f"Param denied {name}: unknown parameter", 4)
+            return
+        value, why = sitl_params.decode(self.flavour, name, float(msg.param_value), msg.param_type)
+        if why is not None:
+            self.ap.event(f"Param denied {name}: {why}", 4)
+        elif self.ap.param_set(name, value):
             self.broadcast(lambda mav: self._param_value(mav, name))
+            return
+        link.send(self._param_value(link.mav, name))  # refused: the unchanged value
+
+    def _on_setup_signing(self, link: Link, msg) -> None:
+        """SETUP_SIGNING as ArduPilot handles it (GCS_Signing.cpp): refused when armed, else the key
+        is active at once on every link; an all-zero key and timestamp turn signing off. With a
+        key already set, only a signed SETUP_SIGNING gets here."""
+        if self.ap.armed:
+            self.ap.event("ERROR: Won't setup signing when armed", 4)
+            return
+        key = bytes(msg.secret_key)
+        self.signing = None if (not any(key) and msg.initial_timestamp == 0) else SigningState(key)
+        for i, other in enumerate(self.links):
+            other.set_signing(self.signing, i)
+            if self.signing is not None:
+                other.mav.signing.timestamp = max(other.mav.signing.timestamp, int(msg.initial_timestamp))
 
     def _on_timesync(self, link: Link, msg) -> None:
         if msg.tc1 == 0:
             link.send(link.mav.timesync_encode(self.engine.t_us * 1000, msg.ts1))
-
-    def _on_mission_request_list(self, link: Link, msg) -> None:
-        link.send(link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                getattr(msg, "mission_type", 0)))
 
     # -- cross-thread calls ---------------------------------------------------------------------
 

@@ -43,6 +43,7 @@ class Simulator:
         factory_params: bool = False,
         fs_dir: str | Path | None = None,
         rate_loop: str = "firmware",
+        signing_key: bytes | None = None,
     ):
         if not isinstance(profile, AirframeProfile):
             profile = load_profile(profile)
@@ -53,7 +54,8 @@ class Simulator:
                            fs_dir=None if fs_dir is None else str(fs_dir), rate_loop=rate_loop)
         self.engine = Engine(profile, cfg)
         self.server = Server(self.engine, listen=tuple(listen), out=tuple(out), serial_pty=serial_pty,
-                             lockstep=lockstep, lockstep_dt_s=lockstep_dt_s, speedup=speedup)
+                             lockstep=lockstep, lockstep_dt_s=lockstep_dt_s, speedup=speedup,
+                             signing_key=signing_key)
         self._thread: threading.Thread | None = None
 
     # -- life cycle -----------------------------------------------------------------------
