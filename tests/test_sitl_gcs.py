@@ -2,7 +2,7 @@
 import time
 
 import pytest
-from sitl_client import M, command, connect, drain, position_setpoint, set_mode_px4
+from sitl_client import M, command, connect, drain, position_setpoint, rc_override, set_mode_px4, wait_position
 
 from sitl.autopilot import PX4_MODES
 from sitl.simulator import Simulator
@@ -32,10 +32,13 @@ def test_home_position_px4_stream_and_ardupilot_requests():
         m.close()
     with Simulator(flavour="ardupilot", noise="none", speedup=4.0) as sim:
         m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
+        wait_position(m)  # the firmware has no home before its EKF has a position
         assert command(m, M.MAV_CMD_GET_HOME_POSITION) == M.MAV_RESULT_ACCEPTED
         assert m.recv_match(type="HOME_POSITION", blocking=True, timeout=2) is not None
         other, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
         drain(other)
+        rc_override(m, {8: 1000})  # TradHeli: the motor interlock low to arm
+        drain(m, max_s=0.1)
         assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         assert other.recv_match(type="HOME_POSITION", blocking=True, timeout=2) is not None  # to every link
         m.close()

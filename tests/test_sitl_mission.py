@@ -3,7 +3,8 @@ import math
 import time
 
 import pytest
-from sitl_client import M, command, connect, drain, gcs_heartbeat, set_mode, set_mode_px4, set_param
+from sitl_client import (M, arm_and_run_up, command, connect, drain, gcs_heartbeat, rc_override, set_mode, set_mode_px4,
+                         set_param)
 
 from sitl.autopilot import ARDUPILOT_MODES, PX4_MODES
 from sitl.mission import ned_from_global
@@ -75,7 +76,10 @@ def test_mission_upload_download_and_fly_auto(flavour):
             home = got[0]
             assert (home.x, home.y) == latlon(0, 0) and home.z == pytest.approx(HOME[2])
             assert set_mode(m, ARDUPILOT_MODES["GUIDED"]) == 0
-        assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+            sim.set_param("H_RSC_RUNUP_TIME", 2)
+            arm_and_run_up(m)  # TradHeli: interlock low to arm, high for the run-up
+        else:
+            assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         assert command(m, M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
         auto = ARDUPILOT_MODES["AUTO"] if ardupilot else PX4_MODES["AUTO.MISSION"]
         assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=3, condition=f"HEARTBEAT.custom_mode=={auto}")
@@ -127,8 +131,10 @@ def test_mission_protocol_errors():
 
 
 def _take_off(m, sim, alt_m: float) -> None:
+    """The TradHeli way: GUIDED, interlock low, arm, interlock high and run-up, NAV_TAKEOFF."""
+    sim.set_param("H_RSC_RUNUP_TIME", 2)
     assert set_mode(m, ARDUPILOT_MODES["GUIDED"]) == 0
-    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    arm_and_run_up(m)
     assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m) == 0
     deadline = time.monotonic() + 10
     while -sim.true_state()[2] < alt_m - 0.3:
@@ -166,6 +172,7 @@ def test_do_reposition(flavour):
         lat, lon = latlon(10.0, -5.0)
         if flavour == "ardupilot":
             _take_off(m, sim, 4.0)
+            rc_override(m, {3: 1500})  # collective centred: with no radio (1000) LOITER would descend
             assert set_mode(m, ARDUPILOT_MODES["LOITER"]) == 0
             m.mav.command_int_send(1, 1, FRAME_REL, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan, lat, lon, 8.0)
             assert m.recv_match(type="COMMAND_ACK", blocking=True, timeout=2).result == M.MAV_RESULT_DENIED
