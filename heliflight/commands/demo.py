@@ -92,6 +92,10 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
               start="air",
               noise=noise or ("none" if lockstep else "default"),
               latency_s=(0.0 if lockstep else 0.02) if latency_s is None else latency_s)
+    if output == "rates":
+        # the papers' laws in rates output assume an inner rate loop much faster than their attitude loop;
+        # the real ArduPilot's GUIDED rate loop (the SITL's default) is not (docs/sitl.md, docs/identify.md)
+        kw["rate_loop"] = "fast"
     kw.update(sim_kwargs or {})
     with Simulator(profile, **kw) as sim:
         if output == "rates" and flavour == "ardupilot":
