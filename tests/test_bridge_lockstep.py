@@ -67,5 +67,9 @@ def test_rates_output_flies_the_figure_eight_in_lockstep(flavour):
                                  flavour=flavour, lockstep=True, duration_s=18.0, log=lambda s: None)
     assert res.completed and res.failsafe is None and res.fallback_confirmed
     m = flight_metrics(res, "bbs-gpio", "wang2019", wall)
-    assert max(m["rms_error_m"].values()) < 0.15
-    assert res.fallback_mode == "LAND"
+    # the whole-run RMS is the paper's take-off transient (z error 0.52 m at t = 1 s: the reference starts
+    # climbing at 1.2 m/s) and varies by a step with PX4's pre-stream; after it the tracking is tight
+    assert max(m["rms_error_m"].values()) < 0.2
+    after = res.t_s >= 12.0  # after the reference's y-velocity jump at 7 s (seed 000)
+    assert np.max(np.abs(res.ref_pos_ned_m[after] - res.x[after, :3])) < 0.03
+    assert res.fallback_mode == ("LAND" if flavour == "ardupilot" else "HOLD")  # no live pilot RC in the SITL
