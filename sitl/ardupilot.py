@@ -29,19 +29,9 @@ HFA_SCRIPT = "scripts/heliflight_act.lua"
 HFA_PWM_MIN_US, HFA_PWM_MAX_US = 800.0, 2200.0
 HFA_CHANNELS = 8
 
-# name -> (firmware default, is_integer); GUID_OPTIONS / SCR_ENABLE are set up by `heliflight setup`
-FIRMWARE_PARAMS = {
-    "RC_OVERRIDE_TIME": (3.0, False), "H_RSC_RUNUP_TIME": (10, True), "H_RSC_RAMP_TIME": (1, True),
-    "H_RSC_SETPOINT": (66, True), "H_RSC_CRITICAL": (50, True), "H_RSC_MODE": (2, True),
-    "PILOT_SPEED_UP": (250.0, False), "PILOT_SPEED_DN": (0.0, False), "PILOT_ACCEL_Z": (250.0, False),
-    "THR_DZ": (100, True),
-    "RC1_DZ": (20, True), "RC2_DZ": (20, True), "RC3_DZ": (10, True), "RC4_DZ": (15, True),
-    "RC8_OPTION": (32, True), "ARMING_CHECK": (1, True), "DISARM_DELAY": (10, True),
-    "SCR_ENABLE": (0, True), "LOIT_SPEED": (3000.0, False), "ANGLE_MAX": (3000, True),
-    "PILOT_Y_RATE": (202.5, False), "RPM1_TYPE": (10, True),
-}
+# parameters: the one table in sitl/params.py; GUID_OPTIONS / SCR_ENABLE are set up by `heliflight setup`
 HELIFLIGHT_SETUP = {"GUID_OPTIONS": 8.0, "SCR_ENABLE": 1.0}
-HFA_PARAMS = {"HFA_TIMEOUT_MS": (100, True)}
+HFA_PARAMS = ("HFA_TIMEOUT_MS",)  # created by the script: they exist only while it runs
 
 
 def switch_position(pwm_us: int) -> str:

@@ -7,16 +7,22 @@ stream rates. Endpoints bind to loopback unless an address says otherwise.
 from __future__ import annotations
 
 import errno
+import hashlib
 import os
 import socket
+import time
 import tty
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl.telemetry import StreamTable
 
 MAX_PENDING_BYTES = 1 << 20  # a peer that stops reading loses telemetry, never blocks the sim
+# Per-link budgets: a flooding peer must never starve the physics or the other links.
+READ_CHUNK = 8192  # bytes read per link per server iteration; the rest waits in the kernel (TCP back-pressure)
+PARAM_RATE_HZ = 1000.0  # PARAM_VALUE answers per second per link (lists are queued, reads beyond are dropped)
+PARAM_BURST = 100
 
 
 class EndpointError(ValueError):
@@ -47,6 +53,53 @@ def parse_address(text: str) -> Address:
     return Address(kind, parts[1] or "127.0.0.1", port)
 
 
+# -- MAVLink 2 message signing (MAVLink spec "Message Signing") ---------------------------------
+
+SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01 00:00 UTC: signing timestamps count 10 us from here
+NEW_STREAM_WINDOW = 60 * 100_000  # a new stream may start at most 1 min behind our timestamp
+ACCEPT_UNSIGNED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS, mavlink.MAVLINK_MSG_ID_RADIO})  # as ArduPilot
+
+
+def signing_timestamp_now() -> int:
+    """The current time as a signing timestamp (10 us units since 2015-01-01)."""
+    return int(max(time.time() - SIGNING_EPOCH_UNIX_S, 0.0) * 100_000)
+
+
+@dataclass
+class SigningState:
+    """The secret key and the replay table shared by every link (ArduPilot's signing_streams)."""
+
+    key: bytes
+    streams: dict = field(default_factory=dict)  # (link_id, sysid, compid) -> last timestamp
+    rejected: dict = field(default_factory=lambda: {"unsigned": 0, "bad_signature": 0, "replayed": 0})
+
+    def __post_init__(self):
+        if len(self.key) != 32:
+            raise ValueError(f"signing key must be 32 bytes, got {len(self.key)}")
+
+    def accept(self, msg, local_timestamp: int) -> tuple[bool, int]:
+        """(accepted, new local timestamp): signature, then timestamp rules, checked in the spec's
+        order; the stream's timestamp advances only for a valid signature (pymavlink's own check
+        advances it before comparing the signature, so a forged packet could block a stream)."""
+        if msg.get_msgId() in ACCEPT_UNSIGNED:
+            return True, local_timestamp
+        buf = bytes(msg.get_msgbuf())
+        if len(buf) < 25 or buf[0] != 0xFD or not buf[2] & mavlink.MAVLINK_IFLAG_SIGNED:
+            self.rejected["unsigned"] += 1
+            return False, local_timestamp
+        if hashlib.sha256(self.key + buf[:-6]).digest()[:6] != buf[-6:]:
+            self.rejected["bad_signature"] += 1
+            return False, local_timestamp
+        ts = int.from_bytes(buf[-12:-6], "little")
+        stream = (buf[-13], msg.get_srcSystem(), msg.get_srcComponent())
+        last = self.streams.get(stream)
+        if (last is not None and ts <= last) or (last is None and ts + NEW_STREAM_WINDOW < local_timestamp):
+            self.rejected["replayed"] += 1
+            return False, local_timestamp
+        self.streams[stream] = ts
+        return True, max(local_timestamp, ts)
+
+
 class Link:
     """One MAVLink peer: parse incoming bytes, pack outgoing messages, per-link stream rates."""
 
@@ -59,6 +112,31 @@ class Link:
         self.closed = False
         self.bytes_dropped = 0
         self._pending = bytearray()
+        self.signing: SigningState | None = None
+        self.param_queue: list[str] = []  # PARAM_REQUEST_LIST in progress (a new request restarts it)
+        self.param_tokens = float(PARAM_BURST)
+        self.param_dropped = 0
+        self._param_t = time.monotonic()
+
+    def param_budget(self) -> int:
+        """PARAM_VALUE messages this link may send now (token bucket, PARAM_RATE_HZ)."""
+        now = time.monotonic()
+        self.param_tokens = min(PARAM_BURST, self.param_tokens + (now - self._param_t) * PARAM_RATE_HZ)
+        self._param_t = now
+        return int(self.param_tokens)
+
+    def spend_params(self, n: int) -> None:
+        self.param_tokens -= n
+
+    def set_signing(self, state: SigningState | None, link_id: int) -> None:
+        """Sign everything sent and accept only validly signed messages (None: signing off)."""
+        sg = self.mav.signing
+        self.signing = state
+        sg.secret_key = state.key if state else None
+        sg.sign_outgoing = state is not None
+        sg.link_id = link_id & 0xFF
+        sg.timestamp = max(sg.timestamp, signing_timestamp_now())
+        sg.allow_unsigned_callback = (lambda mav, msg_id: True) if state else None  # checked in parse()
 
     def fileno(self) -> int:  # pragma: no cover - overridden
         raise NotImplementedError
@@ -68,12 +146,32 @@ class Link:
             msgs = self.mav.parse_buffer(data) or []
         except mavlink.MAVError:
             return []
-        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+        msgs = [m for m in msgs if m.get_type() != "BAD_DATA"]
+        if self.signing is not None:
+            kept = []
+            for m in msgs:
+                ok, self.mav.signing.timestamp = self.signing.accept(m, self.mav.signing.timestamp)
+                if ok:
+                    kept.append(m)
+            msgs = kept
+        return msgs
+
+    def pack(self, msg) -> bytes:
+        """Encode ``msg`` for this peer and advance the link's sequence number (MAVLink spec:
+        seq counts every packet a component sends on a link; pymavlink's ``pack`` leaves it to the
+        caller, ``MAVLink.send`` does the same increment)."""
+        if self.signing is not None:  # timestamps follow the clock (spec), +1 per packet at least
+            self.mav.signing.timestamp = max(self.mav.signing.timestamp, signing_timestamp_now())
+        data = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.mav.total_packets_sent += 1
+        self.mav.total_bytes_sent += len(data)
+        return data
 
     def send(self, msg) -> None:
         if self.closed:
             return
-        self.write(msg.pack(self.mav))
+        self.write(self.pack(msg))
 
     def write(self, data: bytes) -> None:
         if self._pending:
@@ -120,7 +218,7 @@ class TcpLink(Link):
 
     def read(self) -> bytes:
         try:
-            data = self.sock.recv(65536)
+            data = self.sock.recv(READ_CHUNK)
         except (BlockingIOError, InterruptedError):
             return b""
         except OSError:
@@ -217,7 +315,7 @@ class UdpLink(Link):
         if self.peer is None or self.closed:
             return
         try:
-            self.sock.sendto(msg.pack(self.mav), self.peer)
+            self.sock.sendto(self.pack(msg), self.peer)
         except (BlockingIOError, InterruptedError):
             self.bytes_dropped += 1
         except OSError:  # ECONNREFUSED etc.: nobody listening yet
@@ -245,7 +343,7 @@ class PtyLink(Link):
 
     def read(self) -> bytes:
         try:
-            return os.read(self.master, 65536)
+            return os.read(self.master, READ_CHUNK)
         except BlockingIOError:
             return b""
         except OSError as exc:

@@ -2,7 +2,8 @@
 
 Default rates approximate the real flavours: ArduPilot's SRx_ stream defaults as MAVProxy sets
 them (4 Hz attitude/position, 2 Hz status), PX4's "onboard" MAVLink mode (attitude 100 Hz class
-streams scaled down to what a Python bridge reads: 50 Hz attitude, 30 Hz local position).
+streams scaled down to what a Python bridge reads: 50 Hz attitude, 30 Hz local position; HOME_POSITION
+0.5 Hz as PX4 streams it). ArduPilot sends HOME_POSITION on request and to every link on arming.
 Every rate is per link and changeable with MAV_CMD_SET_MESSAGE_INTERVAL (up to 400 Hz) or, in the
 ArduPilot flavour, REQUEST_DATA_STREAM.
 """
@@ -23,7 +24,7 @@ DEFAULT_RATES_HZ = {
         M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 2.0, M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
         M.MAVLINK_MSG_ID_ATTITUDE: 4.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 4.0,
         M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 4.0, M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
-        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0,
+        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0, M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     },
     "px4": {
         M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0, M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
@@ -31,13 +32,14 @@ DEFAULT_RATES_HZ = {
         M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
         M.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1.0,
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+        M.MAVLINK_MSG_ID_HOME_POSITION: 0.5, M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     },
 }
 
 # ArduPilot REQUEST_DATA_STREAM groups (GCS_MAVLink stream ids) -> messages we send
 DATA_STREAMS = {
     1: (M.MAVLINK_MSG_ID_HIGHRES_IMU,),  # RAW_SENSORS
-    2: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT),  # EXTENDED_STATUS
+    2: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_MISSION_CURRENT),  # EXTENDED_STATUS
     3: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, M.MAVLINK_MSG_ID_RC_CHANNELS),  # RC_CHANNELS
     6: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),  # POSITION
     10: (M.MAVLINK_MSG_ID_ATTITUDE,),  # EXTRA1
@@ -115,6 +117,7 @@ class TelemetryBuilder:
             M.MAVLINK_MSG_ID_RC_CHANNELS_RAW: self.rc_channels_raw,
             M.MAVLINK_MSG_ID_RPM: self.rpm,
             M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
         }
 
     def supported(self, msg_id: int) -> bool:
@@ -148,8 +151,23 @@ class TelemetryBuilder:
         return mav.heartbeat_encode(M.MAV_TYPE_HELICOPTER, autopilot, ap.base_mode(), ap.mode, ap.system_status(), 3)
 
     def sys_status(self, mav):
-        sensors = 0x3F | 0x20000 | 0x200000  # gyro..gps, ahrs, prearm
-        return mav.sys_status_encode(sensors, sensors, sensors, 150, 22200, 1200, 90, 0, 0, 0, 0, 0, 0)
+        """Sensor bits as the firmware sets them (ArduPilot GCS.cpp update_sensor_status_flags):
+        GEOFENCE healthy while no fence is breached (present/enabled only with a fence; a GCS reads
+        present-but-unhealthy as a breach); PREARM_CHECK present, enabled unless ARMING_CHECK is 0,
+        healthy when armed or the checks pass (MAVSDK's ``is_armable``)."""
+        s = M
+        present = (s.MAV_SYS_STATUS_SENSOR_3D_GYRO | s.MAV_SYS_STATUS_SENSOR_3D_ACCEL | s.MAV_SYS_STATUS_SENSOR_3D_MAG
+                   | s.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | s.MAV_SYS_STATUS_SENSOR_GPS
+                   | s.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | s.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                   | s.MAV_SYS_STATUS_SENSOR_YAW_POSITION | s.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                   | s.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | s.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+                   | s.MAV_SYS_STATUS_AHRS | s.MAV_SYS_STATUS_SENSOR_BATTERY)
+        enabled, health = present, present | s.MAV_SYS_STATUS_GEOFENCE
+        present |= s.MAV_SYS_STATUS_PREARM_CHECK
+        if int(self.e.autopilot.params.get("ARMING_CHECK", 1)):
+            enabled |= s.MAV_SYS_STATUS_PREARM_CHECK
+            health |= s.MAV_SYS_STATUS_PREARM_CHECK  # the SITL's pre-arm checks always pass
+        return mav.sys_status_encode(present, enabled, health, 150, 22200, 1200, 90, 0, 0, 0, 0, 0, 0)
 
     def attitude(self, mav):
         s = self._tel()
@@ -250,7 +268,16 @@ class TelemetryBuilder:
     def autopilot_version(self, mav):
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+        caps |= (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST if self.e.autopilot.ardupilot
+                 else M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
         version = (4 << 24) | (5 << 16) | (0 << 8) | 255 if self.e.autopilot.ardupilot else (1 << 24) | (14 << 16) | 255
         return mav.autopilot_version_encode(caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
+
+    def mission_current(self, mav):
+        st = self.e.autopilot.mission_store
+        if st is None:
+            return None
+        from sitl.mission import mission_current
+
+        return mission_current(st, mav)

@@ -19,7 +19,7 @@ import numpy as np
 from heliflight.control.registry import make_controller
 from heliflight.bridge import startup
 from heliflight.bridge.estimate import Estimator
-from heliflight.bridge.link import Link, LinkError, canonical_mode, mavlink
+from heliflight.bridge.link import Link, LinkError, canonical_mode, enable_signing, mavlink
 from heliflight.bridge.loop import LockstepScheduler, TelemetryDrivenScheduler
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
 from heliflight.bridge.output import Output
@@ -73,6 +73,7 @@ class BridgeConfig:
     source: str = "hardware"
     slew_full_travel_s: float = 0.2  # actuator slew limit: full travel in this time (servo speed class)
     input_delay_s: float = 0.0  # telemetry latency + actuator delay: observers pair inputs with measurements
+    signing_key: bytes | None = None  # MAVLink 2 signing (32-byte secret): sign all, accept only signed
 
 
 @dataclass
@@ -195,6 +196,8 @@ class Bridge:
         self._ctrl = make_controller(cfg.controller, self.profile) if cfg.output != "position" else None
         try:
             link = Link(cfg.connect, cfg.baud, clock=self.clock)
+            if cfg.signing_key is not None:
+                enable_signing(link, cfg.signing_key)
         except LinkError as exc:
             raise BridgeError(str(exc)) from None
         self.s = Session(link, self.estimator, self._log, self.clock, cfg.lockstep)

@@ -43,7 +43,47 @@ def register(sub) -> None:
                         "delay and lag, ms): the observers pair each measurement with the input acting then")
     p.add_argument("--lockstep", action="store_true", help="drive the loop by the SITL's lockstep telemetry")
     p.add_argument("--json", default=None, help="write loop statistics and the outcome as JSON")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing: sign everything with this key (64 hex digits, "
+                        "'heliflight keygen FILE') and accept only messages signed with it")
     p.set_defaults(func=run)
+
+
+CONNECT_SCHEMES = ("tcp", "tcpin", "udp", "udpin", "udpout", "udpbcast")
+
+
+def check_connect(text: str) -> str | None:
+    """Why ``--connect`` cannot work (None if it may): SCHEME:HOST:PORT or a serial device."""
+    scheme, sep, rest = text.partition(":")
+    if not sep or scheme.lower() not in CONNECT_SCHEMES:
+        if text.startswith(("/dev/", "/tmp/", "serial:")) or os.path.exists(text):
+            return None  # a serial device (or the SITL's pty)
+        return f"'{text}' not understood: use {'|'.join(CONNECT_SCHEMES)}:HOST:PORT or a serial device (/dev/...)"
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host:
+        return f"expected {scheme}:HOST:PORT, got '{text}'"
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        return f"port must be a number in 1..65535, got '{port}'"
+    return None
+
+
+def check_inputs(args) -> None:
+    """Every number and endpoint of ``fly``, checked before the vehicle is touched."""
+    from heliflight.cli import UserError
+
+    why = check_connect(args.connect)
+    if why:
+        raise UserError(f"--connect: {why}")
+    if args.baud <= 0:
+        raise UserError(f"--baud must be a positive number, got {args.baud}")
+    period_ms = 1000.0 / args.rate
+    if not period_ms <= args.telemetry_timeout_ms <= 5000.0:
+        raise UserError(f"--telemetry-timeout-ms must be in {period_ms:g}..5000 ms (at least one loop period), "
+                        f"got {args.telemetry_timeout_ms:g}")
+    if args.duration is not None and not 0.0 < args.duration <= 86400.0:
+        raise UserError(f"--duration must be in (0, 86400] s, got {args.duration:g}")
+    if not 0.0 < args.slew_full_travel_s <= 10.0:
+        raise UserError(f"--slew-full-travel-s must be in (0, 10] s, got {args.slew_full_travel_s:g}")
 
 
 def run(args) -> int:
@@ -69,6 +109,15 @@ def run(args) -> int:
     for flag, path in (("--record", args.record), ("--json", args.json)):
         if path:
             _check_writable(flag, path)
+    check_inputs(args)
+    key = None
+    if args.signing_key is not None:
+        from heliflight.bridge.signing import SigningKeyError, read_key_file
+
+        try:
+            key = read_key_file(args.signing_key)
+        except SigningKeyError as exc:
+            raise UserError(f"--signing-key: {exc}") from None
     profile = load_profile(args.profile)
     from heliflight.bridge.missions import MissionError, make_mission
 
@@ -82,7 +131,7 @@ def run(args) -> int:
         duration_s=args.duration, yaw=args.yaw, fallback_mode=args.fallback,
         telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
         input_delay_s=args.input_delay_ms * 1e-3, virtual_rc=args.virtual_rc, confirm_virtual_rc=args.confirm_virtual_rc,
-        estimate_timeout_s=args.estimate_timeout, pilot_timeout_s=args.pilot_timeout,
+        estimate_timeout_s=args.estimate_timeout, pilot_timeout_s=args.pilot_timeout, signing_key=key,
     )
     try:
         gc.collect()

@@ -46,6 +46,9 @@ def register(sub) -> None:
     p.add_argument("--rate-loop", choices=("firmware", "fast"), default="firmware",
                    help="ArduPilot GUIDED body-rate response: the real firmware's (delay + ringing, default) or "
                         "the SITL's fast inner loop")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing on every link: sign all sent, ignore unsigned or wrongly signed "
+                        "messages (64 hex digits; 'heliflight keygen FILE' makes one)")
     p.set_defaults(func=run)
 
 
@@ -68,6 +71,15 @@ def build(args):
 
         if os.path.exists(args.fs_dir) and not os.path.isdir(args.fs_dir):
             raise UserError(f"--fs-dir {args.fs_dir}: not a directory")
+    check_inputs(args)
+    key = None
+    if args.signing_key is not None:
+        from heliflight.bridge.signing import SigningKeyError, read_key_file
+
+        try:
+            key = read_key_file(args.signing_key)
+        except SigningKeyError as exc:
+            raise UserError(f"--signing-key: {exc}") from None
     try:
         return Simulator(
             args.airframe, flavour=args.flavour, listen=args.listen or ["tcp:127.0.0.1:5760"], out=args.out,
@@ -77,11 +89,33 @@ def build(args):
             home=tuple(args.home) if args.home else DEFAULT_HOME, start=args.start,
             wind_ned_m_s=(args.wind[0], args.wind[1], 0.0) if args.wind else None, gust_std_m_s=args.gusts,
             ekf_warmup_s=args.ekf_warmup_s, factory_params=args.factory_params, fs_dir=args.fs_dir,
-            rate_loop=args.rate_loop)
+            rate_loop=args.rate_loop, signing_key=key)
     except EndpointError as exc:
         raise UserError(str(exc)) from None
     except ValueError as exc:
         raise UserError(str(exc)) from None
+
+
+def check_inputs(args) -> None:
+    """Every number the SITL takes from the command line, checked before anything starts."""
+    from heliflight.cli import UserError
+
+    if args.home is not None:
+        lat, lon, alt = args.home
+        if not -90.0 <= lat <= 90.0:
+            raise UserError(f"--home: latitude must be in -90..90 deg, got {lat:g}")
+        if not -180.0 <= lon <= 180.0:
+            raise UserError(f"--home: longitude must be in -180..180 deg, got {lon:g}")
+        if not -500.0 <= alt <= 9000.0:
+            raise UserError(f"--home: altitude must be in -500..9000 m AMSL, got {alt:g}")
+    if args.wind is not None and not all(abs(v) <= 50.0 for v in args.wind):
+        raise UserError(f"--wind: each component must be a number in -50..50 m/s, got {args.wind[0]:g} {args.wind[1]:g}")
+    if args.gusts is not None and not 0.0 <= args.gusts <= 20.0:
+        raise UserError(f"--gusts must be in 0..20 m/s, got {args.gusts:g}")
+    if not 0.0 < args.lockstep_dt <= 1.0:
+        raise UserError(f"--lockstep-dt must be in (0, 1] s, got {args.lockstep_dt:g}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be 0 or more, got {args.seed}")
 
 
 def run(args) -> int:
@@ -97,6 +131,8 @@ def run(args) -> int:
         lines.append(f"  UDP out: {out}")
     if sim.pty_path:
         lines.append(f"  serial pty: {sim.pty_path}")
+    if args.signing_key:
+        lines.append(f"  MAVLink 2 signing: key {args.signing_key}; unsigned messages are ignored")
     print("\n".join(lines), flush=True)
     signal.signal(signal.SIGTERM, lambda *_: setattr(sim.server, "running", False))
     try:
