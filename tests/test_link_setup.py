@@ -63,7 +63,7 @@ def test_servo_pwm_is_set_actuator_control_target_group0_nan_elsewhere(tcp_pair)
     assert (m.group_mlx, m.target_system, m.target_component) == (0, 7, 1)
     assert m.controls[0] == 1480 and m.controls[3] == 1530 and m.controls[7] == 1000
     assert all(math.isnan(m.controls[i]) for i in (1, 2, 4, 5, 6))
-    # the bytes the Lua script unpacks: "<I8ffffffffBB" from payload byte 0
+    # the bytes the Lua script unpacks: "<ffffffffBB" from payload byte 8 (after the uint64 time_usec)
     payload = m.get_msgbuf()[10:10 + m.get_msgbuf()[1]].ljust(43, b"\x00")
     vals = struct.unpack("<Q8fBBB", payload)
     assert vals[1] == 1480 and vals[4] == 1530 and vals[9:] == (0, 7, 1)
