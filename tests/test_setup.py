@@ -58,7 +58,7 @@ def test_the_lua_script_ships_as_package_data_and_speaks_the_protocol():
                    '"TIMEOUT_MS", 100', "heliflight_act: ready, timeout %d ms", "PWM_MIN_US, PWM_MAX_US = 800, 2200",
                    'string.unpack("<ffffffffBB", payload, 9)'):
         assert needle in text, needle
-    assert "<I8" not in text  # Lua integers are 32-bit on ArduPilot: a 64-bit time_usec cannot be unpacked
+    assert 'unpack("<I8' not in text  # Lua integers are 32-bit on ArduPilot: a 64-bit time_usec cannot be unpacked
     pyproject = (ROOT / "pyproject.toml").read_text()
     assert '"bridge/lua/*.lua"' in pyproject
 

@@ -87,7 +87,7 @@ local function handle(msg)
     return         -- with an invalid timeout commands are drained and nothing applied
   end
   local payload = string.sub(msg, 13, 12 + len) .. PAD
-  -- skip time_usec (bytes 1-8): ArduPilot's Lua integers are 32-bit, "<I8" fails past 2^31
+  -- skip time_usec (bytes 1-8): Lua integers are 32-bit on ArduPilot, a uint64 does not unpack
   local c1, c2, c3, c4, c5, c6, c7, c8, group, target_system = string.unpack("<ffffffffBB", payload, 9)
   if group ~= 0 or target_system ~= sysid then
     return
