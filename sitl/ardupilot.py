@@ -30,7 +30,7 @@ HFA_PWM_MIN_US, HFA_PWM_MAX_US = 800.0, 2200.0
 HFA_CHANNELS = 8
 
 # parameters: the one table in sitl/params.py; GUID_OPTIONS / SCR_ENABLE are set up by `heliflight setup`
-HELIFLIGHT_SETUP = {"GUID_OPTIONS": 8.0, "SCR_ENABLE": 1.0}
+HELIFLIGHT_SETUP = {"GUID_OPTIONS": 8.0, "SCR_ENABLE": 1.0, "GUID_TIMEOUT": 0.5, "FS_GCS_ENABLE": 5.0}  # as setup writes
 HFA_PARAMS = ("HFA_TIMEOUT_MS",)  # created by the script: they exist only while it runs
 
 

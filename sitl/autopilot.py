@@ -54,8 +54,11 @@ FLAG_CUSTOM, FLAG_AUTO, FLAG_GUIDED, FLAG_STABILIZE, FLAG_MANUAL, FLAG_ARMED = 1
 FORCE_DISARM_MAGIC = 21196
 
 # name -> (default, is_integer); types, ranges and units: sitl/params.py
+SCRIPT_REANNOUNCE_US = 3_000_000  # heliflight_act.lua: a GCS heartbeat after 3 s of silence
 ARDUPILOT_PARAMS = {k: (v.default, v.is_int) for k, v in sitl_params.TABLES["ardupilot"].items()}
 PX4_PARAMS = {k: (v.default, v.is_int) for k, v in sitl_params.TABLES["px4"].items()}
+# a PX4 set up by `heliflight setup`: GCS loss lands, actuator outputs 1-4 are offboard-controlled
+PX4_HELIFLIGHT_SETUP = {"NAV_DLL_ACT": 3.0, **{f"PWM_MAIN_FUNC{i}": 300.0 + i for i in range(1, 5)}}
 
 # setpoint kinds
 RATES, ATTITUDE, POSITION, VELOCITY, ACTUATORS = "rates", "attitude", "position", "velocity", "actuators"
@@ -132,8 +135,8 @@ class Autopilot:
                  else PX4_PARAMS)
         self.param_types = {k: isint for k, (_, isint) in table.items()}
         self.params = {k: float(v) for k, (v, _) in table.items()} | self.params
-        if self.ardupilot and not self.factory_params:
-            self.params |= HELIFLIGHT_SETUP
+        if not self.factory_params:
+            self.params |= HELIFLIGHT_SETUP if self.ardupilot else PX4_HELIFLIGHT_SETUP
         self.mode = self.modes["STABILIZE" if self.ardupilot else "POSCTL"] if not self.mode else self.mode
         self.ekf = EkfWarmup(self.ekf_warmup_s, self.t_us)
         self._prearm_next_us = self.t_us + int(PREARM_DISPLAY_S * 1e6)
@@ -166,6 +169,9 @@ class Autopilot:
             self.param_types.setdefault(k, ARDUPILOT_PARAMS[k][1])
             self.params.setdefault(k, self._hfa_saved.get(k, float(ARDUPILOT_PARAMS[k][0])))
         self.lua = LuaActuators(self.params["HFA_TIMEOUT_MS"])
+        self._announce_script()
+
+    def _announce_script(self) -> None:
         self.event(f"heliflight_act: ready, timeout {int(self.params['HFA_TIMEOUT_MS'])} ms")
 
     def skip_warmup(self) -> None:
@@ -297,6 +303,9 @@ class Autopilot:
 
     def gcs_heartbeat(self, src_system: int) -> None:
         if src_system == int(self.params["SYSID_MYGCS"]):
+            last = self.last_gcs_heartbeat_us
+            if self.lua is not None and (last is None or self.t_us - last > SCRIPT_REANNOUNCE_US):
+                self._announce_script()  # heliflight_act.lua repeats its ready line to a GCS that (re)appears
             self.last_gcs_heartbeat_us = self.t_us
             self._gcs_lost = False
 

@@ -103,6 +103,8 @@ ARDUPILOT = (
     *(_p(f"RC{ch}_REVERSED", INT8, 0, 0, 1) for ch in range(1, 17)),
     *(_p(f"RC{ch}_OPTION", INT16, 32 if ch == 8 else 0, 0, 500, doc="aux function; 32 = motor interlock")
       for ch in range(1, 17)),
+    *(_p(f"SERVO{ch}_FUNCTION", INT16, fn, -1, 200, doc="output function: 33-35 swash, 36 tail, 31 rotor (heli)")
+      for ch, fn in ((1, 33), (2, 34), (3, 35), (4, 36), (5, 0), (6, 0), (7, 0), (8, 31))),
 )
 PX4 = (
     _p("MAV_SYS_ID", INT32, 1, 1, 250, doc="MAVLink system id"),
@@ -116,6 +118,8 @@ PX4 = (
     _p("MPC_Z_VEL_MAX_UP", REAL32, 2.5, 0.5, 8.0, "m/s"),
     _p("MPC_LAND_SPEED", REAL32, 0.5, 0.1, 4.0, "m/s"),
     _p("NAV_ACC_RAD", REAL32, 2.0, 0.05, 200.0, "m", "waypoint acceptance radius"),
+    *(_p(f"PWM_MAIN_FUNC{i}", INT32, 0, 0, 2000, doc="output function: 301-304 = Offboard Actuator Set 1-4")
+      for i in range(1, 9)),
 )
 TABLES: dict[str, dict[str, ParamSpec]] = {
     "ardupilot": {p.name: p for p in ARDUPILOT},

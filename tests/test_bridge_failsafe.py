@@ -111,6 +111,7 @@ class CorruptingProxy:
         self.upstream_port = upstream_port
         self.corrupt = False
         self.nonfinite_setpoints = 0
+        self.law_started = False
         self.setpoints = 0
         self.running = True
         threading.Thread(target=self._run, daemon=True).start()
@@ -152,9 +153,13 @@ class CorruptingProxy:
                     break
                 for m in dec_up.parse_buffer(data) or []:
                     if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET":  # servo PWM for heliflight_act.lua
-                        self.setpoints += 1
-                        vals = list(m.controls[:4])  # the profile's channels 1..4: always a PWM
-                        if not all(800 <= v <= 2200 for v in vals):  # NaN fails too
+                        vals = list(m.controls[:4])  # the profile's channels 1..4
+                        if all(800 <= v <= 2200 for v in vals):
+                            self.law_started = True
+                            self.setpoints += 1
+                        elif self.law_started or sum(800 <= v <= 2200 for v in vals) != 1:
+                            # the law's setpoints carry all four (NaN fails too); before take-over only the
+                            # actuator-path check's single channel (NaN = leave the others to the mixer)
                             self.nonfinite_setpoints += 1
                 up.sendall(data)
 

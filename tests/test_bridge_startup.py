@@ -69,7 +69,7 @@ def test_px4_offboard_after_streaming(tmp_path):
 def test_rates_output_refused_without_guid_options_bit_3():
     with Simulator(PROFILE, scenario="hover", start="air", noise="none") as sim:
         sim.set_param("GUID_OPTIONS", 0)
-        with pytest.raises(BridgeError, match=r"GUID_OPTIONS bit 3 \(8\): it is 0.*heliflight setup"):
+        with pytest.raises(BridgeError, match=r"GUID_OPTIONS = 0: needed bit 3 \(8\).*heliflight setup"):
             Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="rates"), log=lambda s: None).run()
         assert sim.autopilot.mode_name == "GUIDED" and not sim.autopilot._sp_times  # nothing was sent
 

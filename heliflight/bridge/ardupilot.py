@@ -20,10 +20,8 @@ from heliflight.bridge.virtual_rc import VirtualRC
 
 NAME = "ArduPilot"
 TAKEOVER_MODE = "GUIDED"
-HELI_FRAME_CLASSES = {6: "Heli", 11: "Heli_Dual", 13: "Heli_Quad"}  # AP_Motors::motor_frame_class
 MOTOR_INTERLOCK_OPTION = 32  # RC_Channel::AUX_FUNC::MOTOR_INTERLOCK
 SWITCH_LOW_BELOW_US, SWITCH_HIGH_ABOVE_US = 1200, 1800  # RC_Channel::AUX_SWITCH_PWM_TRIGGER_LOW / _HIGH
-GUID_OPTIONS_DIRECT_THRUST = 8  # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is collective, not climb rate
 SWITCH_DEBOUNCE_S = 0.5  # aux switches act after 200 ms stable (RC_Channel::debounce_completed); margin
 STICK_CENTRED_TOL_US = 60  # |collective - mid| within this: LOITER holds height (pilot deadzone order)
 STATUS_STREAMS_HZ = {"EKF_STATUS_REPORT": 2.0, "GPS_RAW_INT": 1.0, "HOME_POSITION": 1.0, "RC_CHANNELS": 4.0,
@@ -33,33 +31,16 @@ STICKS = ("RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW")
 
 
 def startup_params(output: str) -> list[str]:
-    names = ["FRAME_CLASS", "H_RSC_RUNUP_TIME", "SYSID_MYGCS", *STICKS] + [f"RC{i}_OPTION" for i in range(1, 17)]
-    if output == "rates":
-        names.append("GUID_OPTIONS")
-    return names
+    return ["H_RSC_RUNUP_TIME", "SYSID_MYGCS", *STICKS] + [f"RC{i}_OPTION" for i in range(1, 17)]
 
 
 def param_problems(params: dict[str, float | None], output: str) -> list[str]:
-    """What stops offboard flight with this output (empty = fine)."""
-    problems = []
-    fc = params.get("FRAME_CLASS")
-    if fc is None:
-        problems.append("FRAME_CLASS could not be read")
-    elif int(fc) not in HELI_FRAME_CLASSES:
-        problems.append(f"FRAME_CLASS = {int(fc)} is not a helicopter (heli frames: "
-                        + ", ".join(f"{k} {v}" for k, v in HELI_FRAME_CLASSES.items()) + ")")
-    if output == "rates":
-        opts = params.get("GUID_OPTIONS")
-        if opts is None:
-            problems.append("GUID_OPTIONS could not be read")
-        elif not int(opts) & GUID_OPTIONS_DIRECT_THRUST:
-            problems.append(f"rates output needs GUID_OPTIONS bit 3 (8): it is {int(opts)}, so SET_ATTITUDE_TARGET "
-                            f"thrust would be a climb-rate demand, not collective")
+    """What stops offboard flight besides ``heliflight setup``'s requirements (empty = fine)."""
     gcs = params.get("SYSID_MYGCS")
     if gcs is not None and int(gcs) != 255:
-        problems.append(f"SYSID_MYGCS = {int(gcs)}: the autopilot takes RC overrides and GCS failsafe heartbeats only "
-                        f"from that system id, the bridge is 255")
-    return problems
+        return [f"SYSID_MYGCS = {int(gcs)}: the autopilot takes RC overrides and GCS failsafe heartbeats only "
+                f"from that system id, the bridge is 255"]
+    return []
 
 
 def interlock_channel(params: dict[str, float | None]) -> int | None:

@@ -1,7 +1,7 @@
 """One flight: start-up (``startup``), the loop (link -> estimate -> law -> safety -> output -> link),
 the hand-back, and the flight record.
 
-Hand-back: stop streaming at once, release the actuator path; on a failsafe or at mission end request
+Hand-back: stop streaming at once (servo-level output: the Lua script's timeout hands the servos back); on a failsafe or at mission end request
 the fallback mode chosen at start-up and confirm it; if the pilot or the autopilot changed the mode, or
 the vehicle was disarmed, only stop. With the virtual RC the bridge stays the pilot's sticks until the
 vehicle is disarmed (LAND ends disarmed on the ground), then releases them. An abort after the bridge
@@ -17,7 +17,8 @@ from typing import Callable
 import numpy as np
 
 from heliflight.control.registry import make_controller
-from heliflight.bridge import startup
+from heliflight.bridge import setup, startup
+from heliflight.bridge.actuator_check import ActuatorOps, verify_actuator_path
 from heliflight.bridge.estimate import Estimator
 from heliflight.bridge.link import Link, LinkError, canonical_mode, enable_signing, mavlink
 from heliflight.bridge.loop import LockstepScheduler, TelemetryDrivenScheduler
@@ -205,7 +206,8 @@ class Bridge:
         stats = None
         try:
             g = float(self.profile.physics.get("gravity_m_s2", 9.81))
-            startup.run(self.s, cfg, self.envelope, g, self._telemetry_rate_hz(), self.state, self.profile.name)
+            channels = dict(self.profile.actuators.channels) if cfg.output == "actuators" else None
+            startup.run(self.s, cfg, self.envelope, g, self._telemetry_rate_hz(), self.state, self.profile.name, channels)
             outcome, stats = self._fly()
         except KeyboardInterrupt:
             outcome = Decision(Action.FAILSAFE, "interrupted (Ctrl-C)")
@@ -296,6 +298,8 @@ class Bridge:
         )
         if f.ctrl is not None and cfg.input_delay_s > 0 and hasattr(f.ctrl, "set_measurement_delay"):
             f.ctrl.set_measurement_delay(cfg.input_delay_s)
+        if cfg.output == "actuators" and self.flavour == "ardupilot" and not cfg.lockstep:
+            self._verify_actuator_path()  # (lockstep: our SITL steps only on setpoints, so no timeout to see)
         if cfg.lockstep:
             self._quiet_position_stream()
             f.last_t = self.estimator.position_time_s
@@ -321,6 +325,22 @@ class Bridge:
                 d = self.monitor.trip(Action.FAILSAFE, f"link lost: {exc}")
             if d is not None:
                 return self._handback(d), sched.stats
+
+    def _verify_actuator_path(self) -> None:
+        """Before the law takes the servos: the Lua path is live (SERVO_OUTPUT_RAW follows a small offset on
+        the tail servo within 2 cycles) and the firmware's mixer takes the servo back after the timeout."""
+        s, cfg = self.s, self.cfg
+        s.request_streams({"SERVO_OUTPUT_RAW": 200.0}, cfg.step_timeout_s)  # 100 Hz asked gives ~67 Hz
+        ops = ActuatorOps(send_pwm=self.link.send_servo_pwm, latest_servo=lambda: s.vehicle.servo, pump=s.pump,
+                          clock=self.clock)
+        tail = int(self.profile.actuators.channels["tail"])
+        timeout_ms = float(s.params.get("HFA_TIMEOUT_MS") or setup.HFA_TIMEOUT_MS)
+        res = verify_actuator_path(ops, channel=tail, rate_hz=cfg.rate_hz, timeout_ms=timeout_ms)
+        s.event("info" if res.ok else "failsafe", f"actuator path: {res.reason}", follow_s=res.follow_delay_s,
+                release_s=res.release_delay_s)
+        if not res.ok:
+            raise BridgeError(f"servo-level output refused: the actuator path is not live: {res.reason}")
+        self.log(f"actuator path live: {res.reason}")
 
     def _cycle(self, f: "_Flight", sched) -> Decision | None:
         """One tick: handshake, safety decision, law, limits, send, record. A Decision ends the flight."""

@@ -12,7 +12,7 @@ from typing import Callable
 from heliflight.bridge.estimate import Estimator
 from heliflight.bridge.link import (
     Attitude, AttitudeQuaternion, CommandAck, Heartbeat, LocalPosition, Link, LinkError, OUR_COMPID, OUR_SYSID,
-    ParamValue, StatusText, canonical_mode, mavlink,
+    ParamValue, StatusText, canonical_mode, float_of_param, mavlink,
 )
 from heliflight.bridge.vehicle import LANDED_ON_GROUND, VehicleStatus
 from heliflight.bridge.virtual_rc import VirtualRC
@@ -90,8 +90,8 @@ class Session:
             self._on_heartbeat(msg, now)
         elif isinstance(msg, CommandAck):
             self.acks[msg.command] = msg.result
-        elif isinstance(msg, ParamValue):
-            self.params[msg.name] = msg.value
+        elif isinstance(msg, ParamValue):  # PX4 sends integers byte-wise (PARAM_ENCODE_BYTEWISE), ArduPilot C-cast
+            self.params[msg.name] = float_of_param(msg.value, msg.param_type, bytewise=self.flavour == "px4")
         elif self.vehicle.on_message(msg, now) and isinstance(msg, StatusText):
             self.log(f"autopilot says: {msg.text}")
             self.event("statustext", msg.text, severity=msg.severity)

@@ -3,14 +3,16 @@
 Every check that can run before arming runs before arming; each step logs what it does, has its own
 timeout and fails with a reason (the autopilot's own words when it gave some):
   1. the autopilot's HEARTBEAT: flavour, ids; from here our heartbeat flows (``Session.pump``);
-  2. its parameters (frame class, output-specific options: ``param_problems`` of the autopilot module);
+  2. its parameters: what ``heliflight setup`` sets for this output (``setup.setup_problems``) and the
+     autopilot module's own checks; refused with "run heliflight setup ..." if one is off;
   3. telemetry and status streams (SET_MESSAGE_INTERVAL), then a usable estimate: EKF flags, GPS fix,
      home (its own timeout, progress every 5 s), then the achieved telemetry rates;
   4. before arming: the mission fits the envelope from the take-off point, the fallback mode fits the
      RC situation (no live pilot: LAND, said now), the virtual RC is read back by the autopilot;
   5. arming (motor interlock off first), rotor run-up (interlock on), take-off: done when within
      0.3 m of the height and |climb| < 0.3 m/s for 1 s.
-Autopilot-specific steps are in ``ardupilot`` and ``px4``.
+Autopilot-specific steps are in ``ardupilot`` and ``px4``. Servo-level output is verified live just
+before take-over (``flight``, ``actuator_check``).
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ from types import ModuleType
 
 import numpy as np
 
-from heliflight.bridge import ardupilot, px4
+from heliflight.bridge import ardupilot, px4, setup
 from heliflight.bridge.link import mavlink
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
 from heliflight.bridge.session import BridgeError, Session
@@ -103,15 +105,18 @@ def check_mission_from_takeoff(s: Session, cfg, envelope, g_m_s2: float) -> None
 
 
 def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, state: StartupState,
-        profile_name: str = "PROFILE") -> None:
-    """Steps 1-5, recording in ``state`` what was found and done; BridgeError on any failure."""
+        profile_name: str = "PROFILE", channels: dict[str, int] | None = None) -> None:
+    """Steps 1-5, recording in ``state`` what was found and done; BridgeError on any failure.
+    ``channels``: the profile's actuator channels (servo-level output: their SERVOn_FUNCTION is checked)."""
     ap = state.autopilot = connect(s, cfg)
     if cfg.virtual_rc and not (is_loopback(cfg.connect) or cfg.confirm_virtual_rc):
         raise BridgeError(f"--virtual-rc refused on {cfg.connect}: it is not a loopback link, so this may be a real "
                           f"aircraft whose pilot the virtual RC would replace; add --confirm-virtual-rc if there is "
                           f"really no transmitter (bench, SITL on another host)")
-    params = s.read_params(ap.startup_params(cfg.output), cfg.step_timeout_s) if ap.startup_params(cfg.output) else {}
-    problems = ap.param_problems(params, cfg.output)
+    names = list(dict.fromkeys(ap.startup_params(cfg.output) + setup.required_params(s.flavour, cfg.output, channels)))
+    params = s.read_params(names, cfg.step_timeout_s) if names else {}
+    known = {k: v for k, v in params.items() if v is not None}
+    problems = ap.param_problems(params, cfg.output) + setup.setup_problems(s.flavour, cfg.output, known, channels)
     if problems:
         raise BridgeError("the autopilot is not set up for this flight: " + "; ".join(problems)
                           + f". Run: heliflight setup --connect {cfg.connect} --profile {profile_name} --output {cfg.output} --apply")

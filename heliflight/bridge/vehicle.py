@@ -1,5 +1,5 @@
-"""What the bridge knows of the autopilot besides the state estimate: mode, arming, EKF, GPS, home,
-landed state, RC inputs, rotor speed and the autopilot's recent words (STATUSTEXT).
+"""What the bridge knows of the autopilot besides the state estimate: EKF, GPS, home, landed state,
+RC inputs, servo outputs, rotor speed and the autopilot's recent words (STATUSTEXT).
 
 Pure bookkeeping: ``on_message`` stores each typed message (``heliflight.bridge.link``) with its
 receive time; the start-up and safety code ask questions of it. No I/O.
@@ -11,7 +11,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from heliflight.bridge.link import (
-    EkfStatus, ExtendedSysState, GpsRaw, HomePosition, RcChannels, Rpm, StatusText, SysStatus,
+    EkfStatus, ExtendedSysState, GpsRaw, HomePosition, RcChannels, Rpm, ServoOutputRaw, StatusText, SysStatus,
 )
 
 # EKF_STATUS_FLAGS (MAVLink ardupilotmega.xml)
@@ -46,6 +46,7 @@ class VehicleStatus:
     landed_state: int | None = None
     rpm: deque = field(default_factory=lambda: deque(maxlen=64))  # (rx_s, rpm1)
     sys_status: SysStatus | None = None
+    servo: tuple[float, tuple[int, ...]] | None = None  # (rx_s, SERVO_OUTPUT_RAW pwm of channels 1..16)
     texts: deque = field(default_factory=lambda: deque(maxlen=32))  # (rx_s, severity, text)
 
     def on_message(self, msg, now_s: float) -> bool:
@@ -64,6 +65,8 @@ class VehicleStatus:
             self.rpm.append((now_s, msg.rpm1))
         elif isinstance(msg, SysStatus):
             self.sys_status = msg
+        elif isinstance(msg, ServoOutputRaw):
+            self.servo = (now_s, msg.pwm_us)
         elif isinstance(msg, StatusText):
             self.texts.append((now_s, msg.severity, msg.text))
         else:
