@@ -49,7 +49,14 @@ def _set_mode(m, custom_mode: int) -> None:
     m.mav.command_long_send(1, 1, 176, 0, 1, custom_mode, 0, 0, 0, 0, 0)
 
 
+def _setup(fw, output: str = "position") -> None:
+    res = heliflight("setup", "--connect", fw.conn(), "--profile", "xcell60_wang2019", "--output", output, "--apply",
+                     timeout_s=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
 def _fly_until_takeover(fw, tmp_path, *extra: str, duration_s: float = 60.0):
+    _setup(fw)
     log = tmp_path / "fly.log"
     proc = spawn_heliflight(*FLY, "--connect", fw.conn(), "--duration", str(duration_s), *TAKEOFF,
                             "--record", str(tmp_path / "r.hfr"), *extra, log_path=log)
@@ -148,9 +155,6 @@ def test_disarm_by_another_gcs_in_flight_is_its_own_failsafe(fleet, tmp_path):
 def test_bridge_killed_the_autopilot_takes_over(fleet, tmp_path):
     """kill -9 of the bridge: the firmware's GCS failsafe (set by heliflight setup) leaves GUIDED by itself."""
     fw = fleet["bridge_killed"]
-    setup = heliflight("setup", "--connect", fw.conn(), "--profile", "xcell60_wang2019", "--output", "position",
-                       "--apply", timeout_s=120)
-    assert setup.returncode == 0, setup.stdout + setup.stderr
     proc, log = _fly_until_takeover(fw, tmp_path)
     gcs = fw.client()
     time.sleep(1.0)
@@ -168,6 +172,12 @@ def test_bridge_killed_the_autopilot_takes_over(fleet, tmp_path):
 
 def test_checks_before_arming_and_refusals(fleet, tmp_path):
     fw = fleet["checks"]
+    # a factory-fresh autopilot: refused before arming, with what to run
+    res = heliflight(*FLY, "--connect", fw.conn(), "--arm", "--takeoff-alt", "5", "--virtual-rc", timeout_s=60)
+    out = res.stdout + res.stderr
+    assert res.returncode == 2 and "FS_GCS_ENABLE = 0" in out and "heliflight setup --connect" in out, out[-3000:]
+    assert "[bridge] arming" not in out
+    _setup(fw)
     # an unwritable record path: refused before anything is sent
     res = heliflight(*FLY, "--connect", fw.conn(), "--arm", "--record", "/nonexistent/dir/r.hfr", timeout_s=30)
     assert res.returncode == 2 and "--record" in res.stderr and "Traceback" not in res.stderr + res.stdout

@@ -134,6 +134,22 @@ def test_setup_signing_turns_signing_on_in_the_sitl():
         s.close()
 
 
+def test_setup_command_sets_up_signing_after_the_parameters(tmp_path: Path, capsys):
+    key_path = tmp_path / "k.key"
+    write_key_file(key_path)
+    key = read_key_file(key_path)
+    with Simulator(flavour="ardupilot", noise="none", speedup=2.0) as sim:
+        rc = main(["setup", "--connect", f"tcp:127.0.0.1:{sim.tcp_port}", "--profile", "xcell60_wang2019",
+                   "--output", "position", "--apply", "--signing-key", str(key_path)])
+        assert rc == 0 and "signing set up on system 1" in capsys.readouterr().out
+        s = raw_client(sim.tcp_port)
+        s.sendall(request_version(encoder(None)))
+        assert acks(s, key, 1.0)[0] == 0  # unsigned: no answer
+        s.sendall(request_version(encoder(key, link_id=3)))
+        assert acks(s, key, 1.0)[0] == 1
+        s.close()
+
+
 def test_key_files_and_cli(tmp_path: Path, capsys):
     path = tmp_path / "k.key"
     assert main(["keygen", str(path)]) == 0

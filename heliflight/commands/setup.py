@@ -16,6 +16,9 @@ def register(sub) -> None:
     p.add_argument("--apply", action="store_true",
                    help="write the parameters, upload the script, reboot if needed, and check again")
     p.add_argument("--yes", action="store_true", help="with --apply: do not ask for confirmation in a terminal")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="also send SETUP_SIGNING with this key (64 hex digits, 'heliflight keygen FILE'): from then on "
+                        "the autopilot accepts only signed messages (use a trusted link: USB or SERIAL0)")
     p.set_defaults(func=run)
 
 
@@ -37,6 +40,15 @@ def run(args) -> int:
             print("nothing applied")
             return 1
 
+    key = None
+    if args.signing_key is not None:
+        from heliflight.bridge.signing import SigningKeyError, read_key_file
+
+        try:
+            key = read_key_file(args.signing_key)
+        except SigningKeyError as exc:
+            raise UserError(f"--signing-key: {exc}") from None
+
     def open_link():
         return Link(args.connect, args.baud)
 
@@ -51,4 +63,13 @@ def run(args) -> int:
         return 1
     for p in rep.problems:
         print(f"not set up: {p}")
+    if key is not None and rep.ok:
+        from heliflight.bridge.signing import setup_signing
+
+        try:
+            sysid = setup_signing(args.connect, key, baud=args.baud)
+        except LinkError as exc:
+            print(f"heliflight setup: signing: {exc}", file=sys.stderr)
+            return 1
+        print(f"signing set up on system {sysid}: fly with --signing-key {args.signing_key}")
     return 0 if rep.ok else 1
