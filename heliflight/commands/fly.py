@@ -5,6 +5,8 @@ import gc
 import json
 import os
 
+from heliflight.commands import signing_key_flag
+
 
 def register(sub) -> None:
     p = sub.add_parser("fly", help="fly a mission on a real autopilot (or the SITL) over MAVLink")
@@ -110,14 +112,7 @@ def run(args) -> int:
         if path:
             _check_writable(flag, path)
     check_inputs(args)
-    key = None
-    if args.signing_key is not None:
-        from heliflight.bridge.signing import SigningKeyError, read_key_file
-
-        try:
-            key = read_key_file(args.signing_key)
-        except SigningKeyError as exc:
-            raise UserError(f"--signing-key: {exc}") from None
+    key = signing_key_flag(args.signing_key)
     profile = load_profile(args.profile)
     from heliflight.bridge.missions import MissionError, make_mission
 

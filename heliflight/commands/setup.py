@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import sys
 
+from heliflight.commands import signing_key_flag
+
 
 def register(sub) -> None:
     p = sub.add_parser("setup", help="show and apply the autopilot parameters (and ArduPilot Lua script) "
@@ -40,14 +42,7 @@ def run(args) -> int:
             print("nothing applied")
             return 1
 
-    key = None
-    if args.signing_key is not None:
-        from heliflight.bridge.signing import SigningKeyError, read_key_file
-
-        try:
-            key = read_key_file(args.signing_key)
-        except SigningKeyError as exc:
-            raise UserError(f"--signing-key: {exc}") from None
+    key = signing_key_flag(args.signing_key)
 
     def open_link():
         return Link(args.connect, args.baud)

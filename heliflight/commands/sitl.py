@@ -10,6 +10,7 @@ import signal
 import sys
 
 from heliflight.cli import UserError
+from heliflight.commands import signing_key_flag
 
 
 def register(sub) -> None:
@@ -72,14 +73,7 @@ def build(args):
         if os.path.exists(args.fs_dir) and not os.path.isdir(args.fs_dir):
             raise UserError(f"--fs-dir {args.fs_dir}: not a directory")
     check_inputs(args)
-    key = None
-    if args.signing_key is not None:
-        from heliflight.bridge.signing import SigningKeyError, read_key_file
-
-        try:
-            key = read_key_file(args.signing_key)
-        except SigningKeyError as exc:
-            raise UserError(f"--signing-key: {exc}") from None
+    key = signing_key_flag(args.signing_key)
     try:
         return Simulator(
             args.airframe, flavour=args.flavour, listen=args.listen or ["tcp:127.0.0.1:5760"], out=args.out,
