@@ -1,0 +1,143 @@
+"""What identification needs from a log, in one shape for every format the analysis reads.
+
+Sources per format (the readers of ``heliflight.analysis`` are used unchanged):
+- heliflight record: ``cmd.rates_sp_frd_rad_s`` vs ``est.rates_frd_rad_s``; collective = the
+  applied ``cmd.u_rad.col`` mapped to 0..1 by the profile's actuators; ``est.vel_ned_m_s.z``;
+  servo level ``cmd.u_rad.*``.
+- ArduPilot DataFlash: GUIA RollRt/PitchRt/YawRt (deg/s, the GUIDED body-rate target as received)
+  vs IMU[0] GyrX/Y/Z (rad/s); collective GUIA Thrust (GUID_OPTIONS bit 3: collective 0..1); XKF1 VD.
+- MAVLink tlog: SET_ATTITUDE_TARGET (as sent) vs ATTITUDE roll/pitch/yawspeed; LOCAL_POSITION_NED vz.
+- PX4 ULog: vehicle_rates_setpoint vs vehicle_angular_velocity; vehicle_local_position vz.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from heliflight.analysis.series import LogData
+
+AXES = ("roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A sampled signal: times (s from log start) and values (N or N x k)."""
+
+    t_s: np.ndarray
+    values: np.ndarray
+
+    @staticmethod
+    def of(t, v) -> "Channel | None":
+        t, v = np.asarray(t, float), np.asarray(v, float)
+        if len(t) < 2:
+            return None
+        order = np.argsort(t, kind="stable")
+        return Channel(t[order], v[order])
+
+    def col(self, i: int) -> "Channel":
+        return Channel(self.t_s, self.values[:, i])
+
+
+@dataclass(frozen=True)
+class IdentData:
+    """One log's identification signals (any may be None)."""
+
+    label: str
+    rate_cmd_rad_s: Channel | None = None  # N x 3 (p, q, r) commanded body rate
+    rate_meas_rad_s: Channel | None = None  # N x 3 measured body rate
+    collective01: Channel | None = None  # commanded collective 0..1
+    vel_d_m_s: Channel | None = None  # NED vertical velocity
+    servo_u_rad: Channel | None = None  # N x 4 applied [dcol, dlon, dlat, dped] (servo level)
+    servo_rates_rad_s: Channel | None = None  # N x 3 body rates on the servo-level time base
+
+
+def _cols(series, names):
+    return np.column_stack([series.cols[n] for n in names])
+
+
+def _has(series, names) -> bool:
+    return series is not None and len(series) > 1 and all(n in series.cols for n in names)
+
+
+def extract(log: LogData, amap=None) -> IdentData:
+    """Identification signals of ``log``; ``amap`` (ActuatorMap) maps a record's dcol to 0..1."""
+    S = log.series.get
+    if log.format == "record":
+        c = S("cycle")
+        rsp = [f"cmd.rates_sp_frd_rad_s.{a}" for a in "pqr"]
+        est = [f"est.rates_frd_rad_s.{a}" for a in "pqr"]
+        u = [f"cmd.u_rad.{n}" for n in ("col", "lon", "lat", "ped")]
+        cmd = Channel.of(c.t_s, _cols(c, rsp)) if _has(c, rsp) and np.isfinite(c.cols[rsp[0]]).any() else None
+        meas = Channel.of(c.t_s, _cols(c, est)) if _has(c, est) else None
+        col = None
+        if _has(c, u[:1]) and amap is not None:
+            col = Channel.of(c.t_s, [amap.thrust01_from_dcol(v) if math.isfinite(v) else math.nan
+                                     for v in c.cols[u[0]]])
+        vz = Channel.of(c.t_s, c.cols["est.vel_ned_m_s.z"]) if _has(c, ["est.vel_ned_m_s.z"]) else None
+        servo = Channel.of(c.t_s, _cols(c, u)) if _has(c, u) else None
+        return IdentData(log.label, cmd, meas, col, vz, servo, meas)
+    if log.format == "dataflash":
+        g, imu, xkf = S("GUIA"), S("IMU"), S("XKF1")
+        cmd = meas = col = vz = None
+        if _has(g, ["RollRt", "PitchRt", "YawRt"]):
+            cmd = Channel.of(g.t_s, np.radians(_cols(g, ["RollRt", "PitchRt", "YawRt"])))
+            if "Thrust" in g.cols:
+                th = g.cols["Thrust"]
+                keep = th > 0.02  # Thrust 0: the rates message had no collective (climb-rate mode idle)
+                col = Channel.of(g.t_s[keep], th[keep])
+        if _has(imu, ["GyrX", "GyrY", "GyrZ"]):
+            first = imu.cols["I"] == np.nanmin(imu.cols["I"]) if "I" in imu.cols else np.ones(len(imu), bool)
+            meas = Channel.of(imu.t_s[first], _cols(imu, ["GyrX", "GyrY", "GyrZ"])[first])
+        if _has(xkf, ["VD"]):
+            first = xkf.cols["C"] == np.nanmin(xkf.cols["C"]) if "C" in xkf.cols else np.ones(len(xkf), bool)
+            vz = Channel.of(xkf.t_s[first], xkf.cols["VD"][first])
+        return IdentData(log.label, cmd, meas, col, vz)
+    if log.format == "tlog":
+        sp, att, lp = S("SET_ATTITUDE_TARGET"), S("ATTITUDE"), S("LOCAL_POSITION_NED")
+        names = ["body_roll_rate", "body_pitch_rate", "body_yaw_rate"]
+        cmd = Channel.of(sp.t_s, _cols(sp, names)) if _has(sp, names) else None
+        col = Channel.of(sp.t_s, sp.cols["thrust"]) if _has(sp, ["thrust"]) else None
+        meas = Channel.of(att.t_s, _cols(att, ["rollspeed", "pitchspeed", "yawspeed"])) \
+            if _has(att, ["rollspeed", "pitchspeed", "yawspeed"]) else None
+        vz = Channel.of(lp.t_s, lp.cols["vz"]) if _has(lp, ["vz"]) else None
+        return IdentData(log.label, cmd, meas, col, vz)
+    if log.format == "ulog":
+        sp, av, lp = S("vehicle_rates_setpoint"), S("vehicle_angular_velocity"), S("vehicle_local_position")
+        cmd = Channel.of(sp.t_s, _cols(sp, ["roll", "pitch", "yaw"])) if _has(sp, ["roll", "pitch", "yaw"]) else None
+        xyz = ["xyz[0]", "xyz[1]", "xyz[2]"]
+        meas = Channel.of(av.t_s, _cols(av, xyz)) if _has(av, xyz) else None
+        col = Channel.of(sp.t_s, -sp.cols["thrust_body[2]"]) if _has(sp, ["thrust_body[2]"]) else None
+        vz = Channel.of(lp.t_s, lp.cols["vz"]) if _has(lp, ["vz"]) else None
+        return IdentData(log.label, cmd, meas, col, vz)
+    return IdentData(log.label)
+
+
+@dataclass(frozen=True)
+class Manoeuvre:
+    """A stretch of a log where one input leaves its hold: the excitation window (s)."""
+
+    start_s: float
+    end_s: float
+
+
+def find_manoeuvres(ch: Channel, *, threshold: float, pre_s: float = 0.5, post_s: float = 1.5,
+                    merge_gap_s: float = 1.0) -> list[Manoeuvre]:
+    """Windows where ``|value - hold|`` exceeds ``threshold`` (hold: the median), padded and merged."""
+    v = ch.values
+    ok = np.isfinite(v)
+    if ok.sum() < 2:
+        return []
+    hold = float(np.median(v[ok]))
+    active = ok & (np.abs(v - hold) > threshold)
+    if not active.any():
+        return []
+    t = ch.t_s
+    out: list[list[float]] = []
+    for ti in t[active]:
+        if out and ti - out[-1][1] <= merge_gap_s:
+            out[-1][1] = ti
+        else:
+            out.append([ti, ti])
+    return [Manoeuvre(max(t[0], a - pre_s), min(t[-1], b + post_s)) for a, b in out]
