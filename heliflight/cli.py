@@ -17,6 +17,7 @@ COMMAND_MODULES = [
     "heliflight.commands.demo",
     "heliflight.commands.analyze",
     "heliflight.commands.compare",
+    "heliflight.commands.identify",
 ]
 
 

@@ -5,3 +5,4 @@ from heliflight.control import aadrc as _aadrc  # noqa: F401,E402
 from heliflight.control import aflc as _aflc  # noqa: F401,E402
 from heliflight.control import zouhuo as _zouhuo  # noqa: F401,E402
 from heliflight.control import ppc as _ppc  # noqa: F401
+from heliflight.control import rateloop as _rateloop  # noqa: F401,E402

@@ -8,6 +8,7 @@ from heliflight.control.aflc import AFLCController
 from heliflight.control.bbs import BBSController
 from heliflight.control.zouhuo import ZouHuoController
 from heliflight.control.ppc import PPCController
+from heliflight.control.rateloop import RateLoopController
 
 FACTORIES: dict[str, Callable] = {
     "bbs-gpio": BBSController.from_profile,
@@ -16,6 +17,7 @@ FACTORIES: dict[str, Callable] = {
     "aadrc": AADRCController.from_profile,
     "zouhuo": ZouHuoController.from_profile,
     "ppc": PPCController.from_profile,
+    "rateloop": RateLoopController.from_profile,  # wraps one of the above (controllers.rateloop.law)
 }
 
 

@@ -1,0 +1,235 @@
+"""Rate-loop-aware wrapper for rates output: a law flies the autopilot's identified rate loop.
+
+In rates output the law's virtual rate controls (p*, q*, r*; seed 000 eqs. 26, 33) go to the
+autopilot's closed rate loop, which the law assumes instantaneous. On ArduCopter-heli 4.5.7 the
+identified loop (``heliflight identify``, docs/identify.md) is y = K wn^2/(s^2 + 2 zeta wn s + wn^2)
+e^(-sT) u with T = 70-95 ms and zeta = 0.23-0.25 at wn = 22-30 rad/s: around the law's attitude gain
+(k_r1 ~ 10 1/s) the delay costs ~45 deg of phase and the resonance peak 1/(2 zeta) ~ 2 brings the
+angle loop to its stability limit (the oscillation and tilt trip of the issue).
+
+Design, two parts, both from the identified model only (``controllers.rateloop`` of the profile):
+1. Damping prefilter (model inversion of the resonance): the sent command is
+   u = C(s) u* with C(s) = (s^2 + 2 zeta wn s + wn^2) / (K (s^2 + 2 zeta_d wn s + wn^2)), so the
+   autopilot's loop seen by the law becomes wn^2 / (s^2 + 2 zeta_d wn s + wn^2) e^(-sT), zeta_d = 0.7
+   (a notch at the resonance; Tischler & Remple ch. 11 equivalent systems; the standard
+   "command shaping" around a lightly damped mode).
+2. Smith predictor for the delay (Smith 1957; Astrom & Hagglund, *Advanced PID Control*, sec. 7.5):
+   the model of 1. runs without delay on the law's commands (y0); the law is handed the state
+   predicted T ahead: body rates Omega + y0(t) - y0(t - T), attitude + H(Theta) int_{t-T}^{t} y0
+   (the rotation already commanded but not yet seen), velocity and position advanced over T with
+   the last thrust direction. The law's observers then see no input-to-output lag, so they do not
+   read it as a disturbance (the GPIO's d-hat-dot terms in p*, q* are what diverged).
+The wrapped law is unchanged (composition). Bandwidth separation is checked at construction: the
+law's attitude loop k / s closed around wn^2 / (s^2 + 2 zeta_d wn s + wn^2) must keep a phase
+margin of at least ``MIN_PHASE_MARGIN_DEG`` (``angle_loop_phase_margin_deg``).
+"""
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from heliflight.profile import Arr, Map, Num, Str, register_controller_schema
+from heliflight.types import ControlCommand, Reference, StateEstimate
+
+WRAPPABLE = ("bbs-do", "bbs-gpio", "aflc", "aadrc", "zouhuo", "ppc")
+MIN_PHASE_MARGIN_DEG = 35.0
+RATELOOP_GAINS = {
+    "law": Str(WRAPPABLE),
+    "gain": Arr((3,), 0.05, 20.0),
+    "wn_rad_s": Arr((3,), 1.0, 300.0),
+    "zeta": Arr((3,), 0.02, 3.0),
+    "delay_s": Arr((3,), 0.0, 0.5),
+    "zeta_target": Num(0.3, 1.5, required=False, default=0.7),
+    "predict": Str(("smith", "none"), required=False, default="smith"),
+}
+register_controller_schema("rateloop", Map(dict(RATELOOP_GAINS)))
+
+
+def zoh_second_order(gain: float, wn: float, zeta: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH step of x' = [[0, 1], [-wn^2, -2 zeta wn]] x + [0, gain wn^2] u: (Ad 2x2, Bd 2)."""
+    if abs(zeta - 1.0) < 1e-6:
+        zeta = 1.0 + 1e-6
+    root = cmath.sqrt(zeta * zeta - 1.0)
+    l1, l2 = wn * (-zeta + root), wn * (-zeta - root)
+    e1, e2 = cmath.exp(l1 * dt_s), cmath.exp(l2 * dt_s)
+    c0 = ((l1 * e2 - l2 * e1) / (l1 - l2)).real
+    c1 = ((e1 - e2) / (l1 - l2)).real
+    ad = np.array([[c0, c1], [-wn * wn * c1, c0 - 2.0 * zeta * wn * c1]])
+    g = gain * wn * wn
+    bd = np.array([(-2.0 * zeta / wn * c1 - (ad[1, 1] - 1.0) / (wn * wn)) * g, c1 * g])
+    return ad, bd
+
+
+def angle_loop_phase_margin_deg(k_1_s: float, wn: float, zeta: float, delay_s: float = 0.0) -> float:
+    """Phase margin of L(s) = k/s * wn^2/(s^2 + 2 zeta wn s + wn^2) * e^(-s delay)."""
+    w = np.logspace(-2, 3, 4000)
+    s = 1j * w
+    L = k_1_s / s * wn * wn / (s * s + 2 * zeta * wn * s + wn * wn) * np.exp(-s * delay_s)
+    mag = np.abs(L)
+    i = int(np.argmax(mag < 1.0))
+    if mag[i] >= 1.0:
+        return -180.0
+    return float(180.0 + np.degrees(np.unwrap(np.angle(L))[i]))
+
+
+@dataclass
+class _Axis:
+    """Per-axis prefilter (notch) and delay-free model states."""
+
+    notch_x: np.ndarray
+    model_x: np.ndarray
+
+
+class RateLoopController:
+    """Wraps a rates-output law with the damping prefilter and Smith predictor described above."""
+
+    def __init__(self, inner, gain, wn_rad_s, zeta, delay_s, zeta_target: float = 0.7, predict: str = "smith",
+                 g_m_s2: float = 9.81, name: str = "rateloop"):
+        self.inner = inner
+        self.name = name
+        self.k = np.asarray(gain, float)
+        self.wn = np.asarray(wn_rad_s, float)
+        self.zeta = np.asarray(zeta, float)
+        self.delay_s = np.asarray(delay_s, float)
+        self.zeta_d = float(zeta_target)
+        self.predict = predict
+        self.g = float(g_m_s2)
+        self.measurement_delay_s = 0.0
+        self.reset()
+
+    @classmethod
+    def from_profile(cls, profile, name: str = "rateloop") -> "RateLoopController":
+        from heliflight.control.registry import make_controller
+
+        s = profile.gains(name)
+        inner = make_controller(s.law, profile)
+        ctrl = cls(inner, s.gain, s.wn_rad_s, s.zeta, s.delay_s, s.zeta_target, s.predict,
+                   g_m_s2=getattr(profile.physics, "gravity_m_s2", 9.81), name=name)
+        k_att = _attitude_gains(profile, s.law)
+        for i, ax in enumerate(("roll", "pitch")):
+            if k_att is None:
+                break
+            pm = angle_loop_phase_margin_deg(k_att[i], float(ctrl.wn[i]), ctrl.zeta_d)
+            if pm < MIN_PHASE_MARGIN_DEG:
+                from heliflight.profile import ProfileError
+                raise ProfileError(
+                    f"{profile.source_path}: controllers.{s.law} attitude gain {k_att[i]:g} 1/s ({ax}) leaves "
+                    f"{pm:.0f} deg phase margin around the identified {ax} rate loop (wn {ctrl.wn[i]:g} rad/s, "
+                    f"zeta_target {ctrl.zeta_d:g}); need >= {MIN_PHASE_MARGIN_DEG:g} deg: lower it")
+        return ctrl
+
+    # -- controller interface --------------------------------------------------------------
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.axes = [_Axis(np.zeros(2), np.zeros(2)) for _ in range(3)]
+        self._hist: list[tuple[float, np.ndarray]] = []  # (t_s, delay-free model output y0)
+        self._t_prev: float | None = None
+        self._thrust = -self.g
+        self._started = False
+
+    def set_measurement_delay(self, delay_s: float) -> None:
+        self.measurement_delay_s = float(delay_s)
+        if hasattr(self.inner, "set_measurement_delay"):
+            self.inner.set_measurement_delay(delay_s)
+
+    def feedback_applied(self, u_applied_rad) -> None:
+        if hasattr(self.inner, "feedback_applied"):
+            self.inner.feedback_applied(u_applied_rad)
+
+    def observer_status(self):
+        return self.inner.observer_status()
+
+    def __getattr__(self, k):  # diagnostics of the wrapped law (internals, observers)
+        if k == "inner":
+            raise AttributeError(k)
+        return getattr(self.inner, k)
+
+    # -- internals -----------------------------------------------------------------------
+
+    def _y0_at(self, t_s: float) -> np.ndarray:
+        """Delay-free model output at t_s (held; zero before the history)."""
+        h = self._hist
+        if not h or t_s < h[0][0]:
+            return np.zeros(3) if not h else h[0][1]
+        lo, hi = 0, len(h) - 1
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if h[mid][0] <= t_s:
+                lo = mid
+            else:
+                hi = mid - 1
+        return h[lo][1]
+
+    def _predicted(self, est: StateEstimate) -> StateEstimate:
+        t = est.t_s
+        horizon = self.delay_s + self.measurement_delay_s
+        y_now = self._hist[-1][1] if self._hist else np.zeros(3)
+        d_rates = np.array([y_now[i] - self._y0_at(t - horizon[i])[i] for i in range(3)])
+        d_body = np.zeros(3)
+        for i in range(3):  # int_{t-T}^{t} y0 (rectangles on the stored steps)
+            acc, t_end = 0.0, t
+            for th, yh in reversed(self._hist):
+                t_start = max(th, t - horizon[i])
+                if t_end > t_start:
+                    acc += yh[i] * (t_end - t_start)
+                t_end = th
+                if th <= t - horizon[i]:
+                    break
+            d_body[i] = acc
+        phi, th_, _ = est.euler_rad
+        tt, sf, cf = math.tan(th_), math.sin(phi), math.cos(phi)
+        H = np.array([[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / math.cos(th_), cf / math.cos(th_)]])
+        euler = est.euler_rad + H @ d_body
+        T = float(np.mean(horizon[:2]))
+        from heliflight.frames import rotation_body_to_ned
+        acc_ned = np.array([0.0, 0.0, self.g]) + rotation_body_to_ned(*est.euler_rad) @ np.array([0.0, 0.0, self._thrust])
+        vel = est.vel_ned_m_s + acc_ned * T
+        pos = est.pos_ned_m + est.vel_ned_m_s * T + 0.5 * acc_ned * T * T
+        return replace(est, pos_ned_m=pos, vel_ned_m_s=vel, euler_rad=euler,
+                       rates_frd_rad_s=est.rates_frd_rad_s + d_rates)
+
+    def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
+        seen = self._predicted(est) if self.predict == "smith" and self._hist else est
+        cmd = self.inner.update(seen, ref, dt_s)
+        u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)
+        if not np.all(np.isfinite(u_star)):
+            return cmd
+        if not self._started:  # start the filters in steady state at the first command
+            for i, a in enumerate(self.axes):
+                a.notch_x[:] = (u_star[i] / self.wn[i] ** 2, 0.0)
+                a.model_x[:] = (u_star[i], 0.0)
+            self._started = True
+        h = min(max(float(dt_s), 1e-4), 0.1)
+        sent = np.zeros(3)
+        y0 = np.zeros(3)
+        for i, a in enumerate(self.axes):
+            wn, z, zd = self.wn[i], self.zeta[i], self.zeta_d
+            # C(s) = 1/K (1 + 2 (zeta - zeta_d) wn s / (s^2 + 2 zeta_d wn s + wn^2)); band-pass state
+            ad, bd = zoh_second_order(1.0 / (wn * wn), wn, zd, h)
+            a.notch_x = ad @ a.notch_x + bd * u_star[i]
+            sent[i] = (u_star[i] + 2.0 * (z - zd) * wn * a.notch_x[1]) / self.k[i]
+            # delay-free model of the shaped loop: wn^2 / (s^2 + 2 zeta_d wn s + wn^2)
+            ad2, bd2 = zoh_second_order(1.0, wn, zd, h)
+            a.model_x = ad2 @ a.model_x + bd2 * u_star[i]
+            y0[i] = a.model_x[0]
+        self._hist.append((est.t_s, y0))
+        keep = est.t_s - float(np.max(self.delay_s + self.measurement_delay_s)) - 0.2
+        while len(self._hist) > 2 and self._hist[1][0] < keep:
+            self._hist.pop(0)
+        if math.isfinite(cmd.thrust_per_mass_m_s2):
+            self._thrust = float(cmd.thrust_per_mass_m_s2)
+        return replace(cmd, rates_sp_frd_rad_s=sent)
+
+
+def _attitude_gains(profile, law: str):
+    """The wrapped law's roll/pitch attitude gain (1/s) when it has one (BBS k_r1)."""
+    try:
+        s = profile.gains(law)
+    except Exception:  # noqa: BLE001 - a law without the gain: nothing to check
+        return None
+    k = s.get("k_r1") if hasattr(s, "get") else None
+    return None if k is None else [float(k[0]), float(k[1])]

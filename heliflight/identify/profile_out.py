@@ -1,0 +1,144 @@
+"""The identified profile: the base profile's YAML with the fitted values in, plus provenance.
+
+The profile loader rejects unknown keys, so provenance cannot live in the profile's mapping: it is
+written twice, as a comment block at the top of the profile (one line per value: identified from
+which log and window, VAF, 1-sigma error; or kept from the base) and as a machine-readable sidecar
+``NEW.provenance.yaml``. The closed rate loop goes into ``controllers.rateloop`` (the model knowledge
+of ``heliflight.control.rateloop``) and, as an equivalent first-order lag, into the
+``rate_loop_tau_s`` of the seed-002 laws when the base has them.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+
+import yaml
+
+from heliflight.identify.data import AXES
+from heliflight.identify.run import Identification
+
+
+def _conf(rel: float, vaf: float) -> str:
+    """A word for the confidence: high (VAF >= 90 %, 1-sigma <= 5 %), medium (>= 75 %, <= 15 %), low."""
+    if vaf >= 90 and rel <= 0.05:
+        return "high"
+    if vaf >= 75 and rel <= 0.15:
+        return "medium"
+    return "low"
+
+
+def _rel(err: float, v: float) -> float:
+    return abs(err / v) if v and math.isfinite(err) else math.inf
+
+
+def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name: str,
+                  mass_kg: float | None = None) -> tuple[dict, list[dict]]:
+    """New profile mapping and its provenance entries (key, value, source, window, vaf, stderr, confidence)."""
+    new = copy.deepcopy(base_raw)
+    new["name"] = name
+    new["description"] = f"identified by `heliflight identify` from {', '.join(ident.logs)} (base {base_name})"
+    prov: list[dict] = []
+
+    def note(path: str, value, source: str, window, vaf: float, err, conf: str) -> None:
+        prov.append({"key": path, "value": value, "status": "identified", "log": source,
+                     "window_s": [round(float(w), 3) for w in window], "vaf_pct": round(float(vaf), 2),
+                     "stderr": err, "confidence": conf})
+
+    def put(path: str, value, *rest) -> None:
+        node = new
+        keys = path.split(".")
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+        node[keys[-1]] = value
+        note(path, value, *rest)
+
+    phys_key = "physics" if base_raw.get("model") == "wang2019" else "linear_model"
+    phys = new.get(phys_key)
+    if mass_kg is not None and phys is not None:
+        phys["mass_kg"] = float(mass_kg)
+        prov.append({"key": f"{phys_key}.mass_kg", "value": float(mass_kg), "status": "given (--mass-kg)"})
+    h = ident.heave.fit if ident.heave else None
+    act = new.get("actuators")
+    if h is not None and act is not None and phys is not None:
+        cmin, cmax = float(act["collective_deg"]["min"]), float(act["collective_deg"]["max"])
+        rad_per_unit = math.radians(cmax - cmin)
+        z_col = h.z_c_m_s2 / rad_per_unit
+        trim = cmin + h.hover_collective * (cmax - cmin)
+        w = h.window_s
+        put(f"{phys_key}.z_w_1_s", round(h.z_w_1_s, 4), ident.heave.source, w, h.vaf_pct,
+            round(h.stderr.get("z_w_1_s", math.nan), 4), _conf(_rel(h.stderr.get("z_w_1_s", math.nan), h.z_w_1_s), h.vaf_pct))
+        put(f"{phys_key}.z_col_m_rad_s2", round(z_col, 3), ident.heave.source, w, h.vaf_pct,
+            round(h.stderr.get("z_c_m_s2", math.nan) / rad_per_unit, 3),
+            _conf(_rel(h.stderr.get("z_c_m_s2", math.nan), h.z_c_m_s2), h.vaf_pct))
+        put("actuators.collective_deg.trim", round(trim, 3), ident.heave.source, w, h.vaf_pct,
+            round(h.stderr.get("hover_collective", math.nan) * (cmax - cmin), 4),
+            _conf(_rel(h.stderr.get("hover_collective", math.nan), h.hover_collective), h.vaf_pct))
+    a = ident.angular.fit if ident.angular else None
+    if a is not None and phys is not None:
+        vaf = min(a.vaf_pct)
+        put(f"{phys_key}.a_matrix_1_s", [[round(float(v), 4) for v in row] for row in a.a_1_s], ident.angular.source,
+            a.window_s, vaf, [[round(float(v), 4) for v in row] for row in a.stderr_a], "medium" if vaf >= 75 else "low")
+        put(f"{phys_key}.b_matrix_1_s2", [[round(float(v), 3) for v in row] for row in a.b_1_s2], ident.angular.source,
+            a.window_s, vaf, [[round(float(v), 3) for v in row] for row in a.stderr_b], "medium" if vaf >= 75 else "low")
+    fits = {ax: ident.axes[ax].fit for ax in AXES if ax in ident.axes and ident.axes[ax].fit is not None}
+    if fits:
+        ctrl = new.setdefault("controllers", {})
+        rl = ctrl.setdefault("rateloop", {"law": "bbs-do"})
+        defaults = {"gain": 1.0, "wn_rad_s": 30.0, "zeta": 0.7, "delay_s": 0.05}
+        for key in defaults:
+            vals = [defaults[key]] * 3
+            for i, ax in enumerate(AXES):
+                if ax in fits:
+                    vals[i] = round(float(getattr(fits[ax], key)), 4)
+            rl[key] = vals
+        for i, ax in enumerate(AXES):
+            f = fits.get(ax)
+            vval = ident.axes[ax].validation_vaf_pct
+            if f is None:
+                prov.append({"key": f"controllers.rateloop.*[{i}]", "status": "default (not identified)",
+                             "why": ident.axes[ax].problem if ax in ident.axes else "axis not requested"})
+                continue
+            for key in defaults:
+                err = f.stderr.get(key if key != "delay_s" else "delay_s", math.nan)
+                note(f"controllers.rateloop.{key}[{i}]", round(float(getattr(f, key)), 4), ident.axes[ax].source,
+                    f.window_s, f.vaf_pct, round(float(err), 4),
+                    _conf(_rel(err, getattr(f, key)) if key != "delay_s" else 0.0, f.vaf_pct))
+            prov[-1]["validation_vaf_pct"] = None if vval is None else round(vval, 2)
+        for law in ("aflc", "aadrc"):
+            if law in ctrl:
+                taus = list(ctrl[law].get("rate_loop_tau_s", [0.04, 0.04, 0.08]))
+                for i, ax in enumerate(AXES):
+                    if ax in fits:
+                        taus[i] = round(min(1.0, fits[ax].lag_s), 4)
+                ctrl[law]["rate_loop_tau_s"] = taus
+                prov.append({"key": f"controllers.{law}.rate_loop_tau_s", "value": taus, "status": "identified",
+                             "derived_from": "controllers.rateloop: delay_s + 2 zeta / wn per axis"})
+    touched = {p["key"].split("[")[0] for p in prov}
+    for sect in (phys_key,):
+        for k in (new.get(sect) or {}):
+            if f"{sect}.{k}" not in touched:
+                prov.append({"key": f"{sect}.{k}", "status": f"from base {base_name} (not identified)"})
+    return new, prov
+
+
+def write_profile(new: dict, prov: list[dict], out: Path, command_line: str) -> Path:
+    """Write the profile (provenance comment block on top) and ``<out stem>.provenance.yaml``."""
+    lines = [f"# Identified profile, written by: {command_line}",
+             "# Provenance of every model value (machine-readable: the .provenance.yaml beside this file):"]
+    for p in prov:
+        if p.get("status") == "identified" and "log" in p:
+            lines.append(f"#   {p['key']} = {p['value']}: {p['log']} window {p['window_s'][0]}-{p['window_s'][1]} s, "
+                         f"VAF {p['vaf_pct']} %, 1-sigma {p['stderr']}, confidence {p['confidence']}"
+                         + (f", validation VAF {p['validation_vaf_pct']} %" if p.get("validation_vaf_pct") is not None
+                            else ""))
+        else:
+            extra = p.get("why") or p.get("derived_from") or ""
+            lines.append(f"#   {p['key']}: {p['status']}" + (f" ({extra})" if extra else ""))
+    body = yaml.safe_dump(new, sort_keys=False, default_flow_style=None, width=110)
+    out = Path(out)
+    out.write_text("\n".join(lines) + "\n" + body)
+    side = out.with_suffix(".provenance.yaml")
+    side.write_text(yaml.safe_dump({"profile": out.name, "command": command_line, "values": prov},
+                                   sort_keys=False, width=110))
+    return side

@@ -1,0 +1,182 @@
+"""Identification of a set of logs: find the manoeuvres, fit each model, validate on the rest.
+
+Per axis the manoeuvre with the largest command excursion is the fit window; every other
+manoeuvre of that axis (any log) is a validation the fitted model did not see (VAF of the
+prediction). Pure: LogData in, ``Identification`` out (no files written here).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heliflight.identify.data import AXES, Channel, IdentData, Manoeuvre, find_manoeuvres
+from heliflight.identify.fit import (AngularFit, HeaveFit, RateLoopFit, fit_angular, fit_heave, fit_rate_loop,
+                                     predict_rate_loop, simulate_heave, vaf_pct)
+
+RATE_THRESHOLD_RAD_S = 0.05  # a rate command this far from its hold is a manoeuvre
+COLLECTIVE_THRESHOLD = 0.02  # collective 0..1 excursion that is a heave manoeuvre
+
+
+@dataclass
+class Trace:
+    """Measured vs predicted over one window, for plots and the report."""
+
+    label: str
+    t_s: np.ndarray
+    command: tuple[np.ndarray, np.ndarray]  # (t, u)
+    measured: np.ndarray
+    predicted: np.ndarray
+    vaf_pct: float
+    role: str  # fit | validation
+
+
+@dataclass
+class AxisResult:
+    axis: str
+    fit: RateLoopFit | None = None
+    source: str = ""
+    validations: list[Trace] = field(default_factory=list)
+    traces: list[Trace] = field(default_factory=list)
+    problem: str | None = None
+
+    @property
+    def validation_vaf_pct(self) -> float | None:
+        v = [t.vaf_pct for t in self.validations]
+        return min(v) if v else None
+
+
+@dataclass
+class HeaveResult:
+    fit: HeaveFit | None = None
+    source: str = ""
+    traces: list[Trace] = field(default_factory=list)
+    problem: str | None = None
+
+
+@dataclass
+class AngularResult:
+    fit: AngularFit | None = None
+    source: str = ""
+    problem: str | None = None
+
+
+@dataclass
+class Identification:
+    output: str
+    axes: dict[str, AxisResult] = field(default_factory=dict)
+    heave: HeaveResult | None = None
+    angular: AngularResult | None = None
+    logs: list[str] = field(default_factory=list)
+
+
+def _windows(data: list[IdentData], pick, threshold: float) -> list[tuple[IdentData, Manoeuvre, float]]:
+    out = []
+    for d in data:
+        ch = pick(d)
+        if ch is None:
+            continue
+        for m in find_manoeuvres(ch, threshold=threshold):
+            inside = (ch.t_s >= m.start_s) & (ch.t_s <= m.end_s)
+            out.append((d, m, float(np.ptp(ch.values[inside])) if inside.any() else 0.0))
+    return out
+
+
+def _rate_trace(fit: RateLoopFit, cmd: Channel, meas: Channel, m: Manoeuvre, label: str, role: str) -> Trace:
+    inside = (meas.t_s >= m.start_s) & (meas.t_s <= m.end_s) & np.isfinite(meas.values)
+    t, y = meas.t_s[inside], meas.values[inside]
+    cm = (cmd.t_s >= m.start_s - 1.0) & (cmd.t_s <= m.end_s)
+    # validation: the hold bias is the measured mean before the manoeuvre starts (trim, not dynamics)
+    pre = (meas.t_s >= m.start_s - 0.5) & (meas.t_s < m.start_s + 0.25)
+    bias = fit.bias_rad_s if role == "fit" or not pre.any() else float(np.mean(meas.values[pre])) - \
+        fit.gain * float(cmd.values[cm][0])
+    y_hat = predict_rate_loop(fit, cmd.t_s[cm], cmd.values[cm], t, bias=bias)
+    return Trace(label, t, (cmd.t_s[cm], cmd.values[cm]), y, y_hat, vaf_pct(y, y_hat), role)
+
+
+def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str, ...] = (*AXES, "heave"),
+                  order: int = 2) -> Identification:
+    """Fit every requested axis from the logs' manoeuvres (rates: rate loop; heave; actuators: A, B)."""
+    res = Identification(output, logs=[d.label for d in data])
+    for i, axis in enumerate(AXES):
+        if axis not in axes:
+            continue
+        ar = AxisResult(axis)
+        res.axes[axis] = ar
+        if output != "rates":
+            continue
+        wins = _windows(data, lambda d: d.rate_cmd_rad_s.col(i) if d.rate_cmd_rad_s is not None
+                        and d.rate_meas_rad_s is not None else None, RATE_THRESHOLD_RAD_S)
+        if not wins:
+            ar.problem = f"no {axis}-rate manoeuvre (command excursion > {RATE_THRESHOLD_RAD_S} rad/s) in the logs"
+            continue
+        best = max(range(len(wins)), key=lambda k: wins[k][2])
+        d, m, _ = wins[best]
+        cmd, meas = d.rate_cmd_rad_s.col(i), d.rate_meas_rad_s.col(i)
+        try:
+            ar.fit = fit_rate_loop(cmd.t_s, cmd.values, meas.t_s, meas.values, axis=axis, order=order,
+                                   window_s=(m.start_s, m.end_s))
+        except ValueError as exc:
+            ar.problem = str(exc)
+            continue
+        ar.source = d.label
+        ar.traces.append(_rate_trace(ar.fit, cmd, meas, m, f"{d.label} {m.start_s:.1f}-{m.end_s:.1f} s", "fit"))
+        for k, (dv, mv, _) in enumerate(wins):
+            if k == best:
+                continue
+            tr = _rate_trace(ar.fit, dv.rate_cmd_rad_s.col(i), dv.rate_meas_rad_s.col(i), mv,
+                             f"{dv.label} {mv.start_s:.1f}-{mv.end_s:.1f} s", "validation")
+            ar.validations.append(tr)
+            ar.traces.append(tr)
+    if "heave" in axes:
+        res.heave = _heave(data)
+    if output == "actuators":
+        res.angular = _angular(data)
+    return res
+
+
+def _heave(data: list[IdentData]) -> HeaveResult:
+    hr = HeaveResult()
+    wins = [w for w in _windows(data, lambda d: d.collective01 if d.vel_d_m_s is not None else None,
+                                COLLECTIVE_THRESHOLD)]
+    if not wins:
+        hr.problem = f"no collective manoeuvre (excursion > {COLLECTIVE_THRESHOLD}) with vertical velocity"
+        return hr
+    # fit on every collective manoeuvre of the log with the largest one, joined (one window)
+    best = max(range(len(wins)), key=lambda k: wins[k][2])
+    d = wins[best][0]
+    mine = [m for dd, m, _ in wins if dd is d]
+    window = (min(m.start_s for m in mine), max(m.end_s for m in mine))
+    col, vz = d.collective01, d.vel_d_m_s
+    try:
+        hr.fit = fit_heave(col.t_s, col.values, vz.t_s, vz.values, window_s=window)
+    except ValueError as exc:
+        hr.problem = str(exc)
+        return hr
+    hr.source = d.label
+    inside = (vz.t_s >= window[0]) & (vz.t_s <= window[1]) & np.isfinite(vz.values)
+    t, y = vz.t_s[inside], vz.values[inside]
+    f = hr.fit
+    y_hat = simulate_heave(col.t_s, col.values, t, z_w_1_s=f.z_w_1_s, z_c_m_s2=f.z_c_m_s2,
+                           hover_collective=f.hover_collective, delay_s=f.delay_s, w0_m_s=float(y[0]))
+    hr.traces.append(Trace(f"{d.label} {window[0]:.1f}-{window[1]:.1f} s", t, (col.t_s, col.values), y, y_hat,
+                           vaf_pct(y, y_hat), "fit"))
+    return hr
+
+
+def _angular(data: list[IdentData]) -> AngularResult:
+    ar = AngularResult()
+    for d in data:
+        if d.servo_u_rad is None or d.servo_rates_rad_s is None:
+            continue
+        u = d.servo_u_rad
+        if not np.isfinite(u.values).all(axis=1).any() or np.ptp(np.nan_to_num(u.values[:, 1:3])) <= 0:
+            continue
+        try:
+            ar.fit = fit_angular(u.t_s, d.servo_rates_rad_s.values, u.values)
+            ar.source = d.label
+            return ar
+        except ValueError as exc:
+            ar.problem = str(exc)
+    ar.problem = ar.problem or "no servo-level (actuators output) record with cyclic excitation"
+    return ar
