@@ -287,6 +287,10 @@ class Bridge:
             target_mode=self.state.autopilot.TAKEOVER_MODE,
             t_stream0=self.estimator.position_time_s, last_t=self.estimator.position_time_s,
         )
+        if f.ctrl is not None and mission.excitation is not None:
+            from heliflight.bridge.excitation import ExcitedLaw
+
+            f.ctrl = ExcitedLaw(f.ctrl, mission.excitation)
         if f.ctrl is not None and cfg.input_delay_s > 0 and hasattr(f.ctrl, "set_measurement_delay"):
             f.ctrl.set_measurement_delay(cfg.input_delay_s)
         if cfg.lockstep:

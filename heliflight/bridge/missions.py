@@ -152,17 +152,32 @@ class Mission:
     name: str
     trajectory: Trajectory
     duration_s: float
+    excitation: object = None  # heliflight.bridge.excitation.Excitation of an identify mission
 
 
 def make_mission(name: str, start_ned_m, start_yaw_rad: float, duration_s: float | None = None,
                  yaw: str = "auto") -> Mission:
-    """Mission ``name`` (hover | figure8 | circle | a waypoint file) starting at ``start_ned_m``.
+    """Mission ``name`` (hover | figure8 | circle | identify[:axes] | a waypoint file) at ``start_ned_m``.
+
+    identify[:roll,pitch,yaw,heave]: hover with the excitation of ``heliflight.bridge.excitation``.
 
     yaw: "current" holds the current heading as the yaw reference origin, "mission" keeps the
     mission's own yaw (the paper's figure eight: yaw 0 = north); "auto" = mission for figure8,
     current otherwise.
     """
     start = np.asarray(start_ned_m, dtype=float)
+    if name == "identify" or name.startswith("identify:"):
+        from heliflight.bridge.excitation import make_excitation, parse_axes
+
+        try:
+            exc = make_excitation(parse_axes(name))
+        except ValueError as err:
+            raise MissionError(str(err)) from None
+        traj = starting_at(Hover(), start, start_yaw_rad)
+        dur = exc.duration_s if duration_s is None else float(duration_s)
+        if not (math.isfinite(dur) and dur > 0):
+            raise MissionError(f"mission duration must be positive and finite, got {dur}")
+        return Mission(name, traj, dur, exc)
     if name in BUILTIN:
         keep_mission_yaw = yaw == "mission" or (yaw == "auto" and name == "figure8")
         base = {"hover": Hover(), "figure8": ClimbingFigureEight(), "circle": Circle()}[name]

@@ -12,7 +12,7 @@ def register(sub) -> None:
     p.add_argument("--connect", required=True,
                    help="udpin:0.0.0.0:14550 | udpout:HOST:PORT | tcp:HOST:PORT | serial device (/dev/ttyACM0)")
     p.add_argument("--baud", type=int, default=921600, help="serial baud rate (default 921600)")
-    p.add_argument("--mission", default="figure8", help="hover | figure8 | circle | waypoint file (.yaml/.csv)")
+    p.add_argument("--mission", default="figure8", help="hover | figure8 | circle | identify[:roll,pitch,yaw,heave] | waypoint file (.yaml/.csv)")
     p.add_argument("--duration", type=float, default=None, help="mission duration in s (default: the mission's)")
     p.add_argument("--output", choices=("rates", "actuators", "position"), default="rates",
                    help="rates: SET_ATTITUDE_TARGET; actuators: servo level; position: autopilot's own controller")
