@@ -1,12 +1,12 @@
 """`heliflight identify`: fits recover known parameters; the firmware's rate loop from the shared log."""
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from heliflight.bridge.excitation import ExcitedLaw, make_excitation, parse_axes
 from heliflight.bridge.missions import MissionError, make_mission
@@ -120,7 +120,7 @@ def test_firmware_rate_loop_from_the_shared_dataflash_log(tmp_path):
     assert p.physics.z_w_1_s < 0 and p.physics.z_col_m_rad_s2 < 0
     text = out.read_text()
     assert "# Provenance" in text and "VAF" in text and "from base xcell60_wang2019 (not identified)" in text
-    side = yaml.safe_load(out.with_suffix(".provenance.yaml").read_text())
+    side = json.loads(out.with_suffix(".provenance.json").read_text())
     keys = {v["key"]: v for v in side["values"]}
     assert keys["controllers.rateloop.delay_s[1]"]["vaf_pct"] >= 95.0
     assert keys["controllers.rateloop.wn_rad_s[0]"]["log"] == FW_BIN.name

@@ -3,13 +3,14 @@
 The profile loader rejects unknown keys, so provenance cannot live in the profile's mapping: it is
 written twice, as a comment block at the top of the profile (one line per value: identified from
 which log and window, VAF, 1-sigma error; or kept from the base) and as a machine-readable sidecar
-``NEW.provenance.yaml``. The closed rate loop goes into ``controllers.rateloop`` (the model knowledge
+``NEW.provenance.json``. The closed rate loop goes into ``controllers.rateloop`` (the model knowledge
 of ``heliflight.control.rateloop``) and, as an equivalent first-order lag, into the
 ``rate_loop_tau_s`` of the seed-002 laws when the base has them.
 """
 from __future__ import annotations
 
 import copy
+import json
 import math
 from pathlib import Path
 
@@ -125,7 +126,7 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
 def write_profile(new: dict, prov: list[dict], out: Path, command_line: str) -> Path:
     """Write the profile (provenance comment block on top) and ``<out stem>.provenance.yaml``."""
     lines = [f"# Identified profile, written by: {command_line}",
-             "# Provenance of every model value (machine-readable: the .provenance.yaml beside this file):"]
+             "# Provenance of every model value (machine-readable: the .provenance.json beside this file):"]
     for p in prov:
         if p.get("status") == "identified" and "log" in p:
             lines.append(f"#   {p['key']} = {p['value']}: {p['log']} window {p['window_s'][0]}-{p['window_s'][1]} s, "
@@ -138,7 +139,6 @@ def write_profile(new: dict, prov: list[dict], out: Path, command_line: str) -> 
     body = yaml.safe_dump(new, sort_keys=False, default_flow_style=None, width=110)
     out = Path(out)
     out.write_text("\n".join(lines) + "\n" + body)
-    side = out.with_suffix(".provenance.yaml")
-    side.write_text(yaml.safe_dump({"profile": out.name, "command": command_line, "values": prov},
-                                   sort_keys=False, width=110))
+    side = out.with_suffix(".provenance.json")  # not *.yaml: profile folders are globbed for profiles
+    side.write_text(json.dumps({"profile": out.name, "command": command_line, "values": prov}, indent=1) + "\n")
     return side
