@@ -13,6 +13,8 @@
 #   controllers.rateloop.zeta[1] = 0.2266: ardupilot_heli_sitl_flight.bin window 22.668-26.628 s, VAF 98.8 %, 1-sigma 0.0096, confidence high
 #   controllers.rateloop.delay_s[1] = 0.095: ardupilot_heli_sitl_flight.bin window 22.668-26.628 s, VAF 98.8 %, 1-sigma 0.0022, confidence high
 #   controllers.rateloop.*[2]: default (not identified) (no yaw-rate manoeuvre (command excursion > 0.05 rad/s) in the logs)
+#   controllers.bbs-do.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified roll/pitch rate loop)
+#   controllers.bbs-gpio.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified roll/pitch rate loop)
 #   controllers.aflc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
 #   controllers.aadrc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
 #   physics.gravity_m_s2: from base xcell60_wang2019 (not identified)
@@ -63,7 +65,7 @@ controllers:
     k_r: 2.0
     k_p1: [3.8, 3.9]
     k_v1: [1.3, 1.2]
-    k_r1: [10.0, 9.5]
+    k_r1: [5.7, 4.3]
     k_omega1: [13.0, 14.0]
     gpio_gains:
       d1: [10, 49, 118, 159, 114, 34]
@@ -79,7 +81,7 @@ controllers:
     k_r: 3.0
     k_p1: [3.9, 4.0]
     k_v1: [1.4, 1.3]
-    k_r1: [10.1, 9.6]
+    k_r1: [5.7, 4.3]
     k_omega1: [13.2, 14.2]
     do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]
   aflc:

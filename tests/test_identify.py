@@ -11,7 +11,7 @@ import pytest
 from heliflight.bridge.excitation import ExcitedLaw, make_excitation, parse_axes
 from heliflight.bridge.missions import MissionError, make_mission
 from heliflight.cli import main
-from heliflight.control.rateloop import angle_loop_phase_margin_deg, zoh_second_order
+from heliflight.control.rateloop import angle_loop_phase_margin_deg, max_attitude_gain, zoh_second_order
 from heliflight.identify.data import Channel, find_manoeuvres
 from heliflight.identify.fit import (fit_angular, fit_heave, fit_rate_loop, simulate_heave, simulate_rate_loop,
                                      vaf_pct)
@@ -114,6 +114,8 @@ def test_firmware_rate_loop_from_the_shared_dataflash_log(tmp_path):
     assert 15 <= rl.wn_rad_s[0] <= 40 and 15 <= rl.wn_rad_s[1] <= 35
     assert 0.1 <= rl.zeta[0] <= 0.4 and 0.1 <= rl.zeta[1] <= 0.4
     assert p.physics.mass_kg == 4.54
+    k_r1 = p.gains("bbs-do").k_r1  # lowered for 60 deg phase margin around the identified loops
+    assert 5.0 <= k_r1[0] <= 6.0 and 4.0 <= k_r1[1] <= 4.6
     # hover collective ~0.50 (the issue): trim deg = min + 0.50 (max - min)
     c = p.actuators.collective_deg
     assert (c.trim - c.min) / (c.max - c.min) == pytest.approx(0.50, abs=0.02)
@@ -212,6 +214,8 @@ def test_bandwidth_separation_check():
     # the issue's observation: an angle loop of ~10 1/s around the firmware's delayed pitch loop is unstable
     assert angle_loop_phase_margin_deg(9.5, 22.4, 0.227, 0.095) < 0
     assert angle_loop_phase_margin_deg(9.5, 22.4, 0.7) > 45  # with the prefilter and the delay predicted
+    k = max_attitude_gain(22.4, 0.227, 0.095, 60.0)
+    assert 4.0 < k < 4.6 and angle_loop_phase_margin_deg(k, 22.4, 0.227, 0.095) == pytest.approx(60.0, abs=0.5)
 
 
 def test_excited_law_adds_to_the_hold():

@@ -19,9 +19,15 @@ Design, two parts, both from the identified model only (``controllers.rateloop``
    (the rotation already commanded but not yet seen), velocity and position advanced over T with
    the last thrust direction. The law's observers then see no input-to-output lag, so they do not
    read it as a disturbance (the GPIO's d-hat-dot terms in p*, q* are what diverged).
-The wrapped law is unchanged (composition). Bandwidth separation is checked at construction: the
-law's attitude loop k / s closed around wn^2 / (s^2 + 2 zeta_d wn s + wn^2) must keep a phase
-margin of at least ``MIN_PHASE_MARGIN_DEG`` (``angle_loop_phase_margin_deg``).
+The wrapped law is unchanged (composition). Bandwidth separation is checked at construction,
+conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
+law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
+margin of at least ``MIN_PHASE_MARGIN_DEG`` (``angle_loop_phase_margin_deg``). The firmware's loop
+is not linear (GUIDED body rates are integrated into an attitude target that its angle P then
+chases, behind ATC_ACCEL_*_MAX slew limits: AC_AttitudeControl::input_rate_bf_roll_pitch_yaw),
+so the predictor's nominal gain in margin is not relied on: measured, k_r1 = 10 diverged with
+the prefilter and predictor, k_r1 = 4 held (docs/identify.md). ``heliflight identify`` lowers the
+BBS laws' k_r1 to ``max_attitude_gain`` (60 deg) when writing a profile.
 """
 from __future__ import annotations
 
@@ -35,7 +41,8 @@ from heliflight.profile import Arr, Map, Num, Str, register_controller_schema
 from heliflight.types import ControlCommand, Reference, StateEstimate
 
 WRAPPABLE = ("bbs-do", "bbs-gpio", "aflc", "aadrc", "zouhuo", "ppc")
-MIN_PHASE_MARGIN_DEG = 35.0
+MIN_PHASE_MARGIN_DEG = 45.0
+PROFILE_PHASE_MARGIN_DEG = 60.0  # what `heliflight identify` designs k_r1 for
 RATELOOP_GAINS = {
     "law": Str(WRAPPABLE),
     "gain": Arr((3,), 0.05, 20.0),
@@ -75,6 +82,18 @@ def angle_loop_phase_margin_deg(k_1_s: float, wn: float, zeta: float, delay_s: f
     return float(180.0 + np.degrees(np.unwrap(np.angle(L))[i]))
 
 
+def max_attitude_gain(wn: float, zeta: float, delay_s: float, pm_deg: float = PROFILE_PHASE_MARGIN_DEG) -> float:
+    """Largest k (1/s) with ``angle_loop_phase_margin_deg(k, wn, zeta, delay_s) >= pm_deg`` (bisection)."""
+    lo, hi = 0.01, 200.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if angle_loop_phase_margin_deg(mid, wn, zeta, delay_s) >= pm_deg:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 @dataclass
 class _Axis:
     """Per-axis prefilter (notch) and delay-free model states."""
@@ -112,13 +131,14 @@ class RateLoopController:
         for i, ax in enumerate(("roll", "pitch")):
             if k_att is None:
                 break
-            pm = angle_loop_phase_margin_deg(k_att[i], float(ctrl.wn[i]), ctrl.zeta_d)
+            pm = angle_loop_phase_margin_deg(k_att[i], float(ctrl.wn[i]), float(ctrl.zeta[i]), float(ctrl.delay_s[i]))
             if pm < MIN_PHASE_MARGIN_DEG:
                 from heliflight.profile import ProfileError
                 raise ProfileError(
                     f"{profile.source_path}: controllers.{s.law} attitude gain {k_att[i]:g} 1/s ({ax}) leaves "
                     f"{pm:.0f} deg phase margin around the identified {ax} rate loop (wn {ctrl.wn[i]:g} rad/s, "
-                    f"zeta_target {ctrl.zeta_d:g}); need >= {MIN_PHASE_MARGIN_DEG:g} deg: lower it")
+                    f"zeta {ctrl.zeta[i]:g}, delay {ctrl.delay_s[i]:g} s); need >= {MIN_PHASE_MARGIN_DEG:g} deg: "
+                    f"lower it to <= {max_attitude_gain(ctrl.wn[i], ctrl.zeta[i], ctrl.delay_s[i], MIN_PHASE_MARGIN_DEG):.1f}")
         return ctrl
 
     # -- controller interface --------------------------------------------------------------

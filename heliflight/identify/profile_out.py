@@ -106,6 +106,20 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
                     f.window_s, f.vaf_pct, round(float(err), 4),
                     _conf(_rel(err, getattr(f, key)) if key != "delay_s" else 0.0, f.vaf_pct))
             prov[-1]["validation_vaf_pct"] = None if vval is None else round(vval, 2)
+        from heliflight.control.rateloop import PROFILE_PHASE_MARGIN_DEG, max_attitude_gain
+
+        for law in ("bbs-do", "bbs-gpio"):  # bandwidth separation against the identified loop
+            if law in ctrl and "k_r1" in ctrl[law]:
+                k = [float(v) for v in ctrl[law]["k_r1"]]
+                for i, ax in enumerate(AXES[:2]):
+                    if ax in fits:
+                        f = fits[ax]
+                        k_max = math.floor(10 * max_attitude_gain(f.wn_rad_s, f.zeta, f.delay_s)) / 10
+                        k[i] = min(k[i], k_max)
+                ctrl[law]["k_r1"] = k
+                prov.append({"key": f"controllers.{law}.k_r1", "value": k, "status": "derived",
+                             "derived_from": f"<= the largest attitude gain with {PROFILE_PHASE_MARGIN_DEG:g} deg "
+                                             "phase margin around the identified roll/pitch rate loop"})
         for law in ("aflc", "aadrc"):
             if law in ctrl:
                 taus = list(ctrl[law].get("rate_loop_tau_s", [0.04, 0.04, 0.08]))
