@@ -51,6 +51,7 @@ class IdentData:
     vel_d_m_s: Channel | None = None  # NED vertical velocity
     servo_u_rad: Channel | None = None  # N x 4 applied [dcol, dlon, dlat, dped] (servo level)
     servo_rates_rad_s: Channel | None = None  # N x 3 body rates on the servo-level time base
+    schedule: dict | None = None  # axis -> [Manoeuvre] of an identify mission's known excitation
 
 
 def _cols(series, names):
@@ -77,7 +78,7 @@ def extract(log: LogData, amap=None) -> IdentData:
                                      for v in c.cols[u[0]]])
         vz = Channel.of(c.t_s, c.cols["est.vel_ned_m_s.z"]) if _has(c, ["est.vel_ned_m_s.z"]) else None
         servo = Channel.of(c.t_s, _cols(c, u)) if _has(c, u) else None
-        return IdentData(log.label, cmd, meas, col, vz, servo, meas)
+        return IdentData(log.label, cmd, meas, col, vz, servo, meas, _schedule(str(log.meta.get("mission", ""))))
     if log.format == "dataflash":
         g, imu, xkf = S("GUIA"), S("IMU"), S("XKF1")
         cmd = meas = col = vz = None
@@ -114,6 +115,22 @@ def extract(log: LogData, amap=None) -> IdentData:
     return IdentData(log.label)
 
 
+def _schedule(mission: str, pre_s: float = 0.5, post_s: float = 1.5) -> dict | None:
+    """The excitation windows of an ``identify[:axes]`` mission record (mission time), per axis."""
+    if not (mission == "identify" or mission.startswith("identify:")):
+        return None
+    from heliflight.bridge.excitation import make_excitation, parse_axes
+
+    try:
+        exc = make_excitation(parse_axes(mission))
+    except ValueError:
+        return None
+    out: dict = {}
+    for axis, _kind, t0, t1 in exc.manoeuvres():
+        out.setdefault(axis, []).append(Manoeuvre(t0 - pre_s, t1 + post_s))
+    return out
+
+
 @dataclass(frozen=True)
 class Manoeuvre:
     """A stretch of a log where one input leaves its hold: the excitation window (s)."""
@@ -122,15 +139,19 @@ class Manoeuvre:
     end_s: float
 
 
-def find_manoeuvres(ch: Channel, *, threshold: float, pre_s: float = 0.5, post_s: float = 1.5,
-                    merge_gap_s: float = 1.0) -> list[Manoeuvre]:
-    """Windows where ``|value - hold|`` exceeds ``threshold`` (hold: the median), padded and merged."""
+def find_manoeuvres(ch: Channel, *, threshold: float, relative: float = 0.0, pre_s: float = 0.5,
+                    post_s: float = 1.5, merge_gap_s: float = 1.0) -> list[Manoeuvre]:
+    """Windows where ``|value - hold|`` exceeds ``max(threshold, relative * peak)`` (hold: the
+    median; peak: the largest excursion; ``relative`` keeps a law's own hold activity out of the
+    excitation windows), padded and merged."""
     v = ch.values
     ok = np.isfinite(v)
     if ok.sum() < 2:
         return []
     hold = float(np.median(v[ok]))
-    active = ok & (np.abs(v - hold) > threshold)
+    dev = np.abs(v - hold)
+    threshold = max(threshold, relative * float(np.max(dev[ok])))
+    active = ok & (dev > threshold)
     if not active.any():
         return []
     t = ch.t_s

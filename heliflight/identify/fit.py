@@ -173,11 +173,16 @@ def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 
         return least_squares(lambda x: model(x, delay) - meas, start, bounds=(lo, hi), method="trf",
                              x_scale="jac", max_nfev=200)
 
+    # two starts (well damped; ringing near 5 Hz, as ArduPilot's heli loops) against local optima
+    starts = [x0] if order == 1 else [x0, [1.0, 30.0, 0.25, 0.0]]
     best = None
-    for delay in np.arange(0.0, max_delay_s + 1e-9, 0.01):
-        r = solve(delay, x0 if best is None else best[1].x)
-        if best is None or r.cost < best[1].cost:
-            best = (delay, r)
+    for start in starts:
+        prev = None
+        for delay in np.arange(0.0, max_delay_s + 1e-9, 0.01):
+            r = solve(delay, start if prev is None else prev.x)
+            prev = r
+            if best is None or r.cost < best[1].cost:
+                best = (delay, r)
     d0 = best[0]
     profile_d, profile_s = [], []
     for delay in np.arange(max(0.0, d0 - 0.009), d0 + 0.0091, 0.001):

@@ -16,6 +16,7 @@ from heliflight.identify.fit import (AngularFit, HeaveFit, RateLoopFit, fit_angu
 
 RATE_THRESHOLD_RAD_S = 0.05  # a rate command this far from its hold is a manoeuvre
 COLLECTIVE_THRESHOLD = 0.02  # collective 0..1 excursion that is a heave manoeuvre
+RELATIVE_THRESHOLD = 0.5  # ... and at least this fraction of the log's largest excursion on that input
 
 
 @dataclass
@@ -70,13 +71,20 @@ class Identification:
     logs: list[str] = field(default_factory=list)
 
 
-def _windows(data: list[IdentData], pick, threshold: float) -> list[tuple[IdentData, Manoeuvre, float]]:
+def _windows(data: list[IdentData], pick, threshold: float, axis: str) -> list[tuple[IdentData, Manoeuvre, float]]:
+    """(log, window, command excursion) of every manoeuvre on ``axis``: an identify mission's known
+    schedule (cut at the end of the record), else found in the command."""
     out = []
     for d in data:
         ch = pick(d)
         if ch is None:
             continue
-        for m in find_manoeuvres(ch, threshold=threshold):
+        if d.schedule is not None:
+            found = [Manoeuvre(m.start_s, min(m.end_s, float(ch.t_s[-1]))) for m in d.schedule.get(axis, [])
+                     if m.start_s + 1.0 < ch.t_s[-1]]
+        else:
+            found = find_manoeuvres(ch, threshold=threshold, relative=RELATIVE_THRESHOLD)
+        for m in found:
             inside = (ch.t_s >= m.start_s) & (ch.t_s <= m.end_s)
             out.append((d, m, float(np.ptp(ch.values[inside])) if inside.any() else 0.0))
     return out
@@ -86,11 +94,9 @@ def _rate_trace(fit: RateLoopFit, cmd: Channel, meas: Channel, m: Manoeuvre, lab
     inside = (meas.t_s >= m.start_s) & (meas.t_s <= m.end_s) & np.isfinite(meas.values)
     t, y = meas.t_s[inside], meas.values[inside]
     cm = (cmd.t_s >= m.start_s - 1.0) & (cmd.t_s <= m.end_s)
-    # validation: the hold bias is the measured mean before the manoeuvre starts (trim, not dynamics)
-    pre = (meas.t_s >= m.start_s - 0.5) & (meas.t_s < m.start_s + 0.25)
-    bias = fit.bias_rad_s if role == "fit" or not pre.any() else float(np.mean(meas.values[pre])) - \
-        fit.gain * float(cmd.values[cm][0])
-    y_hat = predict_rate_loop(fit, cmd.t_s[cm], cmd.values[cm], t, bias=bias)
+    y_hat = predict_rate_loop(fit, cmd.t_s[cm], cmd.values[cm], t)
+    if role != "fit":  # a validation window's own trim offset (a constant: VAF does not see it)
+        y_hat = y_hat + float(np.mean(y) - np.mean(y_hat))
     return Trace(label, t, (cmd.t_s[cm], cmd.values[cm]), y, y_hat, vaf_pct(y, y_hat), role)
 
 
@@ -106,7 +112,7 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
         if output != "rates":
             continue
         wins = _windows(data, lambda d: d.rate_cmd_rad_s.col(i) if d.rate_cmd_rad_s is not None
-                        and d.rate_meas_rad_s is not None else None, RATE_THRESHOLD_RAD_S)
+                        and d.rate_meas_rad_s is not None else None, RATE_THRESHOLD_RAD_S, axis)
         if not wins:
             ar.problem = f"no {axis}-rate manoeuvre (command excursion > {RATE_THRESHOLD_RAD_S} rad/s) in the logs"
             continue
@@ -138,7 +144,7 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
 def _heave(data: list[IdentData]) -> HeaveResult:
     hr = HeaveResult()
     wins = [w for w in _windows(data, lambda d: d.collective01 if d.vel_d_m_s is not None else None,
-                                COLLECTIVE_THRESHOLD)]
+                                COLLECTIVE_THRESHOLD, "heave")]
     if not wins:
         hr.problem = f"no collective manoeuvre (excursion > {COLLECTIVE_THRESHOLD}) with vertical velocity"
         return hr
