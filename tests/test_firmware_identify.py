@@ -1,7 +1,7 @@
 """Identification on the real ArduCopter-heli 4.5.7 firmware (skips without HELIFLIGHT_ARDUPILOT_SITL).
 
 One cold boot (GUID_OPTIONS 8 in the SITL overlay: rates-output thrust is the collective), one
-flight of ``--mission identify:roll,pitch`` in rates output, then ``heliflight identify`` on its
+flight of ``--mission identify:roll,pitch`` in rates output (the rateloop law holds the hover), then ``heliflight identify`` on its
 record and on the firmware's own DataFlash log of the same flight. Bounded: <= 4 min.
 """
 from __future__ import annotations
@@ -24,22 +24,25 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
     try:
         rec = tmp_path / "id.hfr"
         res = heliflight("fly", "--profile", str(PROFILE), "--connect", fw.conn(), "--mission", "identify:roll,pitch",
-                         "--output", "rates", "--controller", "bbs-do", "--arm", "--takeoff-alt", "5",
+                         "--output", "rates", "--controller", "rateloop", "--arm", "--takeoff-alt", "5",
                          "--virtual-rc", "--record", str(rec), timeout_s=200)
         out = res.stdout + res.stderr
         assert rec.exists(), out[-3000:]
-        assert "take-over in GUIDED" in out or "GUIDED confirmed" in out, out[-3000:]
+        assert "GUIDED confirmed" in out, out[-3000:]
+        assert "mission complete" in out, out[-3000:]  # no failsafe through the excitation
     finally:
         fw.stop()
     new = tmp_path / "id.yaml"
     ident = heliflight("identify", str(rec), "--base", str(PROFILE), "--out", str(new), "--axes", "roll,pitch",
                        "--report", str(tmp_path / "rep"), timeout_s=120)
-    # the record holds the commanded (excitation + hold) and measured rates of the take-over: a rate
-    # loop is fitted from it even if the flight ended in a failsafe (docs/identify.md: measured numbers)
     assert ident.returncode == 0, ident.stderr
     side = json.loads(new.with_suffix(".provenance.json").read_text())
     fitted = [v for v in side["values"] if v["key"].startswith("controllers.rateloop.delay_s")
               and v.get("status") == "identified"]
     assert fitted, ident.stdout
-    assert all(0.0 <= v["value"] <= 0.3 for v in fitted)
+    assert len(fitted) == 2 and all(0.0 <= v["value"] <= 0.3 for v in fitted)
+    # the fitted model predicts the manoeuvre it was not fitted on (measured: pitch 97.5 %, roll 74-77 %)
+    val = [v.get("validation_vaf_pct") for v in side["values"] if v["key"].startswith("controllers.rateloop.")
+           and v.get("validation_vaf_pct") is not None]
+    assert val and max(val) >= 80.0, ident.stdout
     assert time.monotonic() - t0 < 240
