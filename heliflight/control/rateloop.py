@@ -7,7 +7,8 @@ e^(-sT) u with T = 70-95 ms and zeta = 0.23-0.25 at wn = 22-30 rad/s: around the
 (k_r1 ~ 10 1/s) the delay costs ~45 deg of phase and the resonance peak 1/(2 zeta) ~ 2 brings the
 angle loop to its stability limit (the oscillation and tilt trip of the issue).
 
-Design, two parts, both from the identified model only (``controllers.rateloop`` of the profile):
+Design, two parts (after a slope limit of the law's rate command at the firmware's
+ATC_ACCEL_*_MAX, so the firmware's own input shaper stays inactive), both from the identified model (``controllers.rateloop`` of the profile):
 1. Damping prefilter (model inversion of the resonance): the sent command is
    u = C(s) u* with C(s) = (s^2 + 2 zeta wn s + wn^2) / (K (s^2 + 2 zeta_d wn s + wn^2)), so the
    autopilot's loop seen by the law becomes wn^2 / (s^2 + 2 zeta_d wn s + wn^2) e^(-sT), zeta_d = 0.7
@@ -51,6 +52,9 @@ RATELOOP_GAINS = {
     "delay_s": Arr((3,), 0.0, 0.5),
     "zeta_target": Num(0.3, 1.5, required=False, default=0.7),
     "predict": Str(("smith", "none"), required=False, default="smith"),
+    # slope limit of the law's rate command: the firmware's ATC_ACCEL_R/P/Y_MAX (60000 cdeg/s^2 in
+    # copter-heli.parm = 10.47 rad/s^2), applied here so its own input shaper never acts unseen
+    "accel_max_rad_s2": Arr((3,), 0.1, 1000.0, required=False, default=[10.47, 10.47, 10.47]),
 }
 register_controller_schema("rateloop", Map(dict(RATELOOP_GAINS)))
 
@@ -106,7 +110,7 @@ class RateLoopController:
     """Wraps a rates-output law with the damping prefilter and Smith predictor described above."""
 
     def __init__(self, inner, gain, wn_rad_s, zeta, delay_s, zeta_target: float = 0.7, predict: str = "smith",
-                 g_m_s2: float = 9.81, name: str = "rateloop"):
+                 g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf)):
         self.inner = inner
         self.name = name
         self.k = np.asarray(gain, float)
@@ -115,6 +119,7 @@ class RateLoopController:
         self.delay_s = np.asarray(delay_s, float)
         self.zeta_d = float(zeta_target)
         self.predict = predict
+        self.accel_max = np.asarray(accel_max_rad_s2, float)
         self.g = float(g_m_s2)
         self.measurement_delay_s = 0.0
         self.reset()
@@ -126,7 +131,8 @@ class RateLoopController:
         s = profile.gains(name)
         inner = make_controller(s.law, profile)
         ctrl = cls(inner, s.gain, s.wn_rad_s, s.zeta, s.delay_s, s.zeta_target, s.predict,
-                   g_m_s2=getattr(profile.physics, "gravity_m_s2", 9.81), name=name)
+                   g_m_s2=getattr(profile.physics, "gravity_m_s2", 9.81), name=name,
+                   accel_max_rad_s2=s.accel_max_rad_s2)
         k_att = _attitude_gains(profile, s.law)
         for i, ax in enumerate(("roll", "pitch")):
             if k_att is None:
@@ -150,6 +156,7 @@ class RateLoopController:
         self._t_prev: float | None = None
         self._thrust = -self.g
         self._started = False
+        self._u_prev = np.zeros(3)
 
     def set_measurement_delay(self, delay_s: float) -> None:
         self.measurement_delay_s = float(delay_s)
@@ -218,12 +225,16 @@ class RateLoopController:
         u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)
         if not np.all(np.isfinite(u_star)):
             return cmd
+        h = min(max(float(dt_s), 1e-4), 0.1)
+        if self._started:  # slope limit (what the firmware's ATC_ACCEL_*_MAX would do, seen by the model)
+            step = self.accel_max * h
+            u_star = self._u_prev + np.clip(u_star - self._u_prev, -step, step)
+        self._u_prev = u_star.copy()
         if not self._started:  # start the filters in steady state at the first command
             for i, a in enumerate(self.axes):
                 a.notch_x[:] = (u_star[i] / self.wn[i] ** 2, 0.0)
                 a.model_x[:] = (u_star[i], 0.0)
             self._started = True
-        h = min(max(float(dt_s), 1e-4), 0.1)
         sent = np.zeros(3)
         y0 = np.zeros(3)
         for i, a in enumerate(self.axes):
