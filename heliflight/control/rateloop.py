@@ -7,8 +7,8 @@ e^(-sT) u with T = 70-95 ms and zeta = 0.23-0.25 at wn = 22-30 rad/s: around the
 (k_r1 ~ 10 1/s) the delay costs ~45 deg of phase and the resonance peak 1/(2 zeta) ~ 2 brings the
 angle loop to its stability limit (the oscillation and tilt trip of the issue).
 
-Design, two parts (after a slope limit of the law's rate command at the firmware's
-ATC_ACCEL_*_MAX, so the firmware's own input shaper stays inactive), both from the identified model (``controllers.rateloop`` of the profile):
+Design, two parts (after an optional slope limit of the law's rate command,
+``accel_max_rad_s2``), both from the identified model (``controllers.rateloop`` of the profile):
 1. Damping prefilter (model inversion of the resonance): the sent command is
    u = C(s) u* with C(s) = (s^2 + 2 zeta wn s + wn^2) / (K (s^2 + 2 zeta_d wn s + wn^2)), so the
    autopilot's loop seen by the law becomes wn^2 / (s^2 + 2 zeta_d wn s + wn^2) e^(-sT), zeta_d = 0.7
@@ -52,9 +52,10 @@ RATELOOP_GAINS = {
     "delay_s": Arr((3,), 0.0, 0.5),
     "zeta_target": Num(0.3, 1.5, required=False, default=0.7),
     "predict": Str(("smith", "none"), required=False, default="smith"),
-    # slope limit of the law's rate command: the firmware's ATC_ACCEL_R/P/Y_MAX (60000 cdeg/s^2 in
-    # copter-heli.parm = 10.47 rad/s^2), applied here so its own input shaper never acts unseen
-    "accel_max_rad_s2": Arr((3,), 0.1, 1000.0, required=False, default=[10.47, 10.47, 10.47]),
+    # optional slope limit of the law's rate command, e.g. the firmware's ATC_ACCEL_R/P/Y_MAX
+    # (60000 cdeg/s^2 in copter-heli.parm = 10.47 rad/s^2). Off by default: measured, the figure
+    # eight's climb diverged with 10.47 and held 7 s without it (docs/identify.md)
+    "accel_max_rad_s2": Arr((3,), 0.1, 1000.0, required=False, default=[1000.0, 1000.0, 1000.0]),
 }
 register_controller_schema("rateloop", Map(dict(RATELOOP_GAINS)))
 
