@@ -131,6 +131,16 @@ def test_firmware_rate_loop_from_the_shared_dataflash_log(tmp_path):
     assert "rate_roll_0.png" in html and (rep / "rate_pitch_0.png").stat().st_size > 1000
 
 
+def test_identify_some_axes_only(tmp_path):
+    out = tmp_path / "p.yaml"
+    assert main(["identify", str(FW_BIN), "--base", "xcell60_wang2019", "--out", str(out), "--axes", "pitch",
+                 "--order", "1"]) == 0
+    rl = load_profile(out).gains("rateloop")
+    assert rl.delay_s[1] == pytest.approx(0.137, abs=0.01) and rl.delay_s[0] == 0.05  # roll: default, marked
+    side = json.loads(out.with_suffix(".provenance.json").read_text())
+    assert any(v["key"] == "controllers.rateloop.*[0]" and "axis not requested" in v["why"] for v in side["values"])
+
+
 def test_identify_bad_input_is_one_line_exit_2(tmp_path, capsys):
     assert main(["identify", str(FW_BIN), "--base", "xcell60_wang2019", "--out", str(tmp_path / "x.txt")]) == 2
     assert "--out" in capsys.readouterr().err

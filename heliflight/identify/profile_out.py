@@ -95,7 +95,7 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
             rl[key] = vals
         for i, ax in enumerate(AXES):
             f = fits.get(ax)
-            vval = ident.axes[ax].validation_vaf_pct
+            vval = ident.axes[ax].validation_vaf_pct if ax in ident.axes else None
             if f is None:
                 prov.append({"key": f"controllers.rateloop.*[{i}]", "status": "default (not identified)",
                              "why": ident.axes[ax].problem if ax in ident.axes else "axis not requested"})
