@@ -46,7 +46,9 @@ RATES = {
 
 
 def test_every_registered_law_is_covered():
-    assert set(ACTUATORS) == set(FACTORIES) == set(RATES)
+    # rateloop wraps one of these with an identified autopilot rate loop (controllers.rateloop of an
+    # identified profile): tests/test_identify.py and tests/test_firmware_identify.py fly it
+    assert set(ACTUATORS) == set(FACTORIES) - {"rateloop"} == set(RATES)
 
 
 def _fly(law: str, output: str, duration_s: float) -> dict:
