@@ -1,11 +1,11 @@
-# Identified profile, written by: heliflight identify tests/data/ardupilot_heli_sitl_flight.bin --base xcell60_wang2019 --out hardware_profiles/ardupilot_sitl_heli.yaml --mass-kg 4.54 --name ardupilot_sitl_heli
+# Identified profile, written by: heliflight identify tests/data/ardupilot_heli_sitl_flight.bin --base xcell60_wang2019 --out hardware_profiles/ardupilot_sitl_heli.yaml --name ardupilot_sitl_heli --mass-kg 4.54
 # Provenance of every model value (machine-readable: the .provenance.json beside this file):
 #   physics.mass_kg: given (--mass-kg)
 #   physics.z_w_1_s = -2.1936: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.0054, confidence high
 #   physics.z_col_m_rad_s2 = -102.124: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.229, confidence high
 #   actuators.collective_deg.trim = 4.54: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.0012, confidence high
 #   controllers.rateloop.gain[0] = 1.0188: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.0227, confidence high
-#   controllers.rateloop.wn_rad_s[0] = 29.9805: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.7505, confidence high
+#   controllers.rateloop.wn_rad_s[0] = 29.9807: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.7505, confidence high
 #   controllers.rateloop.zeta[0] = 0.2504: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.0239, confidence medium
 #   controllers.rateloop.delay_s[0] = 0.071: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.004, confidence high
 #   controllers.rateloop.gain[1] = 1.068: ardupilot_heli_sitl_flight.bin window 22.668-26.628 s, VAF 98.8 %, 1-sigma 0.0126, confidence high
@@ -139,7 +139,7 @@ controllers:
   rateloop:
     law: bbs-do
     gain: [1.0188, 1.068, 1.0]
-    wn_rad_s: [29.9805, 22.4037, 30.0]
+    wn_rad_s: [29.9807, 22.4037, 30.0]
     zeta: [0.2504, 0.2266, 0.7]
     delay_s: [0.071, 0.095, 0.05]
 sitl: {servo_delay_s: 0.005, servo_lag_s: 0.015, servo_rate_norm_s: 10.0, gyro_noise_rad_s: 0.015, att_noise_rad: 0.002,

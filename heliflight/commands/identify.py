@@ -68,8 +68,7 @@ def run(args) -> int:
                                + [ident.heave.problem if ident.heave else None]))
         raise UserError(f"nothing could be identified from {', '.join(args.logs)}: {why}")
     new, prov = build_profile(ident, base_raw, base.name, name=args.name or out.stem, mass_kg=args.mass_kg)
-    cmdline = "heliflight identify " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 \
-        else "heliflight identify " + " ".join(shlex.quote(a) for a in [*args.logs, "--base", args.base, "--out", args.out])
+    cmdline = "heliflight identify " + " ".join(shlex.quote(a) for a in _argv(args))
     out.parent.mkdir(parents=True, exist_ok=True)
     side = write_profile(new, prov, out, cmdline)
     try:
@@ -100,3 +99,19 @@ def run(args) -> int:
         from heliflight.identify.report import write_report
         print(f"report {write_report(ident, Path(args.report), out)}")
     return 0
+
+
+def _argv(args) -> list[str]:
+    """The command line that reproduces this run (for the profile's provenance header)."""
+    out = [*args.logs, "--base", args.base, "--out", args.out]
+    if args.output != "rates":
+        out += ["--output", args.output]
+    if args.axes != ",".join(ALL_AXES):
+        out += ["--axes", args.axes]
+    if args.order != 2:
+        out += ["--order", str(args.order)]
+    if args.name:
+        out += ["--name", args.name]
+    if args.mass_kg is not None:
+        out += ["--mass-kg", f"{args.mass_kg:g}"]
+    return out
