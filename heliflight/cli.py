@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "heliflight.commands.analyze",
     "heliflight.commands.compare",
     "heliflight.commands.keygen",
+    "heliflight.commands.identify",
 ]
 
 

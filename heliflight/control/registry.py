@@ -33,6 +33,9 @@ _AFLC_GAINS = {
 }
 
 
+WRAPPABLE = ("bbs-do", "bbs-gpio", "aflc", "aadrc", "zouhuo", "ppc")  # laws the rateloop wrapper can wrap
+
+
 @dataclass(frozen=True)
 class Law:
     """``factory``: "module:Class" whose ``from_profile(profile, name)`` builds the law."""
@@ -108,6 +111,22 @@ LAWS: dict[str, Law] = {
             "max_rate_rad_s": Num(0.1, 20.0),
             "tm_min_g": Num(0.0, 1.0, required=False, default=0.2),
             "c_zeta_g": Num(0.01, 100.0, required=False, default=1.0),
+        }
+    )),
+    # a wrapper: one of the laws above, with the identified autopilot rate loop (heliflight identify)
+    "rateloop": Law("heliflight.control.rateloop:RateLoopController", Map(
+        {
+            "law": Str(WRAPPABLE),
+            "gain": Arr((3,), 0.05, 20.0),
+            "wn_rad_s": Arr((3,), 1.0, 300.0),
+            "zeta": Arr((3,), 0.02, 3.0),
+            "delay_s": Arr((3,), 0.0, 0.5),
+            "zeta_target": Num(0.3, 1.5, required=False, default=0.7),
+            "predict": Str(("smith", "none"), required=False, default="smith"),
+            # optional slope limit of the law's rate command, e.g. the firmware's ATC_ACCEL_R/P/Y_MAX
+            # (60000 cdeg/s^2 in copter-heli.parm = 10.47 rad/s^2). Off by default: measured, the figure
+            # eight's climb diverged with 10.47 and held 7 s without it (docs/identify.md)
+            "accel_max_rad_s2": Arr((3,), 0.1, 1000.0, required=False, default=[1000.0, 1000.0, 1000.0]),
         }
     )),
 }
