@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from golden_laws import DT_S, DURATION_S, GOLDEN, PROFILE, SCENARIO, SIM_LAW, replay
-from heliflight.control.registry import FACTORIES
+from heliflight.control.registry import WRAPPABLE
 from heliflight.profile import load_profile
 from heliflight.scenarios import make_scenario
 from heliflight.sim import simulate
@@ -23,7 +23,7 @@ def golden():
         return {k: z[k] for k in z.files}
 
 
-@pytest.mark.parametrize("law", sorted(FACTORIES))
+@pytest.mark.parametrize("law", sorted(WRAPPABLE))  # the papers' laws (rateloop wraps them, recorded after)
 def test_law_outputs_equal_recorded(golden, law):
     out = replay(law, golden[f"{law}/t_s"], golden[f"{law}/x"], golden[f"{law}/ref_pos"], golden[f"{law}/ref_yaw"])
     assert golden[f"{law}/t_s"].size == int(round(DURATION_S / DT_S)) + 1

@@ -98,4 +98,4 @@ def test_registry_owns_the_laws_and_loading_a_profile_imports_none():
     assert out.strip() == "['heliflight.control', 'heliflight.control.registry']"
     from heliflight.control.registry import CONTROLLER_SCHEMAS, FACTORIES, LAWS
 
-    assert set(LAWS) == set(FACTORIES) == set(CONTROLLER_SCHEMAS) == {"bbs-gpio", "bbs-do", "aflc", "aadrc", "zouhuo", "ppc"}
+    assert set(LAWS) == set(FACTORIES) == set(CONTROLLER_SCHEMAS) == {"bbs-gpio", "bbs-do", "aflc", "aadrc", "zouhuo", "ppc", "rateloop"}
