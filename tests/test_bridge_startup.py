@@ -138,3 +138,11 @@ def test_fly_over_udp_from_the_sitl_out_endpoint(capsys):
         rc = main(["fly", "--profile", "xcell60_wang2019", "--connect", f"udpin:127.0.0.1:{port}", "--mission", "hover",
                    "--duration", "2", "--output", "actuators"])
     assert rc == 0 and "outcome: complete" in capsys.readouterr().out
+
+
+def test_virtual_rc_refused_off_loopback_unless_confirmed():
+    """A serial link may be a real aircraft: the virtual RC would replace its pilot."""
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none", serial_pty=True) as sim:
+        with pytest.raises(BridgeError, match="--virtual-rc refused on .*not a loopback link.*--confirm-virtual-rc"):
+            Bridge(PROFILE, cfg(sim.pty_path, virtual_rc=True), log=lambda s: None).run()
+        assert sim.autopilot.rc.channels_us(sim.autopilot.t_us, 3.0)[7] == 1800  # nothing was overridden
