@@ -146,3 +146,14 @@ def test_virtual_rc_refused_off_loopback_unless_confirmed():
         with pytest.raises(BridgeError, match="--virtual-rc refused on .*not a loopback link.*--confirm-virtual-rc"):
             Bridge(PROFILE, cfg(sim.pty_path, virtual_rc=True), log=lambda s: None).run()
         assert sim.autopilot.rc.channels_us(sim.autopilot.t_us, 3.0)[7] == 1800  # nothing was overridden
+
+
+def test_px4_take_off_height_is_sent_as_amsl():
+    """PX4 reads NAV_TAKEOFF param7 as AMSL: the bridge sends home AMSL + the height (a relative height
+    would be refused as below ground)."""
+    with Simulator(PROFILE, flavour="px4", scenario="hover", start="ground", noise="none", latency_s=0.0) as sim:
+        log = []
+        res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="position", arm=True, takeoff_alt_m=3.0),
+                     log=log.append).run()
+    assert res.completed and res.fallback_mode == "HOLD" and res.fallback_confirmed, log
+    assert abs(-res.x[0, 2] - 3.0) <= 0.3

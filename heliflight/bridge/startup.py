@@ -155,7 +155,7 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
 
 
 def arm(s: Session, cfg, ap: ModuleType, pilot) -> None:
-    if cfg.takeoff_alt_m is not None:
+    if cfg.takeoff_alt_m is not None and ap is ardupilot:  # ArduPilot takes off in GUIDED (PX4: its own mode)
         s.switch_mode(ap.TAKEOVER_MODE, cfg.mode_timeout_s)
     if pilot is not None:
         pilot.set_interlock(False)
