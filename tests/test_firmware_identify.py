@@ -1,7 +1,7 @@
 """Identification on the real ArduCopter-heli 4.5.7 firmware (skips without HELIFLIGHT_ARDUPILOT_SITL).
 
-One cold boot (GUID_OPTIONS 8 in the SITL overlay: rates-output thrust is the collective), one
-flight of ``--mission identify:roll,pitch`` in rates output (the rateloop law holds the hover), then ``heliflight identify`` on its
+One cold boot, ``heliflight setup --output rates --apply`` (GUID_OPTIONS 8: rates-output thrust is the
+collective; GUID_TIMEOUT, FS_GCS_ENABLE), one flight of ``--mission identify:roll,pitch`` in rates output (the rateloop law holds the hover), then ``heliflight identify`` on its
 record and on the firmware's own DataFlash log of the same flight. Bounded: <= 4 min.
 """
 from __future__ import annotations
@@ -20,8 +20,11 @@ PROFILE = Path(__file__).resolve().parent.parent / "hardware_profiles" / "ardupi
 
 def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
     t0 = time.monotonic()
-    fw = start_firmware(tmp_path, "GUID_OPTIONS 8\n")
+    fw = start_firmware(tmp_path)
     try:
+        setup = heliflight("setup", "--connect", fw.conn(), "--profile", str(PROFILE), "--output", "rates", "--apply",
+                           timeout_s=120)
+        assert setup.returncode == 0, setup.stdout + setup.stderr
         rec = tmp_path / "id.hfr"
         res = heliflight("fly", "--profile", str(PROFILE), "--connect", fw.conn(), "--mission", "identify:roll,pitch",
                          "--output", "rates", "--controller", "rateloop", "--arm", "--takeoff-alt", "5",
