@@ -240,9 +240,12 @@ class Server:
             self.broadcast(lambda mav: mav.statustext_encode(sev, text.encode()))
 
     def broadcast(self, make) -> None:
+        """``make(mav)`` to every link (nothing when it has nothing to say, e.g. no home yet)."""
         msg = None
         for link in self.links:
             msg = msg or make(link.mav)
+            if msg is None:
+                return
             link.send(msg)
 
     def _param_value(self, mav, name: str):

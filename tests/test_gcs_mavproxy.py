@@ -1,6 +1,7 @@
 """MAVProxy (pip package ``MAVProxy``) scripted against our SITL, as a new user would drive it.
 
-Connect, ``link`` with 0 % loss, parameters, modes, arm, take-off, a mission loaded, listed and
+Connect, ``link`` with 0 % loss, parameters, modes, the TradHeli start-up (``rc 8 1000`` before
+``arm throttle``, then ``rc 8 2000`` for the rotor run-up, H_RSC_RUNUP_TIME 2), take-off, a mission loaded, listed and
 flown in AUTO, and MAVProxy's own signing (``signing key``) against ``--signing-key``. MAVProxy
 runs as a real process reading commands on stdin; its tlog is then read by ``analyze``.
 The ``ftp`` module is left out (the SITL's MAVLink FTP is another branch's work; with it MAVProxy
@@ -28,7 +29,7 @@ MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mav
 if not Path(MAVPROXY).exists():
     pytest.skip("mavproxy.py not found: install the test extra (pip install 'heliflight[test]')",
                 allow_module_level=True)
-MODULES = "link,signing,wp,fence,param,arm,mode,cmdlong,misc"
+MODULES = "link,signing,wp,fence,param,arm,mode,cmdlong,misc,rc"
 HOME = (47.397742, 8.545594, 488.0)
 
 
@@ -107,10 +108,13 @@ def test_mavproxy_session(tmp_path: Path):
             mp.expect(r"SYSID_MYGCS\s+255")
             mp.send("param set GUID_OPTIONS 8")
             wait(lambda: sim.get_param("GUID_OPTIONS") == 8, 5, "GUID_OPTIONS set")
+            assert sim.get_param("GUID_TIMEOUT") == 0.5  # as set up by heliflight setup
             k = mp.mark()
             mp.send("param set GUID_TIMEOUT 99")  # out of range: refused with a STATUSTEXT
             mp.expect(r"Param denied GUID_TIMEOUT", since=k)
-            assert sim.get_param("GUID_TIMEOUT") == 3.0
+            assert sim.get_param("GUID_TIMEOUT") == 0.5
+            mp.send("param set H_RSC_RUNUP_TIME 2")  # a short rotor run-up for the test
+            wait(lambda: sim.get_param("H_RSC_RUNUP_TIME") == 2, 5, "H_RSC_RUNUP_TIME set")
             # a mission: load, list back, fly in AUTO
             lat1, lon1 = HOME[0] + 10.0 / 111319.5, HOME[1]
             write_wpl(tmp_path / "m.txt", [(lat1, lon1)])
@@ -121,9 +125,17 @@ def test_mavproxy_session(tmp_path: Path):
             mp.expect(r"Requesting 3 waypoints", since=k)
             mp.send("mode GUIDED")
             mp.expect(r"GUIDED>")
+            # TradHeli start-up: EKF position, motor interlock (RC8) low, arm, interlock high
+            wait(lambda: sim.autopilot.ekf.position_ok(sim.autopilot.t_us), 10, "EKF position")
+            k = mp.mark()
+            mp.send("rc 8 1000")
+            mp.expect(r"RC8: MotorInterlock LOW", since=k)
             mp.send("arm throttle")
             mp.expect(r"ARMED")
-            mp.send("takeoff 3")
+            k = mp.mark()
+            mp.send("rc 8 2000")
+            mp.expect(r"RC8: MotorInterlock HIGH", since=k)
+            mp.send("takeoff 3")  # accepted during the run-up; climbs once the rotor is at speed
             wait(lambda: -sim.true_state()[2] > 2.5, 15, "take-off")
             mp.send("mode AUTO")
             mp.expect(r"AUTO>")

@@ -2,16 +2,21 @@
 
 Telemetry and health (is_armable, home), int and float parameters round trip, arm, take-off,
 the canonical offboard start (one setpoint, then start: PX4), a mission uploaded and flown in
-AUTO, land. Skipped with the reason if ``mavsdk`` is not installed or its library cannot load.
+AUTO, land. ArduPilot (TradHeli): MAVSDK sends no RC overrides, so a small pymavlink "pilot" at
+SYSID_MYGCS 255 holds the motor interlock (RC8) low for arming, then high for the rotor run-up
+(H_RSC_RUNUP_TIME 2), and ch3 at mid stick. Skipped with the reason if ``mavsdk`` is not installed
+or its library cannot load.
 """
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import pytest
 
 from sitl.simulator import Simulator
+from sitl_client import connect, gcs_heartbeat, rc_override, wait_position
 
 try:
     from mavsdk import ComponentType, Configuration, Mavsdk
@@ -47,6 +52,59 @@ class Client:
         self.ms.destroy()
 
 
+class Pilot:
+    """The pilot's radio for ArduCopter-heli (MAVSDK sends no RC overrides): a pymavlink link at
+    SYSID_MYGCS 255 sending RC_CHANNELS_OVERRIDE (ch3 collective, ch8 motor interlock) and a GCS
+    HEARTBEAT at 5 Hz from a background thread (RC_OVERRIDE_TIME 3 s), reading and discarding
+    what the vehicle sends."""
+
+    def __init__(self, port: int):
+        self.m, _ = connect(f"tcp:127.0.0.1:{port}")
+        self.ch8, self.ch3 = 1000, 1500
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> "Pilot":
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            gcs_heartbeat(self.m)
+            rc_override(self.m, {3: self.ch3, 8: self.ch8})
+            while self.m.recv_match(blocking=False) is not None:
+                pass
+            self._stop.wait(0.2)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        self.m.close()
+
+
+def heli_arm(flavour: str, sim, c: Client) -> Pilot | None:
+    """Arm as a TradHeli user does (ArduPilot): rotor run-up 2 s, EKF position, interlock low,
+    arm, interlock high (the rotor runs up; take-off climbs once it is at speed). PX4: just arm."""
+    if flavour == "px4":
+        c.action.arm()
+        return None
+    assert c.param.set_param_int("H_RSC_RUNUP_TIME", 2) == ParamResult.SUCCESS
+    pilot = Pilot(sim.tcp_port)
+    try:
+        # EKF warm-up: MAVSDK's health flags come early; the first LOCAL_POSITION_NED does not
+        wait_position(pilot.m)
+        pilot.start()
+        wait(lambda: not sim.autopilot.interlock, 5, "interlock low (RC8 1000)")
+        c.action.arm()
+        pilot.ch8 = 2000
+        wait(lambda: sim.autopilot.interlock, 5, "interlock high (RC8 2000)")
+    except BaseException:
+        pilot.stop()
+        raise
+    return pilot
+
+
 def wait(cond, timeout_s: float, what: str) -> None:
     deadline = time.monotonic() + timeout_s
     while not cond():
@@ -58,13 +116,17 @@ def wait(cond, timeout_s: float, what: str) -> None:
 def flight(request):
     sim = Simulator(flavour=request.param, noise="none", speedup=4.0).start()
     client = Client(sim.tcp_port)
-    yield request.param, sim, client
+    pilots: list = []
+    yield request.param, sim, client, pilots
+    for pilot in pilots:
+        if pilot is not None:
+            pilot.stop()
     client.close()
     sim.stop()
 
 
 def test_mavsdk_telemetry_and_params(flight):
-    flavour, sim, c = flight
+    flavour, sim, c, pilots = flight
     wait(lambda: c.tel.health().is_armable and c.tel.health().is_home_position_ok, 5, "health")
     home = c.tel.home()
     assert home.latitude_deg == pytest.approx(HOME[0]) and home.absolute_altitude_m == pytest.approx(HOME[2], abs=0.01)
@@ -80,10 +142,10 @@ def test_mavsdk_telemetry_and_params(flight):
 
 
 def test_mavsdk_arm_takeoff_offboard_land(flight):
-    flavour, sim, c = flight
+    flavour, sim, c, pilots = flight
     wait(lambda: c.tel.health().is_armable, 5, "armable")
     c.action.set_takeoff_altitude(4.0)
-    c.action.arm()
+    pilots.append(heli_arm(flavour, sim, c))
     c.action.takeoff()
     wait(lambda: -sim.true_state()[2] > 3.7, 15, "take-off to 4 m")
     if flavour == "px4":  # MAVSDK's documented offboard start: one setpoint, then start
@@ -104,7 +166,7 @@ def raw_item(seq: int, command: int, frame: int, lat: float, lon: float, alt: fl
 def test_mavsdk_mission_upload_and_fly(flight):
     """PX4: the Mission plugin. ArduPilot: MissionRaw with home as item 0 (ArduCopter keeps item
     0 as home and never flies it; MAVSDK's Mission plugin sends no placeholder for it)."""
-    flavour, sim, c = flight
+    flavour, sim, c, pilots = flight
     wait(lambda: c.tel.health().is_armable, 5, "armable")
     legs = [offset(n, e) for n, e in ((0.0, 0.0), (12.0, 0.0), (12.0, 12.0))]
     if flavour == "px4":
@@ -126,7 +188,7 @@ def test_mavsdk_mission_upload_and_fly(flight):
         got = raw.download_mission()
         assert [(r.seq, r.command) for r in got] == [(0, 16), (1, 22), (2, 16), (3, 16)]
         assert got[0].z == pytest.approx(HOME[2]) and got[3].x == plan[3].x
-        c.action.arm()  # ArduCopter arms outside AUTO, then AUTO flies the take-off item
+        pilots.append(heli_arm(flavour, sim, c))  # ArduCopter arms outside AUTO, then AUTO takes off
         raw.start_mission()
         finished = lambda: sim.autopilot.mission_store.current >= 3  # noqa: E731 (all items done)
     wait(finished, 40, "mission finished")

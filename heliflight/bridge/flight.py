@@ -339,12 +339,18 @@ class Bridge:
                           clock=self.clock)
         tail = int(self.profile.actuators.channels["tail"])
         timeout_ms = float(s.params.get("HFA_TIMEOUT_MS") or setup.HFA_TIMEOUT_MS)
-        res = verify_actuator_path(ops, channel=tail, rate_hz=cfg.rate_hz, timeout_ms=timeout_ms)
+        try:
+            res = verify_actuator_path(ops, channel=tail, rate_hz=cfg.rate_hz, timeout_ms=timeout_ms)
+        finally:  # give the link back to the estimate's telemetry
+            s.command("SET_MESSAGE_INTERVAL SERVO_OUTPUT_RAW off", lambda: self.link.stop_message("SERVO_OUTPUT_RAW"),
+                      mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, cfg.step_timeout_s)
         s.event("info" if res.ok else "failsafe", f"actuator path: {res.reason}", follow_s=res.follow_delay_s,
                 release_s=res.release_delay_s)
         if not res.ok:
             raise BridgeError(f"servo-level output refused: the actuator path is not live: {res.reason}")
         self.log(f"actuator path live: {res.reason}")
+        s.wait("fresh telemetry after the actuator-path check",
+               lambda: self.estimator.age_s(self.clock()) < 0.5 * cfg.telemetry_timeout_s, cfg.step_timeout_s)
 
     def _cycle(self, f: "_Flight", sched) -> Decision | None:
         """One tick: handshake, safety decision, law, limits, send, record. A Decision ends the flight."""
