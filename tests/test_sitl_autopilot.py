@@ -24,7 +24,9 @@ def wait_text(m, fragment: str, timeout_s: float = 5.0):
 
 
 def test_ardupilot_guided_arm_takeoff_and_offboard_loss(sitl_factory):
-    sim = sitl_factory(flavour="ardupilot", lockstep=True, speedup=10.0, noise="none")
+    # the firmware's defaults: GUID_TIMEOUT 3 s and no GCS failsafe (set up for heliflight the vehicle
+    # would land after FS_GCS_TIMEOUT without GCS heartbeats, and time setpoints out after 0.5 s)
+    sim = sitl_factory(flavour="ardupilot", lockstep=True, speedup=10.0, noise="none", factory_params=True)
     m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
     gcs_heartbeat(m)
     # take-off needs GUIDED and armed (the firmware answers FAILED)

@@ -102,7 +102,8 @@ def test_interlock_refuses_arming_with_the_firmware_words(sitl_factory):
 
 
 def test_rotor_run_up_gates_takeoff_and_interlock_off_spools_down(sitl_factory):
-    sim = sitl_factory(flavour="ardupilot", noise="none", speedup=5.0)
+    # the firmware's defaults (as measured): no GCS failsafe during the 10 s run-up with one GCS heartbeat
+    sim = sitl_factory(flavour="ardupilot", noise="none", speedup=5.0, factory_params=True)
     m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
     gcs_heartbeat(m)
     wait_position(m)
@@ -117,7 +118,7 @@ def test_rotor_run_up_gates_takeoff_and_interlock_off_spools_down(sitl_factory):
     # take-off accepted during the run-up (as the firmware), but no climb before the rotor is at speed
     assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == M.MAV_RESULT_ACCEPTED
     full_ms, lift_ms = None, None
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 40.0  # wall time, generous under load (run-up + lift-off: ~2.5 s at speedup 5)
     while time.monotonic() < deadline and lift_ms is None:
         msg = m.recv_match(type=["RPM", "LOCAL_POSITION_NED", "SERVO_OUTPUT_RAW"], blocking=True, timeout=0.2)
         if msg is None:

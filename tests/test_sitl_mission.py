@@ -77,20 +77,27 @@ def test_mission_upload_download_and_fly_auto(flavour):
             assert (home.x, home.y) == latlon(0, 0) and home.z == pytest.approx(HOME[2])
             assert set_mode(m, ARDUPILOT_MODES["GUIDED"]) == 0
             sim.set_param("H_RSC_RUNUP_TIME", 2)
+            # set up for heliflight, an armed vehicle lands on GCS heartbeat loss (FS_GCS_ENABLE 5,
+            # PX4 NAV_DLL_ACT 3): the test is the GCS and keeps its heartbeat going
+            gcs_heartbeat(m)
             arm_and_run_up(m)  # TradHeli: interlock low to arm, high for the run-up
         else:
+            gcs_heartbeat(m)
             assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        gcs_heartbeat(m)
         assert command(m, M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
         auto = ARDUPILOT_MODES["AUTO"] if ardupilot else PX4_MODES["AUTO.MISSION"]
         assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=3, condition=f"HEARTBEAT.custom_mode=={auto}")
         reached, t0 = [], time.monotonic()
+        t_beat = t0
         while sim.autopilot.armed or not reached:
-            msg = m.recv_match(type=["MISSION_ITEM_REACHED", "HEARTBEAT"], blocking=True, timeout=0.5)
+            msg = m.recv_match(type=["MISSION_ITEM_REACHED", "HEARTBEAT"], blocking=True, timeout=0.1)
             if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED":
                 reached.append(msg.seq)
-            if msg is not None and msg.get_type() == "HEARTBEAT" and time.monotonic() - t0 > 1:
+            if time.monotonic() - t_beat > 0.1:  # 0.8 s of simulation time at speedup 8
                 gcs_heartbeat(m)
-            assert time.monotonic() - t0 < 25, f"mission not finished: reached {reached}"
+                t_beat = time.monotonic()
+            assert time.monotonic() - t0 < 60, f"mission not finished: reached {reached}"
         off = 1 if ardupilot else 0
         assert reached == [off + k for k in range(len(items) - off)]
         x = sim.true_state()

@@ -82,7 +82,7 @@ def test_ardupilot_ccast_and_firmware_types():
 
 
 @pytest.mark.parametrize("flavour, name, bad, kept", [
-    ("ardupilot", "GUID_TIMEOUT", -1.0, 3.0), ("ardupilot", "SYSID_MYGCS", 1e9, 255.0),
+    ("ardupilot", "GUID_TIMEOUT", -1.0, 0.5), ("ardupilot", "SYSID_MYGCS", 1e9, 255.0),  # 0.5: set up for heliflight
     ("ardupilot", "GUID_OPTIONS", 8.7, 8.0), ("ardupilot", "FS_GCS_TIMEOUT", float("nan"), 5.0),  # 8: set up for heliflight
     ("px4", "COM_OF_LOSS_T", -2.0, 1.0), ("px4", "MPC_XY_CRUISE", float("inf"), 5.0),
 ])

@@ -6,6 +6,7 @@ import pytest
 from sitl_client import (M, Lockstep, _stamp_ms, command, connect, drain, gcs_heartbeat, param, rates_setpoint, rc_override,
                          set_param, wait_position)
 
+from sitl.ardupilot import HELIFLIGHT_SETUP
 from sitl.simulator import Simulator
 
 
@@ -106,6 +107,18 @@ def test_message_interval_realtime():
         m.close()
 
 
+def read_param_retrying(m, name: str, tries: int = 5, timeout_s: float = 1.0) -> float:
+    """PARAM_REQUEST_READ as a GCS sends it: asked again when unanswered (the SITL drops reads over
+    its per-link parameter budget, e.g. right behind a parameter list)."""
+    for _ in range(tries):
+        m.mav.param_request_read_send(1, 1, name.encode(), -1)
+        msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=timeout_s,
+                           condition=f"PARAM_VALUE.param_id=='{name}'")
+        if msg is not None:
+            return msg.param_value
+    raise AssertionError(f"no PARAM_VALUE for {name} after {tries} requests")
+
+
 def test_request_data_stream_and_params_timesync():
     with Simulator(flavour="ardupilot", noise="none", speedup=2.0) as sim:
         m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
@@ -128,9 +141,11 @@ def test_request_data_stream_and_params_timesync():
             if len(names) == pv.param_count:
                 break
         assert {"GUID_TIMEOUT", "GUID_OPTIONS", "FS_GCS_ENABLE", "SYSID_MYGCS"} <= names
-        assert param(m, "GUID_TIMEOUT") == pytest.approx(3.0)
-        assert set_param(m, "GUID_OPTIONS", 8) == 8
-        assert sim.get_param("GUID_OPTIONS") == 8
+        # as set up by heliflight (0.5 s, thrust is thrust); the read may follow the list's last burst
+        assert read_param_retrying(m, "GUID_TIMEOUT") == pytest.approx(HELIFLIGHT_SETUP["GUID_TIMEOUT"])
+        assert sim.get_param("GUID_OPTIONS") == HELIFLIGHT_SETUP["GUID_OPTIONS"] == 8
+        assert set_param(m, "GUID_OPTIONS", 0) == 0  # back to the firmware default: thrust as climb rate
+        assert sim.get_param("GUID_OPTIONS") == 0
         # TIMESYNC: the reply carries our ts1 and the SITL's simulation time in ns
         m.mav.timesync_send(0, 123456789)
         ts = m.recv_match(type="TIMESYNC", blocking=True, timeout=2, condition="TIMESYNC.ts1==123456789")

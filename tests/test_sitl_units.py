@@ -179,6 +179,7 @@ def test_attitude_target_and_body_offset_frame():
 
 def test_ardupilot_velocity_targets_time_out_position_targets_persist():
     eng, ap = airborne()
+    assert ap.param_set("GUID_TIMEOUT", 3.0)  # the firmware default (heliflight setup writes 0.5 s)
     ap.position_target(1, 0b110111000111, (0, 0, 0), (1.0, 0.0, 0.0), (0, 0, 0), 0.0, 0.0)  # velocity only
     run_engine(eng, int(2.0 / eng.dt_s))
     assert eng.rigid()[3] == pytest.approx(1.0, abs=0.2) and ap.setpoint.kind == "velocity"
