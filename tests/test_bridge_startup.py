@@ -153,7 +153,8 @@ def test_px4_take_off_height_is_sent_as_amsl():
     would be refused as below ground)."""
     with Simulator(PROFILE, flavour="px4", scenario="hover", start="ground", noise="none", latency_s=0.0) as sim:
         log = []
-        res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="position", arm=True, takeoff_alt_m=3.0),
+        res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", output="position", arm=True, takeoff_alt_m=3.0,
+                                  telemetry_timeout_s=0.5),  # the take-off is under test, not staleness
                      log=log.append).run()
     assert res.completed and res.fallback_mode == "HOLD" and res.fallback_confirmed, log
     assert abs(-res.x[0, 2] - 3.0) <= 0.3
