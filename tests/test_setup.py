@@ -133,24 +133,11 @@ def test_setup_px4_rates_against_our_sitl():
         assert rc == 0 and "nothing to change" in out, out
 
 
-def _sitl_has_firmware_behaviour() -> bool:
-    import inspect
-
-    from sitl.simulator import Simulator
-
-    return {"factory_params", "fs_dir"} <= set(inspect.signature(Simulator).parameters)
-
-
-@pytest.mark.skipif(not _sitl_has_firmware_behaviour(),
-                    reason="our SITL lacks the firmware's factory parameters, MAVLink FTP and reboot "
-                           "(sitl.Simulator(factory_params=..., fs_dir=...), being added on branch sitlfw)")
 def test_setup_actuators_against_our_sitl_uploads_reboots_and_rechecks(tmp_path):
     from sitl.simulator import Simulator
 
     with Simulator("xcell60_wang2019", flavour="ardupilot", noise="none", factory_params=True,
                    fs_dir=tmp_path) as sim:
-        if "SERVO1_FUNCTION" not in sim.autopilot.params:
-            pytest.skip("our SITL has no SERVOn_FUNCTION parameters (the firmware: 33..36 on channels 1..4)")
         conn = f"tcp:127.0.0.1:{sim.tcp_port}"
         rc, out, _ = run_cli("setup", "--connect", conn, "--profile", PROFILE, "--output", "actuators",
                              "--apply", "--yes")
