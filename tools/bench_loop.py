@@ -75,15 +75,11 @@ def _fly_external(profile, port: int, output: str, rate_hz: float, duration_s: f
     return bridge.run()
 
 
-def _telemetry_scheduler(rate_hz, clock):
-    """``FixedRateScheduler(cfg.rate_hz, self.clock)``'s stand-in, built in the bridge's frame:
-    the same line in flight.py would read
-    ``TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock)``."""
-    from heliflight.bridge.loop import TelemetryDrivenScheduler
+def _fixed_scheduler(rate_hz, sample_time, clock):
+    """The bridge's ``TelemetryDrivenScheduler`` replaced by the clock-grid ``FixedRateScheduler`` (``--scheduler fixed``)."""
+    from heliflight.bridge.loop import FixedRateScheduler
 
-    caller = sys._getframe(1).f_locals
-    bridge = caller["self"]
-    return TelemetryDrivenScheduler(rate_hz, lambda: bridge.estimator.position_time_s, clock)
+    return FixedRateScheduler(rate_hz, clock)
 
 
 def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry",
@@ -92,8 +88,8 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
     from heliflight.profile import load_profile
 
     profile = load_profile("xcell60_wang2019")
-    patch = (mock.patch("heliflight.bridge.flight.FixedRateScheduler", _telemetry_scheduler)
-             if scheduler == "telemetry" else mock.patch.dict({}))
+    patch = (mock.patch("heliflight.bridge.flight.TelemetryDrivenScheduler", _fixed_scheduler)
+             if scheduler == "fixed" else contextlib.nullcontext())
     with patch:
         if separate_sitl:
             with sitl_process() as port:
