@@ -6,3 +6,5 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+from link_peer import tcp_pair  # noqa: E402,F401  (fixture: a pymavlink peer and our Link over loopback TCP)

@@ -7,53 +7,13 @@ import socket
 import time
 
 import pytest
+from link_peer import free_port, link_recv, recv_type
 
 from heliflight.bridge import link as L
 from heliflight.bridge.link import Link, LinkError
 
 mavutil = L.mavutil
 mav = L.mavlink
-
-
-def free_port(kind=socket.SOCK_STREAM) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def recv_type(conn, name, timeout=3.0):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        m = conn.recv_match(blocking=True, timeout=0.05)
-        if m is not None and m.get_type() == name:
-            return m
-    raise AssertionError(f"no {name} within {timeout} s")
-
-
-def link_recv(link, cls, peer_send=None, timeout=3.0):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if peer_send:
-            peer_send()
-        m = link.recv(0.05)
-        if isinstance(m, cls):
-            return m
-    raise AssertionError(f"no {cls.__name__} within {timeout} s")
-
-
-@pytest.fixture
-def tcp_pair():
-    port = free_port()
-    peer = mavutil.mavlink_connection(f"tcpin:127.0.0.1:{port}", source_system=1, source_component=1)
-    link = Link(f"tcp:127.0.0.1:{port}")
-    # accept happens on the peer's first recv
-    link.send_heartbeat()
-    recv_type(peer, "HEARTBEAT")
-    yield peer, link
-    link.close()
-    peer.close()
 
 
 def ap_heartbeat(peer, custom_mode=4, armed=True, autopilot=mav.MAV_AUTOPILOT_ARDUPILOTMEGA):

@@ -3,56 +3,14 @@ from __future__ import annotations
 
 import math
 import struct
-import time
 
 import pytest
+from link_peer import free_port, link_recv, recv_type
 
 from heliflight.bridge import link as L
-from heliflight.bridge.link import Link
 
 mavutil = L.mavutil
 mav = L.mavlink
-
-
-def free_port() -> int:
-    import socket
-
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def recv_type(conn, name, timeout=3.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        m = conn.recv_match(blocking=True, timeout=0.05)
-        if m is not None and m.get_type() == name:
-            return m
-    raise AssertionError(f"no {name} within {timeout} s")
-
-
-def link_recv(link, cls, peer_send, timeout=3.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        peer_send()
-        m = link.recv(0.05)
-        if isinstance(m, cls):
-            return m
-    raise AssertionError(f"no {cls.__name__} within {timeout} s")
-
-
-@pytest.fixture
-def tcp_pair():
-    port = free_port()
-    peer = mavutil.mavlink_connection(f"tcpin:127.0.0.1:{port}", source_system=1, source_component=1)
-    link = Link(f"tcp:127.0.0.1:{port}")
-    link.send_heartbeat()
-    recv_type(peer, "HEARTBEAT")
-    yield peer, link
-    link.close()
-    peer.close()
 
 
 def test_servo_pwm_is_set_actuator_control_target_group0_nan_elsewhere(tcp_pair):
