@@ -5,7 +5,7 @@ import math
 import struct
 
 import pytest
-from link_peer import free_port, link_recv, recv_type
+from link_peer import link_recv, recv_type
 
 from heliflight.bridge import link as L
 
