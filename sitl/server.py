@@ -21,6 +21,7 @@ from concurrent.futures import Future
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from heliflight.realtime import collect_if_due, collector_in_slack
 from sitl import params as sitl_params
 from sitl.autopilot import ACCEPTED, DENIED, FAILED, FORCE_DISARM_MAGIC, UNSUPPORTED
 from sitl.ftp import FtpServer
@@ -113,8 +114,10 @@ class Server:
     def run(self) -> None:
         self.running = True
         try:
-            while self.running:
-                self._iterate()
+            with collector_in_slack():  # no collector pause between a step and its telemetry
+                while self.running:
+                    self._iterate()
+                    collect_if_due()
         except BaseException as exc:
             self.error = exc
             raise

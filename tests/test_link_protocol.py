@@ -69,6 +69,58 @@ def test_rate_setpoint_wire_format(tcp_pair):
     assert m.time_boot_ms == 5000
 
 
+def _frames(sock_conn, n: int, timeout: float = 3.0) -> list[bytes]:
+    """The next ``n`` raw MAVLink 2 frames the peer's socket receives (split by their length byte)."""
+    buf, out, t_end = b"", [], time.monotonic() + timeout
+    sock_conn.port.setblocking(True)
+    sock_conn.port.settimeout(0.1)
+    while len(out) < n and time.monotonic() < t_end:
+        try:
+            buf += sock_conn.port.recv(4096)
+        except TimeoutError:
+            continue
+        while len(buf) >= 12 and len(buf) >= 12 + buf[1]:
+            size = 12 + buf[1]
+            out.append(buf[:size])
+            buf = buf[size:]
+    return out
+
+
+def test_setpoint_frames_are_byte_identical_to_pymavlink(tcp_pair):
+    """The per-cycle setpoints are packed directly (no pymavlink message objects): every byte, the
+    sequence numbers, the trailing-zero truncation and the CRC are what pymavlink itself packs."""
+    peer, link = tcp_pair
+    link.set_target(1, 1)
+    mavgen = mav.MAVLink(None, srcSystem=255, srcComponent=mav.MAV_COMP_ID_ONBOARD_COMPUTER)
+    nan = float("nan")
+    cases = [
+        (lambda: link.send_rates(5000, (0.1, -0.2, 0.3), 0.55),
+         lambda: mav.MAVLink_set_attitude_target_message(5000, 1, 1, 128, [1.0, 0.0, 0.0, 0.0], 0.1, -0.2, 0.3, 0.55)),
+        (lambda: link.send_rates(0, (0.0, 0.0, 0.0), 0.0),
+         lambda: mav.MAVLink_set_attitude_target_message(0, 1, 1, 128, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0)),
+        (lambda: link.send_position_target(10, (1, 2, -3), (0.1, 0.2, 0.3), (0, 0, 0), 0.5, 0.01),
+         lambda: mav.MAVLink_set_position_target_local_ned_message(10, 1, 1, mav.MAV_FRAME_LOCAL_NED, 0, 1, 2, -3,
+                                                                   0.1, 0.2, 0.3, 0, 0, 0, 0.5, 0.01)),
+    ]
+    sent = []
+    for send, _ in cases:
+        send()
+        sent.append(link._m.mav.seq)
+    link._clock = lambda: 12.345678  # the actuator frame carries the link clock in us
+    link.set_target(1, 0)  # target component 0 ends the payload: the frame is truncated
+    link.send_servo_pwm({1: 1500, 4: 1620})
+    frames = _frames(peer, len(cases) + 1)
+    expected = []
+    for i, (_, build) in enumerate(cases):
+        mavgen.seq = sent[i] - 1
+        expected.append(build().pack(mavgen))
+    mavgen.seq = link._m.mav.seq - 1
+    expected.append(mav.MAVLink_set_actuator_control_target_message(
+        12345678, 0, 1, 0, [1500.0, nan, nan, 1620.0, nan, nan, nan, nan]).pack(mavgen))
+    assert frames == expected
+    assert frames[-1][1] == mav.MAVLink_set_actuator_control_target_message.unpacker.size - 1  # MAVLink 2 truncation
+
+
 def test_actuator_and_position_setpoints_and_rc_release(tcp_pair):
     peer, link = tcp_pair
     link.send_rc_override({1: 1600, 2: 1400, 3: 1500, 4: 1700})

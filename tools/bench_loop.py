@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import subprocess
@@ -62,17 +63,14 @@ def sitl_process():
             proc.wait(timeout=5)
 
 
-def _fly_external(profile, port: int, output: str, rate_hz: float, duration_s: float):
-    import gc
-
+def _fly_external(profile, port: int, output: str, rate_hz: float, duration_s: float, spin_s: float | None = None):
     from heliflight.bridge import Bridge, BridgeConfig
 
     cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{port}", mission="hover", output=output, rate_hz=rate_hz,
                        controller="bbs-gpio", arm=True, duration_s=duration_s, source="sitl")
-    bridge = Bridge(profile, cfg, log=lambda s: None)
-    gc.collect()
-    gc.freeze()
-    return bridge.run()
+    if spin_s is not None:
+        cfg = dataclasses.replace(cfg, loop_spin_s=spin_s)
+    return Bridge(profile, cfg, log=lambda s: None).run()
 
 
 def _fixed_scheduler(rate_hz, sample_time, clock):
@@ -83,7 +81,7 @@ def _fixed_scheduler(rate_hz, sample_time, clock):
 
 
 def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry",
-          separate_sitl: bool = False) -> dict:
+          separate_sitl: bool = False, spin_s: float | None = None) -> dict:
     from heliflight.commands.demo import fly_against_sitl
     from heliflight.profile import load_profile
 
@@ -93,7 +91,7 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
     with patch:
         if separate_sitl:
             with sitl_process() as port:
-                res = _fly_external(profile, port, output, rate_hz, duration_s)
+                res = _fly_external(profile, port, output, rate_hz, duration_s, spin_s)
         else:
             res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s,
                                       mission="hover", scenario="hover", noise="none", latency_s=0.0,
@@ -111,9 +109,12 @@ def main(argv=None) -> int:
     p.add_argument("--output", choices=("rates", "actuators"), default="rates")
     p.add_argument("--scheduler", choices=("telemetry", "fixed"), default="telemetry")
     p.add_argument("--sitl-process", action="store_true", help="run the SITL in its own process")
+    p.add_argument("--spin-us", type=float, default=None,
+                   help="the bridge's --loop-spin-us (with --sitl-process; default: the bridge's)")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
-    rows = [bench(r, a.duration, a.output, a.scheduler, a.sitl_process) for r in a.rates]
+    spin_s = None if a.spin_us is None else a.spin_us * 1e-6
+    rows = [bench(r, a.duration, a.output, a.scheduler, a.sitl_process, spin_s) for r in a.rates]
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
            f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
     print(head)

@@ -21,11 +21,12 @@ from heliflight.bridge import setup, startup
 from heliflight.bridge.actuator_check import ActuatorOps, verify_actuator_path
 from heliflight.bridge.estimate import Estimator
 from heliflight.bridge.link import Link, LinkError, canonical_mode, enable_signing, mavlink
-from heliflight.bridge.loop import LockstepScheduler, TelemetryDrivenScheduler
+from heliflight.bridge.loop import DEFAULT_LOOP_SPIN_S, LockstepScheduler, TelemetryDrivenScheduler
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
 from heliflight.bridge.output import Output
 from heliflight.bridge.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor, State
 from heliflight.bridge.session import BridgeError, LinkLost, Session
+from heliflight.realtime import collect_if_due, collector_in_slack
 from heliflight.types import DISTURBANCE_NAMES, INPUT_NAMES
 
 RECORD_FIELDS = (
@@ -74,6 +75,7 @@ class BridgeConfig:
     source: str = "hardware"
     slew_full_travel_s: float = 0.2  # actuator slew limit: full travel in this time (servo speed class)
     input_delay_s: float = 0.0  # telemetry latency + actuator delay: observers pair inputs with measurements
+    loop_spin_s: float = DEFAULT_LOOP_SPIN_S  # poll, not sleep, this close to the sample due next (real time)
     signing_key: bytes | None = None  # MAVLink 2 signing (32-byte secret): sign all, accept only signed
 
 
@@ -311,24 +313,28 @@ class Bridge:
                                       cfg.lockstep_timeout_s, self.clock)
             f.last_tick_t = f.last_t
         else:
-            sched = TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock)
+            sched = TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock,
+                                             spin_s=cfg.loop_spin_s)
         self._t_commanding = True
         self.log(f"streaming {cfg.output} setpoints at {cfg.rate_hz:g} Hz{' (lockstep)' if cfg.lockstep else ''}; "
                  + ("switching to GUIDED" if f.target_mode == "GUIDED" else f"OFFBOARD after {cfg.px4_prestream_s:.1f} s"))
-        sched.start()
-        while True:
-            try:
-                tick = sched.wait_next(s.pump)
-                if tick is None:
-                    d = self.monitor.trip(Action.FAILSAFE, f"lockstep: no telemetry step for {cfg.lockstep_timeout_s:.2f} s")
-                else:
-                    d = self._cycle(f, sched)
-            except LinkLost as exc:
-                d = self.monitor.trip(Action.FAILSAFE, str(exc))
-            except LinkError as exc:  # a send on a dead link
-                d = self.monitor.trip(Action.FAILSAFE, f"link lost: {exc}")
-            if d is not None:
-                return self._handback(d), sched.stats
+        with collector_in_slack():
+            sched.start()
+            while True:
+                try:
+                    tick = sched.wait_next(s.pump)
+                    if tick is None:
+                        d = self.monitor.trip(Action.FAILSAFE, f"lockstep: no telemetry step for {cfg.lockstep_timeout_s:.2f} s")
+                    else:
+                        d = self._cycle(f, sched)
+                        collect_if_due()  # the setpoint has gone: the collector's pause is off the latency path
+                except LinkLost as exc:
+                    d = self.monitor.trip(Action.FAILSAFE, str(exc))
+                except LinkError as exc:  # a send on a dead link
+                    d = self.monitor.trip(Action.FAILSAFE, f"link lost: {exc}")
+                if d is not None:
+                    break
+        return self._handback(d), sched.stats
 
     def _verify_actuator_path(self) -> None:
         """Before the law takes the servos: the Lua path is live (SERVO_OUTPUT_RAW follows a small offset on
@@ -388,8 +394,6 @@ class Bridge:
             if f.ctrl is not None:
                 cmd = f.ctrl.update(est, ref, dt)
                 sp = f.output.from_command(cmd, dt)
-                if not np.allclose(sp.u_applied_rad, cmd.u_rad, rtol=0.0, atol=1e-9):
-                    f.ctrl.feedback_applied(sp.u_applied_rad)  # observers see what the servos do
             else:
                 sp = f.output.from_reference(ref)
         except (ValueError, ZeroDivisionError, FloatingPointError) as exc:
@@ -399,6 +403,9 @@ class Bridge:
         self.last_setpoint_wall_s = self.clock()
         latency = self.last_setpoint_wall_s - self.estimator.rx_time_s()
         sched.stats.latencies_s.append(latency)
+        # what is not needed for the setpoint comes after it is sent
+        if cmd is not None and any(abs(a - b) > 1e-9 for a, b in zip(sp.u_applied_rad.tolist(), cmd.u_rad.tolist())):
+            f.ctrl.feedback_applied(sp.u_applied_rad)  # observers see what the servos do (before the next update)
         if f.active:
             overrun = sched.stats.overruns > f.overruns_seen
             f.overruns_seen = sched.stats.overruns

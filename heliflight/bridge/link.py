@@ -52,6 +52,32 @@ MESSAGE_IDS = {
 }
 
 
+class _FramePacker:
+    """Unsigned MAVLink 2 frames of one message type, packed directly: payload (wire order),
+    trailing zero bytes truncated, header, CRC-16/MCRF4XX with the message's CRC_EXTRA (MAVLink
+    spec, "Serialization"). Byte-identical to pymavlink's ``MAVLink_message._pack``, without the
+    message and header objects it builds per call: the setpoint goes out every cycle."""
+
+    def __init__(self, msg_cls):
+        self._payload = msg_cls.unpacker
+        self._extra = bytes((msg_cls.crc_extra,))
+        self._id_lo, self._id_hi = msg_cls.id & 0xFFFF, msg_cls.id >> 16
+
+    def frame(self, mav, *wire_values) -> bytes:
+        payload = self._payload.pack(*wire_values).rstrip(b"\0") or b"\0"
+        head = _HEADER_V2.pack(253, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                               self._id_lo, self._id_hi)
+        body = head + payload
+        return body + _CRC.pack(mavlink.x25crc(body[1:] + self._extra).crc)
+
+
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_SET_ATTITUDE_TARGET = _FramePacker(mavlink.MAVLink_set_attitude_target_message)
+_SET_ACTUATOR_CONTROL_TARGET = _FramePacker(mavlink.MAVLink_set_actuator_control_target_message)
+_SET_POSITION_TARGET_LOCAL_NED = _FramePacker(mavlink.MAVLink_set_position_target_local_ned_message)
+
+
 class LinkError(RuntimeError):
     """The connection could not be opened or used; the message says why."""
 
@@ -497,13 +523,28 @@ class Link:
         """MAV_CMD_NAV_TAKEOFF; param7 is the flavour's altitude (ArduPilot: above home, PX4: AMSL)."""
         self.command_long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_param_m)
 
+    def _send_frame(self, packer: _FramePacker, *wire_values) -> bool:
+        """Send one frame packed by ``packer`` (values in wire order); False if the link signs or
+        speaks MAVLink 1 (then the caller sends through pymavlink)."""
+        mav = self._m.mav
+        if mav.signing.sign_outgoing or mavlink.WIRE_PROTOCOL_VERSION != "2.0" or mav.send_callback is not None:
+            return False
+        buf = packer.frame(mav, *wire_values)
+        self._m.write(buf)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
+        return True
+
     def send_rates(self, time_boot_ms: int, rates_frd_rad_s, thrust01: float) -> None:
         """SET_ATTITUDE_TARGET, type_mask 128 (ATTITUDE_IGNORE), body rates FRD rad/s, thrust 0..1."""
         p, q, r = (float(v) for v in rates_frd_rad_s)
-        self._m.mav.set_attitude_target_send(
-            int(time_boot_ms) & 0xFFFFFFFF, self.target_system, self.target_component,
-            mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], p, q, r, float(thrust01),
-        )
+        t_ms, thrust = int(time_boot_ms) & 0xFFFFFFFF, float(thrust01)
+        mask = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+        if not self._send_frame(_SET_ATTITUDE_TARGET, t_ms, 1.0, 0.0, 0.0, 0.0, p, q, r, thrust,
+                                self.target_system, self.target_component, mask):
+            self._m.mav.set_attitude_target_send(t_ms, self.target_system, self.target_component, mask,
+                                                 [1.0, 0.0, 0.0, 0.0], p, q, r, thrust)
         self.sent += 1
 
     def send_rc_override(self, pwm_us: dict[int, int]) -> None:
@@ -533,10 +574,11 @@ class Link:
         x, y, z = (float(v) for v in pos_ned_m)
         vx, vy, vz = (float(v) for v in vel_ned_m_s)
         ax, ay, az = (float(v) for v in acc_ned_m_s2)
-        self._m.mav.set_position_target_local_ned_send(
-            int(time_boot_ms) & 0xFFFFFFFF, self.target_system, self.target_component,
-            mavlink.MAV_FRAME_LOCAL_NED, 0, x, y, z, vx, vy, vz, ax, ay, az, float(yaw_rad), float(yaw_rate_rad_s),
-        )
+        t_ms, frame, yaw, yaw_rate = int(time_boot_ms) & 0xFFFFFFFF, mavlink.MAV_FRAME_LOCAL_NED, float(yaw_rad), float(yaw_rate_rad_s)
+        if not self._send_frame(_SET_POSITION_TARGET_LOCAL_NED, t_ms, x, y, z, vx, vy, vz, ax, ay, az, yaw, yaw_rate,
+                                0, self.target_system, self.target_component, frame):
+            self._m.mav.set_position_target_local_ned_send(t_ms, self.target_system, self.target_component, frame, 0,
+                                                           x, y, z, vx, vy, vz, ax, ay, az, yaw, yaw_rate)
         self.sent += 1
 
     # -- setup and servo-level output --
@@ -548,8 +590,10 @@ class Link:
             if not 1 <= int(ch) <= 8:
                 raise ValueError(f"servo channel {ch}: the Lua actuator path serves channels 1..8")
             controls[int(ch) - 1] = float(pwm)
-        self._m.mav.set_actuator_control_target_send(
-            int(self._clock() * 1e6), 0, self.target_system, self.target_component, controls)
+        t_us = int(self._clock() * 1e6)
+        if not self._send_frame(_SET_ACTUATOR_CONTROL_TARGET, t_us, *controls, 0, self.target_system,
+                                self.target_component):
+            self._m.mav.set_actuator_control_target_send(t_us, 0, self.target_system, self.target_component, controls)
         self.sent += 1
 
     def set_param(self, name: str, value: float, param_type: int = mavlink.MAV_PARAM_TYPE_REAL32) -> None:

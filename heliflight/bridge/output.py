@@ -15,6 +15,7 @@ before it can be sent.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -79,7 +80,8 @@ class Output:
     def from_command(self, cmd: ControlCommand, dt_s: float) -> Setpoint:
         """Limit and map a law's command; raises ValueError on non-finite values."""
         if self.mode == "rates":
-            thrust = self.amap.thrust01_from_dcol(float(cmd.u_rad[0])) if np.isfinite(cmd.u_rad[0]) else np.nan
+            dcol = float(cmd.u_rad[0])
+            thrust = self.amap.thrust01_from_dcol(dcol) if math.isfinite(dcol) else math.nan
             v, sat = self.r_limiter.limit([*cmd.rates_sp_frd_rad_s, thrust], dt_s)
             u_app = np.array(cmd.u_rad, dtype=float)
             u_app[0] = self.amap.dcol_from_thrust01(v[3])

@@ -40,20 +40,20 @@ class Envelope:
                    tuple(e.geofence_east_m), tuple(e.altitude_m))
 
     def violation(self, est: StateEstimate) -> str | None:
-        """Reason the state is outside the envelope, or None."""
+        """Reason the state is outside the envelope, or None (scalar maths: it runs every cycle)."""
         n, e, d = (float(v) for v in est.pos_ned_m)
         roll, pitch = float(est.euler_rad[0]), float(est.euler_rad[1])
         tilt = math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch))))
-        if tilt > self.max_tilt_rad:
+        if not tilt <= self.max_tilt_rad:  # (NaN fails every check)
             return f"tilt {tilt:.2f} rad > max_tilt_rad {self.max_tilt_rad:.2f}"
-        i = int(np.argmax(np.abs(est.rates_frd_rad_s)))
-        rate = float(abs(est.rates_frd_rad_s[i]))
-        if rate > self.max_rate_rad_s:
-            return f"body rate {'pqr'[i]} {rate:.2f} rad/s > max_rate_rad_s {self.max_rate_rad_s:.2f}"
-        speed = float(np.linalg.norm(est.vel_ned_m_s))
-        if speed > self.max_speed_m_s:
+        rates = [abs(float(v)) for v in est.rates_frd_rad_s]
+        i = max(range(3), key=rates.__getitem__)
+        if not rates[i] <= self.max_rate_rad_s:
+            return f"body rate {'pqr'[i]} {rates[i]:.2f} rad/s > max_rate_rad_s {self.max_rate_rad_s:.2f}"
+        speed = math.sqrt(sum(float(v) * float(v) for v in est.vel_ned_m_s))
+        if not speed <= self.max_speed_m_s:
             return f"speed {speed:.1f} m/s > max_speed_m_s {self.max_speed_m_s:.1f}"
-        if not self.north_m[0] <= n <= self.north_m[1] or not self.east_m[0] <= e <= self.east_m[1]:
+        if not (self.north_m[0] <= n <= self.north_m[1] and self.east_m[0] <= e <= self.east_m[1]):
             box = " x ".join(f"[{float(lo):g}, {float(hi):g}]" for lo, hi in (self.north_m, self.east_m))
             return f"outside geofence: north {n:.1f} m, east {e:.1f} m (box {box} m)"
         if not self.altitude_m[0] <= -d <= self.altitude_m[1]:
@@ -74,19 +74,24 @@ class OutputLimiter:
     slew_per_s: np.ndarray
     _prev: np.ndarray | None = None
 
+    def __post_init__(self) -> None:
+        self._lo = np.asarray(self.lo, dtype=float).tolist()
+        self._hi = np.asarray(self.hi, dtype=float).tolist()
+        self._slew = np.asarray(self.slew_per_s, dtype=float).tolist()
+
     def reset(self, value=None) -> None:
         self._prev = None if value is None else np.asarray(value, dtype=float).copy()
 
     def limit(self, v, dt_s: float) -> tuple[np.ndarray, tuple[bool, ...]]:
-        v = np.asarray(v, dtype=float)
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"non-finite output {v.tolist()}")
-        out = np.clip(v, self.lo, self.hi)
+        vals = [float(x) for x in v]  # scalar maths: a 4-vector every cycle
+        if not all(math.isfinite(x) for x in vals):
+            raise ValueError(f"non-finite output {vals}")
+        out = [min(max(x, a), b) for x, a, b in zip(vals, self._lo, self._hi)]
         if self._prev is not None and dt_s > 0:
-            step = self.slew_per_s * dt_s
-            out = np.clip(out, self._prev - step, self._prev + step)
-        self._prev = out.copy()
-        return out, tuple(bool(abs(a - b) > 1e-12) for a, b in zip(out, v))
+            out = [min(max(x, p - r * dt_s), p + r * dt_s) for x, p, r in zip(out, self._prev.tolist(), self._slew)]
+        arr = np.array(out)
+        self._prev = arr.copy()
+        return arr, tuple(abs(a - b) > 1e-12 for a, b in zip(out, vals))
 
 
 def input_limiter(profile, full_travel_s: float = 0.1) -> OutputLimiter:

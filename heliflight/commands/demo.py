@@ -11,7 +11,6 @@ once per setpoint, no sensor noise or latency; otherwise real time with the defa
 """
 from __future__ import annotations
 
-import gc
 import json
 import math
 import sys
@@ -102,7 +101,8 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
             sim.set_param("GUID_OPTIONS", 8)  # direct-thrust collective, as a user sets it for rates output
         if on_start is not None:
             on_start(sim)
-        bkw = {"input_delay_s": input_delay_for(profile, kw["latency_s"])}
+        # the SITL's thread needs the GIL the bridge would hold while polling: the bridge sleeps
+        bkw = {"input_delay_s": input_delay_for(profile, kw["latency_s"]), "loop_spin_s": 0.0}
         bkw.update(bridge_kwargs or {})
         cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{sim.tcp_port}", mission=mission, output=output, rate_hz=rate_hz,
                            controller=controller, record_path=record_path, arm=True, lockstep=lockstep,
@@ -116,8 +116,6 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
                 return np.array(e.rigid()), np.asarray(e.true_disturbances())
         bridge = Bridge(profile, cfg, log=log, truth=truth)
         t0 = time.perf_counter()
-        gc.collect()
-        gc.freeze()  # start-up objects leave the collector: gen-2 pauses stay short in flight
         res = bridge.run()
         return res, time.perf_counter() - t0
 

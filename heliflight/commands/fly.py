@@ -1,7 +1,7 @@
 """``heliflight fly``: connect to an autopilot, fly a mission with a law, hand back safely."""
 from __future__ import annotations
 
-import gc
+import dataclasses
 import json
 import os
 
@@ -43,6 +43,9 @@ def register(sub) -> None:
     p.add_argument("--input-delay-ms", type=float, default=0.0,
                    help="known delay from a command to its effect in the telemetry (telemetry latency + servo "
                         "delay and lag, ms): the observers pair each measurement with the input acting then")
+    p.add_argument("--loop-spin-us", type=float, default=None,
+                   help="poll (instead of sleeping) for this long around the sample due next, so its cycle "
+                        "starts on a running core (us; 0: always sleep; default: heliflight.bridge.loop's)")
     p.add_argument("--lockstep", action="store_true", help="drive the loop by the SITL's lockstep telemetry")
     p.add_argument("--json", default=None, help="write loop statistics and the outcome as JSON")
     p.add_argument("--signing-key", default=None, metavar="FILE",
@@ -98,6 +101,8 @@ def run(args) -> int:
         raise UserError(f"--rate must be in (0, 400] Hz, got {args.rate:g}")
     if args.controller not in FACTORIES:
         raise UserError(f"unknown controller '{args.controller}'; available: {sorted(FACTORIES)}")
+    if args.loop_spin_us is not None and not 0.0 <= args.loop_spin_us <= 2000.0:
+        raise UserError(f"--loop-spin-us must be in [0, 2000] us, got {args.loop_spin_us:g}")
     if not 0.0 <= args.input_delay_ms < 500.0:
         raise UserError(f"--input-delay-ms must be in [0, 500) ms, got {args.input_delay_ms:g}")
     if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
@@ -128,9 +133,9 @@ def run(args) -> int:
         input_delay_s=args.input_delay_ms * 1e-3, virtual_rc=args.virtual_rc, confirm_virtual_rc=args.confirm_virtual_rc,
         estimate_timeout_s=args.estimate_timeout, pilot_timeout_s=args.pilot_timeout, signing_key=key,
     )
+    if args.loop_spin_us is not None:
+        cfg = dataclasses.replace(cfg, loop_spin_s=args.loop_spin_us * 1e-6)
     try:
-        gc.collect()
-        gc.freeze()  # start-up objects leave the collector: gen-2 pauses stay short in flight
         res = Bridge(profile, cfg).run()
     except BridgeError as exc:
         raise UserError(str(exc)) from None

@@ -171,6 +171,7 @@ class GPIOBank:
         self.x = np.zeros(sum(sizes))
         self._attach()
         self._dt = None
+        self._designs: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         # load the compiled step now, not in the first control cycle
         m = len(observers)
         _bank_step(np.zeros((self.x.size, self.x.size)), np.zeros((self.x.size, m)), np.zeros((self.x.size, m)),
@@ -189,6 +190,10 @@ class GPIOBank:
 
     def _design(self, dt_s: float):
         key = _dt_key(dt_s)
+        cached = self._designs.get(key)
+        if cached is not None:  # real-time steps jitter between a few telemetry-stamp values
+            self._dt, (self._phi, self._gam, self._ell) = dt_s, cached
+            return
         n = self.x.size
         phi = np.zeros((n, n))
         gam = np.zeros((n, len(self.observers)))
@@ -198,6 +203,8 @@ class GPIOBank:
             phi[s : s + ob.n, s : s + ob.n] = p
             gam[s : s + ob.n, i] = g
             ell[s : s + ob.n, i] = l_
+        if len(self._designs) < 64:
+            self._designs[key] = (phi, gam, ell)
         self._dt, self._phi, self._gam, self._ell = dt_s, phi, gam, ell
 
     def update(self, measurements, inputs, dt_s: float) -> np.ndarray:
