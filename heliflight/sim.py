@@ -2,6 +2,9 @@
 
 The plant is integrated with fixed-step RK4 (``plant_dt_s``, default 2 ms) and the input is held
 (zero-order hold) over each control period ``control_dt_s``, as a digital controller does.
+Wind (``sitl.wind``, the MAVLink SITL's model and force): the drag force of the relative air
+velocity is computed from the state at the start of each control period and held over it as the
+plant's external body force (seed 000 eq. 7's Fd); its gusts step once per period.
 """
 from __future__ import annotations
 
@@ -18,11 +21,39 @@ from heliflight.types import DISTURBANCE_NAMES, StateEstimate
 from sitl.integrate import integrate_zoh
 from sitl.plants import make_plant
 from sitl.sensors import NoiseParams
+from sitl.wind import Wind, WindParams
 
 NOISE = NoiseParams()
 
 DIVERGENCE_POS_ERR_M = 50.0
 DIVERGENCE_TILT_RAD = math.radians(80.0)
+REF_MASS_KG = 8.2  # seed 000's X-Cell 60
+REF_DRAG_AREA_M2 = WindParams().drag_area_m2  # its fuselage Cd*A (estimate, hardware_profiles/xcell60_wang2019.yaml)
+MAX_WIND_M_S = 25.0
+
+
+class WindUnsupported(ValueError):
+    """The plant takes no external force, so it cannot feel wind."""
+
+
+def profile_mass_kg(profile) -> float | None:
+    """Airframe mass from the profile's physics or linear_model section (None without one)."""
+    for sec in (profile.physics, profile.linear_model):
+        if sec is not None and "mass_kg" in sec:
+            return float(sec["mass_kg"])
+    return None
+
+
+def wind_for(profile, speed_m_s: float, from_deg: float = 0.0) -> WindParams:
+    """``WindParams.from_speed`` for this airframe: drag area and gust time constant from its
+    ``sitl:`` section, else the X-Cell's 0.15 m^2 scaled by (m / 8.2 kg)^(2/3) (geometric similarity)."""
+    s = profile.sitl or {}
+    if "drag_area_m2" in s:
+        area = float(s["drag_area_m2"])
+    else:
+        mass = profile_mass_kg(profile)
+        area = REF_DRAG_AREA_M2 * (1.0 if mass is None else (mass / REF_MASS_KG) ** (2.0 / 3.0))
+    return WindParams.from_speed(speed_m_s, from_deg, gust_tau_s=float(s.get("gust_tau_s", 2.0)), drag_area_m2=area)
 
 
 @dataclass
@@ -71,6 +102,7 @@ def simulate(
     record=None,
     latency_s: float = 0.0,
     noise_scale: float = 0.0,
+    wind: WindParams | None = None,
 ) -> SimResult:
     """Run ``controller_name`` (nominal parameters) on the scenario's (perturbed) plant.
 
@@ -80,9 +112,16 @@ def simulate(
     before the start, the initial state). ``noise_scale``: white Gaussian noise on the estimate,
     this many times the SITL's default levels (``sitl.sensors.NoiseParams``: position 0.02 m,
     velocity 0.02 m/s, attitude 0.002 rad, gyro 0.015 rad/s), from its own stream of ``seed``.
-    Errors and the recorded state are always the true ones.
+    Errors and the recorded state are always the true ones. ``wind``: steady wind and gusts (the
+    gusts from their own stream of ``seed``); None or inactive: no wind. Raises ``WindUnsupported``
+    for a plant without ``external_force_frd_n`` (``sitl.plants`` protocol).
     """
     plant = make_plant(profile, np.random.default_rng(seed), scenario.perturb_fraction, scenario.disturbance)
+    air = None
+    if wind is not None and wind.active:
+        if not hasattr(plant, "external_force_frd_n"):
+            raise WindUnsupported(f"plant '{profile.model}' takes no external force, so no wind")
+        air = Wind(wind, control_dt_s, np.random.default_rng([seed, 2]))
     ctrl = make_controller(controller_name, profile)
     ctrl.reset()
     duration = scenario.duration_s if duration_s is None else duration_s
@@ -107,6 +146,9 @@ def simulate(
         ref = scenario.trajectory(t)
         rigid = plant.rigid_state(xs)
         X[k] = rigid
+        if air is not None:
+            air.step()
+            plant.external_force_frd_n = tuple(air.force_frd_n(rigid))
         seen = X[max(k - delay_steps, 0)] if delay_steps else rigid
         if noise_rng is not None:
             seen = seen + noise_std * noise_rng.standard_normal(12)

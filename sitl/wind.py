@@ -3,6 +3,12 @@
 Gusts: first-order Gauss-Markov per NED axis (std ``gust_std_m_s``, correlation time
 ``gust_tau_s``), a simple stand-in for the Dryden model. Force F = 0.5 rho CdA |v_rel| v_rel with
 v_rel = wind - vehicle velocity (NED), rotated to body FRD for the plant's Fd (seed 000 eq. 7).
+Used by the MAVLink SITL (``sitl.engine``, every 2.5 ms step) and the offline simulation
+(``heliflight.sim``, every control period) alike.
+
+"Wind speed" V (``WindParams.from_speed``): the mean horizontal wind, blowing FROM ``from_deg``
+(0 = from the north, so towards the south: mean NED velocity (-V, 0, 0)), with gusts of std
+``GUST_FRACTION`` x V per axis and correlation time 2 s.
 """
 from __future__ import annotations
 
@@ -14,6 +20,7 @@ import numpy as np
 from heliflight.frames import rotation_body_to_ned
 
 RHO_KG_M3 = 1.225
+GUST_FRACTION = 0.2  # gust std per axis / mean wind speed (light-to-moderate turbulence)
 
 
 @dataclass(frozen=True)
@@ -32,6 +39,15 @@ class WindParams:
             gust_tau_s=float(s.get("gust_tau_s", d.gust_tau_s)),
             drag_area_m2=float(s.get("drag_area_m2", d.drag_area_m2)),
         )
+
+    @classmethod
+    def from_speed(cls, speed_m_s: float, from_deg: float = 0.0, gust_fraction: float = GUST_FRACTION,
+                   gust_tau_s: float = 2.0, drag_area_m2: float = 0.15) -> "WindParams":
+        """Mean horizontal wind ``speed_m_s`` from the direction ``from_deg`` (0 = north, 90 = east)
+        with gusts of std ``gust_fraction`` x speed."""
+        a = math.radians(from_deg)
+        return cls(mean_ned_m_s=(-speed_m_s * math.cos(a), -speed_m_s * math.sin(a), 0.0),
+                   gust_std_m_s=gust_fraction * speed_m_s, gust_tau_s=gust_tau_s, drag_area_m2=drag_area_m2)
 
     @property
     def active(self) -> bool:

@@ -9,6 +9,9 @@ Every plant follows the same protocol so that every law can fly every airframe:
 - ``initial_state(rigid12)`` -> a full state (extra states at their trim values).
 - ``true_disturbances(t, x, u)`` -> seed-000 lumped disturbances d1..d6 seen by a law holding
   the nominal model, or NaNs where the model has no such notion.
+- ``external_force_frd_n``: a body-FRD force [N] (3-tuple) the simulator sets and the plant adds to
+  its external forces (seed 000 eq. 7's Fd) until changed: wind drag (``sitl.wind``). (0, 0, 0),
+  the default, leaves the arithmetic unchanged.
 
 ``make_plant(profile, rng, perturb_fraction, disturbance)`` builds the plant named by
 ``profile.model`` (the truth, perturbed) from ``PLANT_MODULES``.

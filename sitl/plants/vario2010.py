@@ -32,15 +32,18 @@ class Vario2010Plant:
         self.trim = hover_trim(self.nominal)  # the airframe's rigging: inputs are deviations from it
         self.disturbance = disturbance
         self._gust = getattr(disturbance, "induced_velocity_m_s", None)
+        self.external_force_frd_n = (0.0, 0.0, 0.0)  # body FRD [N] added to the forces (plant protocol)
 
     def __call__(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         u_abs = self.trim.u_abs_from_protocol(u)
+        fe = self.external_force_frd_n
         if self._gust is not None:
-            return derivatives(self.params, x, u_abs, v_raf_m_s=self._gust(t))
+            return derivatives(self.params, x, u_abs, v_raf_m_s=self._gust(t), ext_force_frd=fe if any(fe) else None)
         if self.disturbance is not None:
             d = self.disturbance(t)
-            return derivatives(self.params, x, u_abs, ext_force_frd=d[0:3], ext_moment_frd=d[3:6])
-        return derivatives(self.params, x, u_abs)
+            f = (d[0] + fe[0], d[1] + fe[1], d[2] + fe[2]) if any(fe) else d[0:3]
+            return derivatives(self.params, x, u_abs, ext_force_frd=f, ext_moment_frd=d[3:6])
+        return derivatives(self.params, x, u_abs, ext_force_frd=fe if any(fe) else None)
 
     @staticmethod
     def rigid_state(x: Sequence[float]) -> list:

@@ -28,6 +28,7 @@ STATE_NAMES = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r
 DisturbanceFn = Callable[[float], Sequence[float]]
 _NO_D = np.zeros(6)
 _NO_TABLE = np.zeros((0, 3, 6))
+_NO_F = np.zeros(3)
 
 
 def _kernel_disturbance(fn) -> tuple[int, np.ndarray]:
@@ -44,7 +45,9 @@ def _kernel_disturbance(fn) -> tuple[int, np.ndarray]:
 
 
 class Wang2019Plant:
-    """x' = f(t, x, u) for eq. (7) with a disturbance function d(t) -> (Fd[3] N, tau_d[3] N m)."""
+    """x' = f(t, x, u) for eq. (7) with a disturbance function d(t) -> (Fd[3] N, tau_d[3] N m).
+
+    ``external_force_frd_n``: a body-FRD force [N] added to Fd until changed (plant protocol)."""
 
     n_states = N_STATES
     state_names = STATE_NAMES
@@ -58,14 +61,23 @@ class Wang2019Plant:
         self._prm = kernel.pack_params(params)
         self._prm_nominal = kernel.pack_params(self.nominal)
         self._mode, self._dp = _kernel_disturbance(disturbance)
+        self.external_force_frd_n = (0.0, 0.0, 0.0)
         # load the compiled kernels now (level hover), not in the first simulation step
         x0, u0 = np.zeros(12), np.zeros(4)
         kernel.deriv(x0, u0, self._prm, False, _NO_D, np.empty(12))
-        kernel.advance(0.0, x0, u0, 1, 1e-3, self._prm, kernel.DIST_NONE, self._dp, _NO_TABLE)
-        kernel.lumped_disturbances(0.0, x0, u0, self._prm, self._prm_nominal, kernel.DIST_NONE, self._dp, _NO_D)
+        kernel.advance(0.0, x0, u0, 1, 1e-3, self._prm, kernel.DIST_NONE, self._dp, _NO_TABLE, False, _NO_F)
+        kernel.lumped_disturbances(0.0, x0, u0, self._prm, self._prm_nominal, kernel.DIST_NONE, self._dp, _NO_D,
+                                   False, _NO_F)
+
+    def _force(self) -> tuple[bool, np.ndarray]:
+        f = self.external_force_frd_n
+        return (True, np.asarray(f, dtype=float)) if any(f) else (False, _NO_F)
 
     def __call__(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         d = self._dist(t)
+        f = self.external_force_frd_n
+        if any(f):
+            d = (f[0], f[1], f[2], 0.0, 0.0, 0.0) if d is None else (d[0] + f[0], d[1] + f[1], d[2] + f[2], *d[3:6])
         out = np.empty(12)
         kernel.deriv(np.asarray(x, dtype=float), np.asarray(u, dtype=float), self._prm, d is not None,
                      np.asarray(d if d is not None else _NO_D, dtype=float), out)
@@ -78,7 +90,7 @@ class Wang2019Plant:
             fn = self.disturbance
             table = np.array([[fn(ti), fn(ti + 0.5 * h), fn(ti + h)] for ti in (t + i * h for i in range(n))], dtype=float)
         xs = kernel.advance(t, np.asarray(x, dtype=float), np.asarray(u, dtype=float), n, h, self._prm,
-                            self._mode, self._dp, table)
+                            self._mode, self._dp, table, *self._force())
         return xs.tolist()
 
     @staticmethod
@@ -97,7 +109,7 @@ class Wang2019Plant:
         """
         d_now = np.asarray(self.disturbance(t), dtype=float) if self._mode == kernel.DIST_TABLE else _NO_D
         return kernel.lumped_disturbances(t, np.asarray(x, dtype=float), np.asarray(u, dtype=float), self._prm,
-                                          self._prm_nominal, self._mode, self._dp, d_now)
+                                          self._prm_nominal, self._mode, self._dp, d_now, *self._force())
 
 
 def make_plant(profile, rng: np.random.Generator, perturb_fraction: float, disturbance) -> Wang2019Plant:

@@ -2,6 +2,8 @@
 
 The arithmetic is ``sitl.plants.wang2019.Wang2019Plant.__call__`` and ``sitl.integrate`` operation
 for operation (no fastmath), so results equal the Python path to rounding (tests compare them).
+External force: ``f_ext`` (body FRD, N; wind drag) is added to Fd at every stage when ``has_f``;
+without it the arithmetic is unchanged (bit-identical outputs).
 Disturbances: seed 000's profile (``sitl.disturbances.Wang2019Disturbance``, optionally scaled by
 ``sitl.disturbance_scaling.ScaledDisturbance``) is evaluated in the kernel from its parameters
 (``DIST_WANG2019``); any other disturbance function is tabulated in Python at the kernel's stage
@@ -124,19 +126,23 @@ def deriv(x, u, prm, have_d, d, out):
 
 
 @njit(cache=True)
-def _stage_d(mode, t, dp, table, i, j, d):
+def _stage_d(mode, t, dp, table, i, j, has_f, f_ext, d):
     if mode == DIST_WANG2019:
         wang2019_disturbance(t, dp, d)
     elif mode == DIST_TABLE:
         for c in range(6):
             d[c] = table[i, j, c]
+    if has_f:
+        for c in range(3):
+            d[c] = f_ext[c] if mode == DIST_NONE else d[c] + f_ext[c]
 
 
 @njit(cache=True)
-def advance(t, x0, u, n, h, prm, mode, dp, table):
+def advance(t, x0, u, n, h, prm, mode, dp, table, has_f, f_ext):
     """n RK4 steps of length h from (t, x0) with u held (sitl.integrate.integrate_zoh's steps).
 
-    ``table[i, j]``: the disturbance at stage time j (t_i, t_i + h/2, t_i + h) of step i (DIST_TABLE)."""
+    ``table[i, j]``: the disturbance at stage time j (t_i, t_i + h/2, t_i + h) of step i (DIST_TABLE);
+    ``f_ext``: a body force held over the interval (when ``has_f``)."""
     x = x0.copy()
     k1 = np.empty(12)
     k2 = np.empty(12)
@@ -144,23 +150,23 @@ def advance(t, x0, u, n, h, prm, mode, dp, table):
     k4 = np.empty(12)
     xt = np.empty(12)
     d = np.zeros(6)
-    have_d = mode != DIST_NONE
+    have_d = mode != DIST_NONE or has_f
     h2 = 0.5 * h
     h6 = h / 6.0
     for i in range(n):
         ti = t + i * h
-        _stage_d(mode, ti, dp, table, i, 0, d)
+        _stage_d(mode, ti, dp, table, i, 0, has_f, f_ext, d)
         deriv(x, u, prm, have_d, d, k1)
         for c in range(12):
             xt[c] = x[c] + h2 * k1[c]
-        _stage_d(mode, ti + h2, dp, table, i, 1, d)
+        _stage_d(mode, ti + h2, dp, table, i, 1, has_f, f_ext, d)
         deriv(xt, u, prm, have_d, d, k2)
         for c in range(12):
             xt[c] = x[c] + h2 * k2[c]
         deriv(xt, u, prm, have_d, d, k3)
         for c in range(12):
             xt[c] = x[c] + h * k3[c]
-        _stage_d(mode, ti + h, dp, table, i, 2, d)
+        _stage_d(mode, ti + h, dp, table, i, 2, has_f, f_ext, d)
         deriv(xt, u, prm, have_d, d, k4)
         for c in range(12):
             x[c] = x[c] + h6 * (k1[c] + 2.0 * (k2[c] + k3[c]) + k4[c])
@@ -168,7 +174,7 @@ def advance(t, x0, u, n, h, prm, mode, dp, table):
 
 
 @njit(cache=True)
-def lumped_disturbances(t, x, u, prm, nominal, mode, dp, d_now):
+def lumped_disturbances(t, x, u, prm, nominal, mode, dp, d_now, has_f, f_ext):
     """seed 000's d1..d6 seen with the nominal model: (true x') - (nominal x' without disturbance)."""
     d = np.zeros(6)
     if mode == DIST_WANG2019:
@@ -176,9 +182,12 @@ def lumped_disturbances(t, x, u, prm, nominal, mode, dp, d_now):
     elif mode == DIST_TABLE:
         for c in range(6):
             d[c] = d_now[c]
+    if has_f:
+        for c in range(3):
+            d[c] += f_ext[c]
     xd = np.empty(12)
     hn = np.empty(12)
-    deriv(x, u, prm, mode != DIST_NONE, d, xd)
+    deriv(x, u, prm, mode != DIST_NONE or has_f, d, xd)
     deriv(x, u, nominal, False, d, hn)
     out = np.empty(6)
     for c, k in enumerate((5, 11, 3, 4, 9, 10)):

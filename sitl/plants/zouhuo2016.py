@@ -44,6 +44,7 @@ class ZouHuo2016Plant:
         self._j = j_frd.tolist()
         self._j_inv = np.linalg.inv(j_frd).tolist()
         self._dist = DisturbanceCache(disturbance)
+        self.external_force_frd_n = (0.0, 0.0, 0.0)  # body FRD [N] added to Fd (plant protocol)
 
     def __call__(self, t: float, x: Sequence[float], u: Sequence[float]) -> list:
         pr = self.params
@@ -64,6 +65,9 @@ class ZouHuo2016Plant:
         if d is not None:
             fx, fy, fz = fx + d[0], fy + d[1], fz + d[2]
             tx, ty, tz = tx + d[3], ty + d[4], tz + d[5]
+        fe = self.external_force_frd_n
+        if any(fe):
+            fx, fy, fz = fx + fe[0], fy + fe[1], fz + fe[2]
         m = pr.mass_kg
         ax = (r11 * fx + r12 * fy + r13 * fz) / m
         ay = (r21 * fx + r22 * fy + r23 * fz) / m
