@@ -5,6 +5,9 @@ Every law in ``heliflight.control.registry.LAWS`` is flown on every profile in
 parameters by U(+-perturb) with its own seed. A law without gains in a profile (or without the
 model knowledge it needs, e.g. a ``linear_model`` section) is reported as "no gains", a profile
 whose model has no SITL plant as "no plant"; neither stops the matrix.
+A robustness sweep (``SWEEP_KEYS``) flies every cell at every grid point: parameter uncertainty,
+state latency, sensor noise and wind (``wind_m_s``: mean horizontal wind from the north with gusts
+of 0.2 x that std, ``heliflight.sim.wind_for``); a plant that cannot feel wind is "no wind".
 Runs go to a process pool (``jobs``); results are ordered by their spec, so the tables do not
 depend on the number of workers.
 
@@ -28,6 +31,8 @@ from typing import Iterable, TextIO
 
 import numpy as np
 
+from sitl.wind import MAX_WIND_M_S
+
 METRICS = (
     ("rms_err_m", "RMS error [m]"),
     ("rms_err_window_m", "RMS error in window [m]"),
@@ -50,7 +55,6 @@ SCALED_FIGURE8 = "figure8-scaled"
 WINDOW_METRICS = ("rms_err_window_m", "rms_err_window_x_m", "rms_err_window_y_m", "rms_err_window_z_m",
                   "rms_err_window_yaw_rad")
 INTERVAL_METRICS = ("rms_err_m",) + WINDOW_METRICS
-_REF_MASS_KG = 8.2  # seed 000's X-Cell, whose figure eight (10 m x 6 m, climb 6 m) is the unit
 
 
 @dataclass(frozen=True)
@@ -64,15 +68,16 @@ class RunSpec:
     control_dt_s: float = 0.02
     latency_ms: float = 0.0
     noise: float = 0.0
+    wind_m_s: float = 0.0
 
     def condition(self) -> tuple:
         """The robustness-sweep coordinates of this run (``SWEEP_KEYS`` order)."""
-        return (self.perturb_fraction, self.latency_ms, self.noise)
+        return (self.perturb_fraction, self.latency_ms, self.noise, self.wind_m_s)
 
 
 # --sweep KEY=V1,V2,...: RunSpec field of each key, and the allowed range
 SWEEP_KEYS = {"perturb": ("perturb_fraction", 0.0, 0.99), "latency_ms": ("latency_ms", 0.0, 1000.0),
-              "noise": ("noise", 0.0, 100.0)}
+              "noise": ("noise", 0.0, 100.0), "wind_m_s": ("wind_m_s", 0.0, MAX_WIND_M_S)}
 
 @dataclass
 class RunResult:
@@ -86,14 +91,11 @@ class RunResult:
 def scaled_figure8(profile):
     """Seed 000's scenario with the figure eight scaled by (m / 8.2 kg)^(1/3) (in [0.2, 1])."""
     from heliflight.scenarios import make_scenario
+    from heliflight.sim import REF_MASS_KG, profile_mass_kg
     from heliflight.trajectory import ClimbingFigureEight
 
-    mass = None
-    for sec in (profile.physics, profile.linear_model):
-        if sec is not None and "mass_kg" in sec:
-            mass = float(sec["mass_kg"])
-            break
-    s = 1.0 if mass is None else min(1.0, max(0.2, (mass / _REF_MASS_KG) ** (1.0 / 3.0)))
+    mass = profile_mass_kg(profile)
+    s = 1.0 if mass is None else min(1.0, max(0.2, (mass / REF_MASS_KG) ** (1.0 / 3.0)))
     base = make_scenario("wang2019-nominal")
     traj = ClimbingFigureEight(climb_m=6.0 * s, x_amp_m=10.0 * s, y_amp_m=6.0 * s, name=SCALED_FIGURE8)
     return dataclasses.replace(base, name=f"{SCALED_FIGURE8}({s:.2f})", trajectory=traj)
@@ -140,7 +142,7 @@ def run_one(spec: RunSpec) -> RunResult:
     """One simulation; never raises (the status says what happened)."""
     from heliflight.control.registry import make_controller
     from heliflight.profile import ProfileError, load_profile
-    from heliflight.sim import simulate
+    from heliflight.sim import WindUnsupported, simulate, wind_for
     from sitl.plants import PLANT_MODULES
 
     path = Path(spec.profile)
@@ -156,8 +158,12 @@ def run_one(spec: RunSpec) -> RunResult:
         return RunResult(spec, profile.name, "no gains", message=str(exc))
     try:
         sc = dataclasses.replace(scenario_for(profile, spec.scenario), perturb_fraction=spec.perturb_fraction)
+        wind = wind_for(profile, spec.wind_m_s) if spec.wind_m_s > 0 else None
         res = simulate(profile, spec.law, sc, seed=spec.seed, duration_s=spec.duration_s,
-                       control_dt_s=spec.control_dt_s, latency_s=spec.latency_ms / 1e3, noise_scale=spec.noise)
+                       control_dt_s=spec.control_dt_s, latency_s=spec.latency_ms / 1e3, noise_scale=spec.noise,
+                       wind=wind)
+    except WindUnsupported as exc:
+        return RunResult(spec, profile.name, "no wind", message=str(exc))
     except Exception as exc:  # a law or plant failing is a result of the comparison, not a crash
         return RunResult(spec, profile.name, "error", message=f"{type(exc).__name__}: {exc}",
                          metrics={"traceback": traceback.format_exc(limit=3)})
@@ -174,14 +180,16 @@ def window_label(window_s: tuple[float, float]) -> str:
 
 def progress_bar(done: int, total: int, label: str, stream: TextIO, width: int = 30) -> None:
     filled = int(width * done / max(total, 1))
-    stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label[:40]:<40}")
+    stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label[:64]:<64}")
     if done == total:
         stream.write("\n")
     stream.flush()
 
 
 def _label(s: RunSpec) -> str:
-    return f"{s.law} @ {Path(s.profile).stem} seed {s.seed}"
+    """Progress-bar label: law, profile, seed and the sweep coordinates away from their defaults."""
+    cond = " ".join(f"{k}={v:g}" for k, v in zip(CONDITION_COLUMNS[1:], s.condition()[1:]) if v)
+    return f"{s.law} @ {Path(s.profile).stem} seed {s.seed}" + (f" {cond}" if cond else "")
 
 
 def run_matrix(specs: list[RunSpec], jobs: int = 1, stream: TextIO | None = sys.stderr,
@@ -253,7 +261,7 @@ def interval95(values: list[float]) -> float:
     return float(student_t.ppf(0.975, len(values) - 1) * np.std(values, ddof=1) / math.sqrt(len(values)))
 
 
-CONDITION_COLUMNS = ("perturb", "latency_ms", "noise")
+CONDITION_COLUMNS = ("perturb", "latency_ms", "noise", "wind_m_s")
 
 
 def aggregate(results: list[RunResult]) -> list[dict]:

@@ -21,7 +21,7 @@ from heliflight.types import DISTURBANCE_NAMES, StateEstimate
 from sitl.integrate import integrate_zoh
 from sitl.plants import make_plant
 from sitl.sensors import NoiseParams
-from sitl.wind import Wind, WindParams
+from sitl.wind import MAX_WIND_M_S, Wind, WindParams  # noqa: F401  (MAX_WIND_M_S: re-export)
 
 NOISE = NoiseParams()
 
@@ -29,7 +29,6 @@ DIVERGENCE_POS_ERR_M = 50.0
 DIVERGENCE_TILT_RAD = math.radians(80.0)
 REF_MASS_KG = 8.2  # seed 000's X-Cell 60
 REF_DRAG_AREA_M2 = WindParams().drag_area_m2  # its fuselage Cd*A (estimate, hardware_profiles/xcell60_wang2019.yaml)
-MAX_WIND_M_S = 25.0
 
 
 class WindUnsupported(ValueError):

@@ -20,6 +20,7 @@ import numpy as np
 from heliflight.frames import rotation_body_to_ned
 
 RHO_KG_M3 = 1.225
+MAX_WIND_M_S = 25.0  # allowed on the command line (a small helicopter's limit is well below)
 GUST_FRACTION = 0.2  # gust std per axis / mean wind speed (light-to-moderate turbulence)
 
 

@@ -27,7 +27,8 @@ def register(sub) -> None:
                    help="run on this Dask distributed scheduler's workers instead (pip install heliflight[cluster])")
     p.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="robustness grid (repeatable; every combination): perturb (fraction), latency_ms "
-                        "(state delay), noise (x the SITL's default sensor noise); adds sweep heat maps")
+                        "(state delay), noise (x the SITL's default sensor noise), wind_m_s (mean wind from "
+                        "the north, gusts 0.2 x it); adds sweep heat maps")
     p.add_argument("--out", default="compare_out", help="output directory (default compare_out)")
     p.set_defaults(func=run)
 
@@ -88,9 +89,6 @@ def _parse_sweeps(items: list[str], keys: dict, user_error) -> dict[str, list[fl
     out: dict[str, list[float]] = {}
     for item in items:
         key, sep, text = item.partition("=")
-        if key == "wind_m_s":
-            raise user_error("--sweep wind_m_s: the offline plants have no wind model yet; allowed keys: "
-                             f"{sorted(keys)}")
         if not sep or key not in keys:
             raise user_error(f"--sweep {item}: expected KEY=V1,V2,... with KEY one of {sorted(keys)}")
         if key in out:

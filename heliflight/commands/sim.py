@@ -20,6 +20,10 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     p.add_argument("--control-dt", type=float, default=0.02, help="control period [s] (paper: 0.02)")
     p.add_argument("--plant-dt", type=float, default=0.002, help="RK4 plant step [s]")
+    p.add_argument("--wind-m-s", type=float, default=0.0, metavar="V",
+                   help="mean horizontal wind [m/s], gusts 0.2 x V per axis (tau 2 s); default 0")
+    p.add_argument("--wind-from-deg", type=float, default=0.0, metavar="DEG",
+                   help="direction the wind blows from, clockwise from north (default 0: from the north)")
     p.add_argument("--json", metavar="FILE", help="write the metrics as JSON (a list when several laws)")
     p.add_argument("--plot", metavar="FILE.png", help="write paths, errors and disturbance estimates")
     p.add_argument("--record", metavar="FILE", help="write a flight record (one file per law: FILE, FILE.<law>)")
@@ -43,7 +47,7 @@ def run(args) -> int:
     from heliflight.metrics import format_table, sim_metrics
     from heliflight.profile import load_profile
     from heliflight.scenarios import make_scenario
-    from heliflight.sim import simulate
+    from heliflight.sim import MAX_WIND_M_S, simulate, wind_for
 
     controllers = args.controllers[1:] if len(args.controllers) > 1 else args.controllers
     if not (0.0005 <= args.control_dt <= 0.1):
@@ -52,7 +56,12 @@ def run(args) -> int:
         raise UserError(f"--plant-dt must be in [1e-5 s, control dt], got {args.plant_dt}")
     if args.duration is not None and not args.duration > 0:
         raise UserError(f"--duration must be positive, got {args.duration}")
+    if not (0.0 <= args.wind_m_s <= MAX_WIND_M_S):
+        raise UserError(f"--wind-m-s must be in [0, {MAX_WIND_M_S:g}] m/s, got {args.wind_m_s}")
+    if not (0.0 <= args.wind_from_deg < 360.0):
+        raise UserError(f"--wind-from-deg must be in [0, 360) deg, got {args.wind_from_deg}")
     profile = load_profile(args.airframe)
+    wind = wind_for(profile, args.wind_m_s, args.wind_from_deg) if args.wind_m_s > 0 else None
     try:
         scenario = make_scenario(args.scenario)
     except ValueError as exc:
@@ -62,7 +71,7 @@ def run(args) -> int:
         rec = _open_record(args.record, i, name, profile, scenario, args) if args.record else None
         try:
             res = simulate(profile, name, scenario, seed=args.seed, duration_s=args.duration,
-                           control_dt_s=args.control_dt, plant_dt_s=args.plant_dt, record=rec)
+                           control_dt_s=args.control_dt, plant_dt_s=args.plant_dt, record=rec, wind=wind)
         except ValueError as exc:
             raise UserError(str(exc)) from None
         finally:
@@ -71,7 +80,8 @@ def run(args) -> int:
                 print(f"record: {rec.path}")
         results.append(res)
         rows.append(sim_metrics(res))
-    print(f"airframe {profile.name}, scenario {scenario.name}, seed {args.seed}, control dt {args.control_dt} s")
+    print(f"airframe {profile.name}, scenario {scenario.name}, seed {args.seed}, control dt {args.control_dt} s"
+          + (f", wind {args.wind_m_s:g} m/s from {args.wind_from_deg:g} deg" if wind is not None else ""))
     print(format_table(rows))
     for r in rows:
         speed = r["duration_s"] / r["wall_time_s"] if r["wall_time_s"] > 0 else float("inf")
