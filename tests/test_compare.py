@@ -169,11 +169,31 @@ def test_sweep_grid_and_heat_maps(tmp_path, capsys):
         assert (tmp_path / f"sweep_{key}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_wind_sweep_columns_heat_maps_and_rms(tmp_path, capsys):
+    """2 laws x 2 winds x 1 seed (hover, before its disturbances): a wind_m_s column per row, heat
+    maps, the wind in the progress label, and wind raising the error of both laws."""
+    rc = main(["compare", "--laws", "bbs-gpio,bbs-do", "--profiles", "xcell60_wang2019", "--scenario", "hover",
+               "--seeds", "1", "--duration", "4", "--jobs", "2", "--out", str(tmp_path), "--sweep", "wind_m_s=0,6"])
+    assert rc == 0
+    assert "wind_m_s=6" in capsys.readouterr().err
+    rows = {(r["law"], float(r["wind_m_s"])): r for r in read_csv(tmp_path / "compare.csv")}
+    assert sorted(rows) == [(law, w) for law in ("bbs-do", "bbs-gpio") for w in (0.0, 6.0)]
+    for law in ("bbs-do", "bbs-gpio"):
+        calm, windy = rows[(law, 0.0)], rows[(law, 6.0)]
+        assert calm["status"] == windy["status"] == "ok"
+        assert float(windy["rms_err_m"]) > 2.0 * float(calm["rms_err_m"]), law
+    runs = read_csv(tmp_path / "runs.csv")
+    assert sorted(float(r["wind_m_s"]) for r in runs) == [0.0, 0.0, 6.0, 6.0]
+    for key in ("rms_err_window_m", "divergence_rate"):
+        assert (tmp_path / f"sweep_{key}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "| wind_m_s |" in (tmp_path / "compare.md").read_text()
+
+
 @pytest.mark.parametrize("sweep, message", [
     ("gain=1,2", "--sweep gain=1,2: expected KEY=V1,V2,... with KEY one of"),
     ("perturb=0.1,x", "values must be numbers"),
     ("latency_ms=-5", "each value must be in [0, 1000]"),
-    ("wind_m_s=0,5", "no wind model"),
+    ("wind_m_s=0,30", "--sweep wind_m_s=0,30: each value must be in [0, 25]"),
 ])
 def test_bad_sweep_is_one_line(sweep, message, capsys):
     assert main(["compare", "--laws", "bbs-gpio", "--profiles", "xcell60_wang2019", "--sweep", sweep]) == 2

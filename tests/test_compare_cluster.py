@@ -15,7 +15,8 @@ from heliflight.cli import main
 
 distributed = pytest.importorskip("distributed", reason="needs dask.distributed: pip install heliflight[cluster]")
 ROOT = Path(__file__).resolve().parent.parent
-ARGS = ["compare", "--laws", "bbs-gpio,bbs-do", "--profiles", "xcell60_wang2019", "--seeds", "2", "--duration", "34"]
+ARGS = ["compare", "--laws", "bbs-gpio,bbs-do", "--profiles", "xcell60_wang2019", "--seeds", "2", "--duration", "34",
+        "--sweep", "wind_m_s=0,4"]  # the wind's gusts are seeded per run: same tables on either path
 
 
 @pytest.fixture(scope="module")
@@ -57,10 +58,11 @@ def cluster(tmp_path_factory):
 def test_cluster_tables_equal_local_ones(cluster, tmp_path, capsys):
     assert main([*ARGS, "--scheduler", cluster, "--out", str(tmp_path / "dask")]) == 0
     bar = capsys.readouterr().err
-    assert "[##############################] 4/4" in bar  # progress bar on the cluster path too
+    assert "[##############################] 8/8" in bar  # progress bar on the cluster path too
     assert main([*ARGS, "--jobs", "1", "--out", str(tmp_path / "local")]) == 0
     for name in ("compare.csv", "runs.csv", "compare.md"):
         assert (tmp_path / "dask" / name).read_text() == (tmp_path / "local" / name).read_text(), name
+    assert {r.split(",")[6] for r in (tmp_path / "dask" / "compare.csv").read_text().splitlines()[1:]} == {"0.0", "4.0"}
 
 
 def test_unreachable_scheduler_is_one_line(capsys):
