@@ -77,7 +77,7 @@ def test_external_force_enters_like_the_sitl_disturbance(profile, scenario, t):
 
 def test_zero_wind_is_no_wind_and_gusts_follow_the_seed():
     sc = make_scenario("wang2019")
-    run = lambda seed, wind: simulate(XCELL, "bbs-gpio", sc, seed=seed, duration_s=6.0, wind=wind)  # noqa: E731
+    run = lambda seed, wind: simulate(XCELL, "bbs-gpio", sc, seed=seed, duration_s=6.0, wind=wind)
     calm = run(0, None)
     np.testing.assert_array_equal(run(0, WindParams.from_speed(0.0)).x, calm.x)
     w = wind_for(XCELL, 6.0)
