@@ -39,6 +39,7 @@ def _open_record(path: str, i: int, name: str, profile, scenario, args):
         "controller": name, "airframe": profile.name, "mission": scenario.trajectory.name, "source": "sim",
         "scenario": scenario.name, "seed": args.seed, "control_dt_s": args.control_dt,
         "u_min_rad": list(profile.u_min_rad), "u_max_rad": list(profile.u_max_rad),
+        "wind_m_s": args.wind_m_s, "wind_from_deg": args.wind_from_deg,
     }
     return RecordWriter(p, CYCLE_FIELDS, meta)
 
