@@ -118,3 +118,29 @@ def test_sim_bad_wind_is_one_line(capsys, argv, says):
 def test_sim_wind_flag(capsys):
     assert main(["sim", "--duration", "2", "--wind-m-s", "5", "--wind-from-deg", "90"]) == 0
     assert "wind 5 m/s from 90 deg" in capsys.readouterr().out
+
+
+def test_plant_without_external_force_is_a_no_wind_cell(monkeypatch):
+    """A plant that cannot take the force is refused for that cell (status 'no wind'), not a crash."""
+    import heliflight.sim as sim
+    from heliflight.compare import RunSpec, aggregate, run_one
+
+    class ForceBlind:  # the real plant, minus the external-force input
+        def __init__(self, plant):
+            self._p = plant
+
+        def __getattr__(self, name):
+            if name == "external_force_frd_n":
+                raise AttributeError(name)
+            return getattr(self._p, name)
+
+        def __call__(self, t, x, u):
+            return self._p(t, x, u)
+
+    real = sim.make_plant
+    monkeypatch.setattr(sim, "make_plant", lambda *a: ForceBlind(real(*a)))
+    spec = RunSpec("bbs-gpio", str(XCELL.source_path), "wang2019", 0, 1.0, 0.1, wind_m_s=4.0)
+    res = run_one(spec)
+    assert res.status == "no wind" and "takes no external force" in res.message
+    assert run_one(RunSpec("bbs-gpio", str(XCELL.source_path), "wang2019", 0, 1.0, 0.1)).status == "ok"
+    assert aggregate([res])[0]["status"] == "no wind"
