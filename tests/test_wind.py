@@ -122,7 +122,7 @@ def test_sim_wind_flag(capsys):
 
 def test_plant_without_external_force_is_a_no_wind_cell(monkeypatch):
     """A plant that cannot take the force is refused for that cell (status 'no wind'), not a crash."""
-    import heliflight.sim as sim
+    from heliflight import sim
     from heliflight.compare import RunSpec, aggregate, run_one
 
     class ForceBlind:  # the real plant, minus the external-force input
