@@ -7,7 +7,7 @@ model knowledge it needs, e.g. a ``linear_model`` section) is reported as "no ga
 whose model has no SITL plant as "no plant"; neither stops the matrix.
 A robustness sweep (``SWEEP_KEYS``) flies every cell at every grid point: parameter uncertainty,
 state latency, sensor noise and wind (``wind_m_s``: mean horizontal wind from the north with gusts
-of 0.2 x that std, ``heliflight.sim.wind_for``); a plant that cannot feel wind is "no wind".
+of std 0.2 x that speed, ``heliflight.sim.wind_for``); a plant that cannot feel wind is "no wind".
 Runs go to a process pool (``jobs``); results are ordered by their spec, so the tables do not
 depend on the number of workers.
 

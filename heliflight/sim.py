@@ -21,7 +21,7 @@ from heliflight.types import DISTURBANCE_NAMES, StateEstimate
 from sitl.integrate import integrate_zoh
 from sitl.plants import make_plant
 from sitl.sensors import NoiseParams
-from sitl.wind import MAX_WIND_M_S, Wind, WindParams  # noqa: F401  (MAX_WIND_M_S: re-export)
+from sitl.wind import Wind, WindParams
 
 NOISE = NoiseParams()
 

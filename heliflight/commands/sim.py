@@ -48,7 +48,8 @@ def run(args) -> int:
     from heliflight.metrics import format_table, sim_metrics
     from heliflight.profile import load_profile
     from heliflight.scenarios import make_scenario
-    from heliflight.sim import MAX_WIND_M_S, simulate, wind_for
+    from heliflight.sim import simulate, wind_for
+    from sitl.wind import MAX_WIND_M_S
 
     controllers = args.controllers[1:] if len(args.controllers) > 1 else args.controllers
     if not (0.0005 <= args.control_dt <= 0.1):
