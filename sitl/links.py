@@ -21,8 +21,9 @@ from sitl.telemetry import StreamTable
 MAX_PENDING_BYTES = 1 << 20  # a peer that stops reading loses telemetry, never blocks the sim
 # Per-link budgets: a flooding peer must never starve the physics or the other links.
 READ_CHUNK = 8192  # bytes read per link per server iteration; the rest waits in the kernel (TCP back-pressure)
-PARAM_RATE_HZ = 1000.0  # PARAM_VALUE answers per second per link (lists are queued, reads beyond are dropped)
+PARAM_RATE_HZ = 1000.0  # PARAM_VALUE answers per second per link (lists and reads beyond it are queued)
 PARAM_BURST = 100
+PARAM_READ_QUEUE = 32  # single reads waiting for the budget (the firmware queues about 20); beyond: dropped
 
 
 class EndpointError(ValueError):
@@ -114,6 +115,7 @@ class Link:
         self._pending = bytearray()
         self.signing: SigningState | None = None
         self.param_queue: list[str] = []  # PARAM_REQUEST_LIST in progress (a new request restarts it)
+        self.param_reads: list[str] = []  # PARAM_REQUEST_READs over budget, answered first as it refills
         self.param_tokens = float(PARAM_BURST)
         self.param_dropped = 0
         self._param_t = time.monotonic()

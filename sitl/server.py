@@ -26,7 +26,7 @@ from sitl import params as sitl_params
 from sitl.autopilot import ACCEPTED, DENIED, FAILED, FORCE_DISARM_MAGIC, UNSUPPORTED
 from sitl.ftp import FtpServer
 from sitl.mission import MissionRunner, MissionService, MissionStore, ned_from_global
-from sitl.links import Link, PtyLink, SigningState, TcpLink, TcpListener, UdpLink, parse_address
+from sitl.links import PARAM_READ_QUEUE, Link, PtyLink, SigningState, TcpLink, TcpListener, UdpLink, parse_address
 from sitl.telemetry import DATA_STREAMS, MAX_RATE_HZ, TelemetryBuilder
 
 M = mavlink
@@ -137,7 +137,7 @@ class Server:
                 self._anchor = (now, self.engine.t_us)
             due_us = self._anchor[1] + (now - self._anchor[0]) * self.speedup * 1e6
             timeout = max(0.0, (self.engine.t_us + self.engine.dt_us - due_us) / (self.speedup * 1e6))
-        if any(link.param_queue for link in self.links):
+        if any(link.param_queue or link.param_reads for link in self.links):
             timeout = min(timeout, 0.002)  # paced parameter lists keep flowing in lockstep idle too
         rlist = [self._wake_r, *self.listeners, *self.links]
         wlist = [link for link in self.links if link.wants_write]
@@ -467,13 +467,15 @@ class Server:
         link.param_queue = list(self.ap.params)  # sent paced by _send_param_lists; a repeat restarts
 
     def _send_param_lists(self) -> None:
+        """Queued single reads first, then the list in progress, as each link's budget allows."""
         for link in self.links:
-            if link.param_queue:
-                n = min(link.param_budget(), len(link.param_queue))
-                for name in link.param_queue[:n]:
-                    link.send(self._param_value(link.mav, name))
-                del link.param_queue[:n]
-                link.spend_params(n)
+            for queue in (link.param_reads, link.param_queue):
+                if queue:
+                    n = min(link.param_budget(), len(queue))
+                    for name in queue[:n]:
+                        link.send(self._param_value(link.mav, name))
+                    del queue[:n]
+                    link.spend_params(n)
 
     def _on_param_request_read(self, link: Link, msg) -> None:
         names = list(self.ap.params)
@@ -482,8 +484,11 @@ class Server:
         if msg.param_index >= 0:
             name = names[msg.param_index] if msg.param_index < len(names) else ""
         if name in self.ap.params:
-            if link.param_budget() < 1:
-                link.param_dropped += 1  # a read flood: over budget, unanswered (the GCS retries)
+            if link.param_reads or link.param_budget() < 1:  # over budget: queued, in order
+                if len(link.param_reads) < PARAM_READ_QUEUE:
+                    link.param_reads.append(name)
+                else:
+                    link.param_dropped += 1  # a read flood: unanswered (the GCS retries)
                 return
             link.spend_params(1)
             link.send(self._param_value(link.mav, name))

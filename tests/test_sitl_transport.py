@@ -107,18 +107,6 @@ def test_message_interval_realtime():
         m.close()
 
 
-def read_param_retrying(m, name: str, tries: int = 5, timeout_s: float = 1.0) -> float:
-    """PARAM_REQUEST_READ as a GCS sends it: asked again when unanswered (the SITL drops reads over
-    its per-link parameter budget, e.g. right behind a parameter list)."""
-    for _ in range(tries):
-        m.mav.param_request_read_send(1, 1, name.encode(), -1)
-        msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=timeout_s,
-                           condition=f"PARAM_VALUE.param_id=='{name}'")
-        if msg is not None:
-            return msg.param_value
-    raise AssertionError(f"no PARAM_VALUE for {name} after {tries} requests")
-
-
 def test_request_data_stream_and_params_timesync():
     with Simulator(flavour="ardupilot", noise="none", speedup=2.0) as sim:
         m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
@@ -141,8 +129,17 @@ def test_request_data_stream_and_params_timesync():
             if len(names) == pv.param_count:
                 break
         assert {"GUID_TIMEOUT", "GUID_OPTIONS", "FS_GCS_ENABLE", "SYSID_MYGCS"} <= names
-        # as set up by heliflight (0.5 s, thrust is thrust); the read may follow the list's last burst
-        assert read_param_retrying(m, "GUID_TIMEOUT") == pytest.approx(HELIFLIGHT_SETUP["GUID_TIMEOUT"])
+        # as set up by heliflight (0.5 s, thrust is thrust); reads right behind a list, over the
+        # per-link budget, are queued and answered in order (as the firmware does), not dropped
+        for name in ("GUID_TIMEOUT", "GUID_OPTIONS", "FS_GCS_ENABLE"):
+            m.mav.param_request_read_send(1, 1, name.encode(), -1)
+        got = {}
+        t0 = time.monotonic()
+        while len(got) < 3 and time.monotonic() - t0 < 2:
+            pv = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if pv is not None and pv.param_id in ("GUID_TIMEOUT", "GUID_OPTIONS", "FS_GCS_ENABLE"):
+                got[pv.param_id] = pv.param_value
+        assert got["GUID_TIMEOUT"] == pytest.approx(HELIFLIGHT_SETUP["GUID_TIMEOUT"]) and len(got) == 3
         assert sim.get_param("GUID_OPTIONS") == HELIFLIGHT_SETUP["GUID_OPTIONS"] == 8
         assert set_param(m, "GUID_OPTIONS", 0) == 0  # back to the firmware default: thrust as climb rate
         assert sim.get_param("GUID_OPTIONS") == 0
