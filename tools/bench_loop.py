@@ -1,22 +1,25 @@
 """Benchmark of the bridge loop against the built-in SITL over loopback TCP (real time).
 
 For each loop rate (default 100, 200, 400 Hz) the SITL runs in real time, the bridge requests
-telemetry at the loop rate and flies a hover with BBS+GPIO; reported: achieved loop rate, period
-p50/p99, period jitter |T - T_nominal| p50/p99, overruns, and telemetry-to-setpoint latency p50/p99
-(receipt of the newest telemetry sample -> setpoint written to the socket). Numbers, not asserts.
+telemetry at twice the loop rate and flies a hover with BBS+GPIO; reported: achieved loop rate,
+period p50/p99, period jitter |T - T_nominal| p50/p99, overruns, and telemetry-to-setpoint latency
+p50/p99 (receipt of the newest telemetry sample -> setpoint written to the socket). Numbers, not
+asserts: run it on an idle machine.
 
-``--scheduler telemetry`` (default) runs the loop with ``TelemetryDrivenScheduler`` (a cycle starts
-when the sample it needs has arrived; the clock grid is the deadline), ``fixed`` with today's
-``FixedRateScheduler`` (ticks on the clock grid), so both can be measured side by side. The bridge
-builds its scheduler in ``heliflight/bridge/flight.py``; until that line switches, this tool swaps
-the class there for the run (same construction, with the newest position sample's time).
-
-``--sitl-process`` runs the SITL in its own process (as the real autopilot is another computer):
-the bridge then has the interpreter to itself, without the GIL hand-over to the SITL's thread
-that ``fly_against_sitl`` needs (switch interval 0.5 ms, which alone can delay a cycle by that).
+The SITL runs in its own process (as the real autopilot is another computer), so the bridge has
+the interpreter to itself. ``--sitl-thread`` runs it in the bridge's process instead, as
+``heliflight demo`` does: the two then share the GIL (switch interval 0.5 ms), which alone can
+delay a cycle by that, and the bridge does not poll (``--loop-spin-us`` 0).
+``--scheduler fixed`` swaps the bridge's ``TelemetryDrivenScheduler`` for the clock-grid
+``FixedRateScheduler`` (the loop before the telemetry-driven one), for side-by-side numbers.
+``--spin-us N``: the bridge's ``--loop-spin-us`` (default: the bridge's own default).
 
     PYTHONPATH=. python tools/bench_loop.py [--rates 100 200 400] [--duration 10] [--output rates]
-        [--scheduler telemetry|fixed] [--sitl-process] [--json FILE]
+        [--scheduler telemetry|fixed] [--sitl-thread] [--spin-us N] [--json [FILE]]
+
+``--json`` (no FILE or ``-``: stdout, the table then goes to stderr) writes one object per rate
+with rate_hz, achieved_rate_hz, period_p50_ms, period_p99_ms, jitter_p50_ms, jitter_p99_ms,
+overruns, cycles, latency_p50_ms, latency_p99_ms, failsafe, scheduler, sitl, spin_us.
 """
 from __future__ import annotations
 
@@ -81,7 +84,7 @@ def _fixed_scheduler(rate_hz, sample_time, clock):
 
 
 def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry",
-          separate_sitl: bool = False, spin_s: float | None = None) -> dict:
+          separate_sitl: bool = True, spin_s: float | None = None) -> dict:
     from heliflight.commands.demo import fly_against_sitl
     from heliflight.profile import load_profile
 
@@ -99,6 +102,10 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
     out = dict(res.loop)
     out["failsafe"] = res.failsafe
     out["scheduler"] = scheduler
+    out["sitl"] = "process" if separate_sitl else "thread"
+    from heliflight.bridge.loop import DEFAULT_LOOP_SPIN_S
+
+    out["spin_us"] = (DEFAULT_LOOP_SPIN_S if spin_s is None else spin_s) * 1e6 if separate_sitl else 0.0
     return out
 
 
@@ -108,21 +115,25 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, default=10.0)
     p.add_argument("--output", choices=("rates", "actuators"), default="rates")
     p.add_argument("--scheduler", choices=("telemetry", "fixed"), default="telemetry")
-    p.add_argument("--sitl-process", action="store_true", help="run the SITL in its own process")
+    p.add_argument("--sitl-thread", action="store_true",
+                   help="run the SITL in the bridge's process (as heliflight demo does), not its own")
     p.add_argument("--spin-us", type=float, default=None,
-                   help="the bridge's --loop-spin-us (with --sitl-process; default: the bridge's)")
-    p.add_argument("--json", default=None)
+                   help="the bridge's --loop-spin-us (SITL in its own process; default: the bridge's)")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE")
     a = p.parse_args(argv)
     spin_s = None if a.spin_us is None else a.spin_us * 1e-6
-    rows = [bench(r, a.duration, a.output, a.scheduler, a.sitl_process, spin_s) for r in a.rates]
+    rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, spin_s) for r in a.rates]
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
            f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
-    print(head)
+    out = sys.stderr if a.json == "-" else sys.stdout
+    print(head, file=out)
     for r in rows:
         print(f"{r['rate_hz']:9.0f} {r['achieved_rate_hz']:9.1f} {r['period_p50_ms']:9.3f} {r['period_p99_ms']:9.3f} "
               f"{r['jitter_p50_ms']:8.3f} {r['jitter_p99_ms']:8.3f} {r['overruns']:8d} {r['latency_p50_ms']:8.3f} "
-              f"{r['latency_p99_ms']:8.3f}  {r['failsafe']}")
-    if a.json:
+              f"{r['latency_p99_ms']:8.3f}  {r['failsafe']}", file=out)
+    if a.json == "-":
+        print(json.dumps(rows, indent=2))
+    elif a.json:
         with open(a.json, "w") as fh:
             json.dump(rows, fh, indent=2)
     return 0
