@@ -25,6 +25,8 @@ class LinearAllocation:
         if abs(np.linalg.det(self._b_cyc_ped)) < 1e-12:
             raise ValueError("linear model B[:, 1:4] is singular: cannot allocate cyclic/pedal")
         self._b_cyc_ped_inv = np.linalg.inv(self._b_cyc_ped)
+        self._a_rows, self._b_rows = self._a.tolist(), self._b.tolist()
+        self._b_cyc_ped_inv_rows = self._b_cyc_ped_inv.tolist()
 
     @classmethod
     def from_profile(cls, profile) -> "LinearAllocation":
@@ -35,24 +37,25 @@ class LinearAllocation:
         p = self.params
         return (tm_m_s2 + p.g_m_s2 - p.z_w_1_s * w_ned_m_s) / p.z_col_m_rad_s2
 
-    def _gyro(self, om: np.ndarray) -> np.ndarray:
+    def _gyro(self, p: float, q: float, r: float) -> tuple[float, float, float]:
         """-J^-1 (Omega x J Omega), in scalars (numpy's cross costs more than the arithmetic)."""
-        p, q, r = om.tolist()
         jx, jy, jz = self.params.inertia_kg_m2
         jp, jq, jr = jx * p, jy * q, jz * r
-        return np.array([-(q * jr - r * jq) / jx, -(r * jp - p * jr) / jy, -(p * jq - q * jp) / jz])
+        return -(q * jr - r * jq) / jx, -(r * jp - p * jr) / jy, -(p * jq - q * jp) / jz
 
     def inputs(self, tm_m_s2: float, omega_dot_frd_rad_s2, w_ned_m_s: float, rates_frd_rad_s) -> tuple[np.ndarray, np.ndarray]:
-        """(U unsaturated, U saturated) realising Tm and Omega' = omega_dot at the current state."""
-        om = np.asarray(rates_frd_rad_s, dtype=float)
+        """(U unsaturated, U saturated) realising Tm and Omega' = omega_dot at the current state
+        (scalar arithmetic on the 3x3 model: this runs in every control step of several laws)."""
+        p, q, r = (float(v) for v in rates_frd_rad_s)
         dcol = self.dcol_for_thrust(tm_m_s2, w_ned_m_s)
-        rhs = np.asarray(omega_dot_frd_rad_s2, dtype=float) - self._gyro(om) - self._a @ om - self._b[:, 0] * dcol
-        u = np.empty(4)
-        u[0] = dcol
-        u[1:] = self._b_cyc_ped_inv @ rhs
+        gyro = self._gyro(p, q, r)
+        a, b = self._a_rows, self._b_rows
+        rhs = [float(od) - gy - (ai[0] * p + ai[1] * q + ai[2] * r) - bi[0] * dcol
+               for od, gy, ai, bi in zip(omega_dot_frd_rad_s2, gyro, a, b)]
+        u = np.array([dcol, *(m[0] * rhs[0] + m[1] * rhs[1] + m[2] * rhs[2] for m in self._b_cyc_ped_inv_rows)])
         return u, np.minimum(np.maximum(u, self.u_min), self.u_max)
 
     def omega_dot(self, u_rad, rates_frd_rad_s) -> np.ndarray:
         """Forward model: Omega' of eq. (7) for inputs U (e.g. saturated ones) at the current rates."""
         om = np.asarray(rates_frd_rad_s, dtype=float)
-        return self._gyro(om) + self._a @ om + self._b @ np.asarray(u_rad, dtype=float)
+        return np.array(self._gyro(*om.tolist())) + self._a @ om + self._b @ np.asarray(u_rad, dtype=float)

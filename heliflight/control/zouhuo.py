@@ -1,7 +1,10 @@
 """Singularity-free backstepping law of seed 001 (Zou & Huo 2016, Sec. 4), in the paper's frame.
 
 The law runs in the paper's frames (inertial z-up, body FLU; converted from NED/FRD at the entry of
-``update`` with ``heliflight.frames``, back at the exit). Errors are actual minus desired, as the paper.
+``update``, back at the exit: the rotation of pi about x of ``heliflight.frames.zup_from_ned``, i.e.
+the 2nd and 3rd components flip sign). Errors are actual minus desired, as the paper. ``update`` is
+written in scalars (a few hundred float operations: numpy's per-call cost on 2- and 3-vectors was
+most of its time).
 
 Position loop (Sec. 4.1): p_e = p - p_r, pbar_e = p_e - eta, alpha_p = -c_p pbar_e + p_r' (22),
   vbar_e = v - alpha_p - eta',
@@ -38,7 +41,7 @@ import numpy as np
 
 from heliflight.control.allocation import LinearAllocation
 from heliflight.control.command_filter import CommandFilter
-from heliflight.frames import rotation_body_to_ned, wrap_pi, zup_from_ned
+from heliflight.frames import wrap_pi
 from heliflight.models.zouhuo2016 import (
     HoverTrim,
     ZouHuo2016Params,
@@ -79,12 +82,6 @@ class ZouHuoGains:
         return cls(**vals)
 
 
-def _zup_flu_rotation(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
-    """The paper's R (7), FLU body -> z-up inertial, from our NED/FRD Euler angles: T R_ned T."""
-    r_ned = rotation_body_to_ned(roll_rad, pitch_rad, yaw_rad)
-    return zup_from_ned(zup_from_ned(r_ned).T).T
-
-
 class ZouHuoController:
     """Zou-Huo law; ``output`` is "own" (zouhuo2016 model inverse) or "linear" (LinearAllocation)."""
 
@@ -105,8 +102,10 @@ class ZouHuoController:
         self.allocation = allocation
         self.r3c_filter = CommandFilter(gains.filter_omega_rad_s, gains.filter_zeta, "r3c_filter")
         self.alpha_filter = CommandFilter(gains.filter_omega_rad_s, gains.filter_zeta, "alpha_filter")
-        self._sigma = np.array(gains.sigma_m_s2)
-        self._varsigma = np.array(gains.varsigma_nm)
+        self._J = self.J.tolist()
+        self._J_inv = self.J_inv.tolist()
+        self._cp2_m1 = gains.c_p**2 - 1.0  # constants of D_eta (26)
+        self._cp_cv = gains.c_p + gains.c_v
         self.reset()
 
     @classmethod
@@ -131,12 +130,21 @@ class ZouHuoController:
     # -- controller interface --------------------------------------------------------------
 
     def reset(self) -> None:
-        self.eta = np.zeros(3)
-        self.eta_dot = np.zeros(3)
+        self._eta = [0.0, 0.0, 0.0]
+        self._eta_dot = [0.0, 0.0, 0.0]
         self._started = False
         self.r3c_filter.reset()
         self.alpha_filter.reset()
         self.last_barrier_margin = math.nan  # k_R - |Rbar3e| of the last step (Lemma 5 (ii))
+
+    @property
+    def eta(self) -> np.ndarray:
+        """State eta of the auxiliary system (26), z-up [m]."""
+        return np.array(self._eta)
+
+    @property
+    def eta_dot(self) -> np.ndarray:
+        return np.array(self._eta_dot)
 
     def feedback_applied(self, u_applied_rad) -> None:
         """No observer and no integrator act on the input: nothing to correct."""
@@ -146,106 +154,117 @@ class ZouHuoController:
 
     # -- internals -----------------------------------------------------------------------
 
-    def _eta_rhs(self, eta, eta_d, pe, ve):
+    def _eta_rhs(self, eta: float, eta_d: float, pe: float, ve: float) -> tuple[float, float]:
+        """(eta', eta'') of the auxiliary system (26) on one axis (the axes are decoupled)."""
         G = self.gains
         pbar = pe - eta
         vbar = ve + G.c_p * pbar - eta_d  # v - alpha_p - eta'
-        d_eta = -(G.c_p**2 - 1.0) * pbar + (G.c_p + G.c_v) * vbar
-        acc = -G.alpha_eta * np.tanh(G.k_eta * eta + G.l_eta * eta_d) - G.beta_eta * np.tanh(G.l_eta * eta_d) + d_eta
-        return eta_d, acc
+        d_eta = -self._cp2_m1 * pbar + self._cp_cv * vbar
+        return eta_d, (-G.alpha_eta * math.tanh(G.k_eta * eta + G.l_eta * eta_d)
+                       - G.beta_eta * math.tanh(G.l_eta * eta_d) + d_eta)
 
-    def _integrate_eta(self, pe, ve, dt):
-        e, ed = self.eta, self.eta_dot
-        k1 = self._eta_rhs(e, ed, pe, ve)
-        k2 = self._eta_rhs(e + 0.5 * dt * k1[0], ed + 0.5 * dt * k1[1], pe, ve)
-        k3 = self._eta_rhs(e + 0.5 * dt * k2[0], ed + 0.5 * dt * k2[1], pe, ve)
-        k4 = self._eta_rhs(e + dt * k3[0], ed + dt * k3[1], pe, ve)
-        self.eta = e + dt / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        self.eta_dot = ed + dt / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    def _integrate_eta(self, pe, ve, dt: float) -> None:
+        """RK4 of (26) over dt with p_e, v_e held (named approximation), axis by axis."""
+        f, h = self._eta_rhs, 0.5 * dt
+        for i in range(3):
+            e, ed, p, v = self._eta[i], self._eta_dot[i], pe[i], ve[i]
+            k1e, k1d = f(e, ed, p, v)
+            k2e, k2d = f(e + h * k1e, ed + h * k1d, p, v)
+            k3e, k3d = f(e + h * k2e, ed + h * k2d, p, v)
+            k4e, k4d = f(e + dt * k3e, ed + dt * k3d, p, v)
+            self._eta[i] = e + dt / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e)
+            self._eta_dot[i] = ed + dt / 6.0 * (k1d + 2 * k2d + 2 * k3d + k4d)
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:  # noqa: C901
+        """One step of the law, in scalars (z-up/FLU components; the equations of the module docstring)."""
         G = self.gains
         dt = float(dt_s) if self._started else 0.0
-        # ---- into the paper's frame (z-up inertial, FLU body) ----
-        p = zup_from_ned(est.pos_ned_m)
-        v = zup_from_ned(est.vel_ned_m_s)
-        om = zup_from_ned(est.rates_frd_rad_s)  # FRD -> FLU: same sign flip
-        R = _zup_flu_rotation(*(float(a) for a in est.euler_rad))
-        phi = float(est.euler_rad[0])
-        theta = -float(est.euler_rad[1])  # paper's Euler angles: (phi, -theta, -psi) of ours
-        psi = -float(est.euler_rad[2])
-        pr = [zup_from_ned(ref.pos_ned_m[k]) for k in range(3)]
-        psi_r = -ref.yaw_rad
+        # ---- into the paper's frame (z-up inertial, FLU body): flip the 2nd and 3rd components ----
+        x, y, z = est.pos_ned_m.tolist()
+        vx, vy, vz = est.vel_ned_m_s.tolist()
+        v = (vx, -vy, -vz)
+        pf, qf, rf = est.rates_frd_rad_s.tolist()
+        om = (pf, -qf, -rf)  # FRD -> FLU: same sign flip
+        roll, pitch, yaw = est.euler_rad.tolist()
+        # the paper's R (7), FLU body -> z-up inertial: T R_ned(Theta) T, T = diag(1, -1, -1)
+        sf, cf, st, ct, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch), math.sin(yaw), math.cos(yaw)
+        R00, R01, R02 = ct * cp, -(sf * st * cp - cf * sp), -(cf * st * cp + sf * sp)
+        R10, R11, R12 = -(ct * sp), sf * st * sp + cf * cp, cf * st * sp - sf * cp
+        R20, R21, R22 = st, sf * ct, cf * ct
+        # paper's Euler angles: (phi, -theta, -psi) of ours
+        phi, theta, psi = roll, -pitch, -yaw
+        (r0x, r0y, r0z), (r1x, r1y, r1z), (r2x, r2y, r2z) = ref.pos_ned_m[:3].tolist()
+        psi_r0, psi_r1 = -float(ref.yaw_rad[0]), -float(ref.yaw_rad[1])
 
         # ---- position loop (22), (26), (28), (29), (31) ----
-        pe = p - pr[0]
-        ve = v - pr[1]
+        pe = (x - r0x, r0y - y, r0z - z)
+        ve = (v[0] - r1x, v[1] + r1y, v[2] + r1z)
         if dt > 0.0:
             self._integrate_eta(pe, ve, dt)
         self._started = True
-        eta, eta_d = self.eta, self.eta_dot
-        pbar = pe - eta
-        vbar = ve + G.c_p * pbar - eta_d
-        u = (
-            -G.alpha_eta * np.tanh(G.k_eta * eta + G.l_eta * eta_d)
-            - G.beta_eta * np.tanh(G.l_eta * eta_d)
-            + np.array([0.0, 0.0, self.g])
-            + pr[2]
-            - np.tanh(vbar / G.epsilon) * self._sigma
-        )
-        u_norm = float(np.linalg.norm(u))
+        eta, eta_d = self._eta, self._eta_dot
+        vbar = [ve[i] + G.c_p * (pe[i] - eta[i]) - eta_d[i] for i in range(3)]
+        pr2 = (r2x, -r2y, -r2z)
+        u = [-G.alpha_eta * math.tanh(G.k_eta * eta[i] + G.l_eta * eta_d[i]) - G.beta_eta * math.tanh(G.l_eta * eta_d[i])
+             + (self.g if i == 2 else 0.0) + pr2[i] - math.tanh(vbar[i] / G.epsilon) * G.sigma_m_s2[i] for i in range(3)]
+        u_norm = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
         tm = self.m * u_norm
-        r3c = u / u_norm
+        r3c0, r3c1, r3c2 = u[0] / u_norm, u[1] / u_norm, u[2] / u_norm
 
         # ---- reduced attitude, barrier (33)-(35), (46) ----
-        r3c_bar = r3c[:2]
-        r3_bar = np.array([R[0, 2], R[1, 2]])
-        r3c_norm = float(np.linalg.norm(r3c_bar))
+        r3c_norm = math.sqrt(r3c0 * r3c0 + r3c1 * r3c1)
         k_r = 1.0 - r3c_norm
-        r3e = r3_bar - r3c_bar
-        _, r3c_dot = self.r3c_filter.update(r3c_bar, dt)
-        k_r_dot = -float(r3c_bar @ r3c_dot) / r3c_norm if r3c_norm > 0.0 else 0.0
-        e2 = float(r3e @ r3e)
+        e0, e1 = R02 - r3c0, R12 - r3c1  # Rbar3e
+        _, (r3cd0, r3cd1) = self.r3c_filter.update((r3c0, r3c1), dt)
+        k_r_dot = -(r3c0 * r3cd0 + r3c1 * r3cd1) / r3c_norm if r3c_norm > 0.0 else 0.0
+        e2 = e0 * e0 + e1 * e1
         den = max(k_r * k_r - e2, BARRIER_FLOOR * k_r * k_r)
         self.last_barrier_margin = k_r - math.sqrt(e2)
-        r_hat = np.array([[-R[0, 1], R[0, 0]], [-R[1, 1], R[1, 0]]])
-        s33 = R[2, 2] + r3c[2]
-        v_hat = np.array([vbar[0] - (R[0, 2] + r3c[0]) / s33 * vbar[2], vbar[1] - (R[1, 2] + r3c[1]) / s33 * vbar[2]])
-        rhs = -(G.c_r + abs(k_r_dot) / k_r) * r3e + r3c_dot - G.b_r * tm * den / self.m * v_hat
-        alpha_r = np.linalg.solve(r_hat, rhs)
+        h00, h01, h10, h11 = -R01, R00, -R11, R10  # Rhat (11)
+        s33 = R22 + r3c2
+        vh0 = vbar[0] - (R02 + r3c0) / s33 * vbar[2]
+        vh1 = vbar[1] - (R12 + r3c1) / s33 * vbar[2]
+        c_e = G.c_r + abs(k_r_dot) / k_r
+        c_v = G.b_r * tm * den / self.m
+        b0 = -c_e * e0 + r3cd0 - c_v * vh0
+        b1 = -c_e * e1 + r3cd1 - c_v * vh1
+        det = h00 * h11 - h01 * h10
+        alpha_r0, alpha_r1 = (h11 * b0 - h01 * b1) / det, (h00 * b1 - h10 * b0) / det
 
         # ---- yaw (39) ----
         sf, cf, ct = math.sin(phi), math.cos(phi), math.cos(theta)
-        psi_e = wrap_pi(psi - float(psi_r[0]))
-        alpha_psi = (ct / cf) * (-G.c_psi * psi_e + float(psi_r[1]) - (sf / ct) * om[1])
+        psi_e = wrap_pi(psi - psi_r0)
+        alpha_psi = (ct / cf) * (-G.c_psi * psi_e + psi_r1 - (sf / ct) * om[1])
 
         # ---- angular velocity loop (43) ----
-        alpha_g = np.array([alpha_r[0], alpha_r[1], alpha_psi])
+        alpha_g = (alpha_r0, alpha_r1, alpha_psi)
         _, alpha_g_dot = self.alpha_filter.update(alpha_g, dt)
-        om_e = om - alpha_g
-        rho = np.concatenate((r_hat.T @ r3e / (G.b_r * den), [(cf / ct) * psi_e]))
-        robust = -G.c_omega * om_e - rho - np.tanh(om_e / G.epsilon) * self._varsigma
-        gyro = np.cross(om, self.J @ om)
-        tau_g = robust + gyro + self.J @ alpha_g_dot
+        om_e = [om[i] - alpha_g[i] for i in range(3)]
+        bd = G.b_r * den
+        rho = ((h00 * e0 + h10 * e1) / bd, (h01 * e0 + h11 * e1) / bd, (cf / ct) * psi_e)
+        robust = [-G.c_omega * om_e[i] - rho[i] - math.tanh(om_e[i] / G.epsilon) * G.varsigma_nm[i] for i in range(3)]
 
         # ---- inputs (44) ----
+        J = self._J
         if self.own is not None:
+            jw = [J[i][0] * om[0] + J[i][1] * om[1] + J[i][2] * om[2] for i in range(3)]
+            gyro = (om[1] * jw[2] - om[2] * jw[1], om[2] * jw[0] - om[0] * jw[2], om[0] * jw[1] - om[1] * jw[0])
+            tau_g = np.array([robust[i] + gyro[i] + (J[i][0] * alpha_g_dot[0] + J[i][1] * alpha_g_dot[1]
+                                                     + J[i][2] * alpha_g_dot[2]) for i in range(3)])
             params, trim = self.own
             a_tau, tau_b = simplified_torque_model(params, tm)
             tt, a, b = np.linalg.solve(a_tau, tau_g - tau_b)
-            w_up_body = float(R[:, 2] @ v)
+            w_up_body = R02 * v[0] + R12 * v[1] + R22 * v[2]
             u_unsat = actuator_inputs(params, trim, tm, tt, a, b, w_up_body, om)
             u_sat = np.clip(u_unsat, self.u_min, self.u_max)
         else:
-            om_dot_flu = alpha_g_dot + self.J_inv @ robust
-            u_unsat, u_sat = self.allocation.inputs(
-                -tm / self.m, zup_from_ned(om_dot_flu), float(est.vel_ned_m_s[2]), est.rates_frd_rad_s
-            )
+            Ji = self._J_inv
+            od = [alpha_g_dot[i] + (Ji[i][0] * robust[0] + Ji[i][1] * robust[1] + Ji[i][2] * robust[2]) for i in range(3)]
+            u_unsat, u_sat = self.allocation.inputs(-tm / self.m, (od[0], -od[1], -od[2]), vz, est.rates_frd_rad_s)
         return ControlCommand(
             u_rad=u_sat,
             u_unsat_rad=u_unsat,
-            rates_sp_frd_rad_s=zup_from_ned(alpha_g),
+            rates_sp_frd_rad_s=np.array([alpha_r0, -alpha_r1, -alpha_psi]),
             thrust_per_mass_m_s2=-tm / self.m,
             saturated=tuple(bool(s != v_) for s, v_ in zip(u_sat, u_unsat)),
         )
-
