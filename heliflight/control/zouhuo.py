@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from heliflight.control.allocation import LinearAllocation
 from heliflight.control.command_filter import CommandFilter
@@ -82,6 +83,27 @@ class ZouHuoGains:
         return cls(**vals)
 
 
+@njit(cache=True)
+def _eta_rhs(eta, eta_d, pe, ve, c_p, cp2_m1, cp_cv, a_eta, b_eta, k_eta, l_eta):
+    """(eta', eta'') of the auxiliary system (26) on one axis (the axes are decoupled);
+    cp2_m1 = c_p^2 - 1, cp_cv = c_p + c_v."""
+    pbar = pe - eta
+    vbar = ve + c_p * pbar - eta_d  # v - alpha_p - eta'
+    d_eta = -cp2_m1 * pbar + cp_cv * vbar
+    return eta_d, -a_eta * math.tanh(k_eta * eta + l_eta * eta_d) - b_eta * math.tanh(l_eta * eta_d) + d_eta
+
+
+@njit(cache=True)
+def _eta_rk4(e, ed, pe, ve, dt, c_p, cp2_m1, cp_cv, a_eta, b_eta, k_eta, l_eta):
+    """One RK4 step of (26) over dt on one axis with p_e, v_e held: (eta, eta') at the end."""
+    h = 0.5 * dt
+    k1e, k1d = _eta_rhs(e, ed, pe, ve, c_p, cp2_m1, cp_cv, a_eta, b_eta, k_eta, l_eta)
+    k2e, k2d = _eta_rhs(e + h * k1e, ed + h * k1d, pe, ve, c_p, cp2_m1, cp_cv, a_eta, b_eta, k_eta, l_eta)
+    k3e, k3d = _eta_rhs(e + h * k2e, ed + h * k2d, pe, ve, c_p, cp2_m1, cp_cv, a_eta, b_eta, k_eta, l_eta)
+    k4e, k4d = _eta_rhs(e + dt * k3e, ed + dt * k3d, pe, ve, c_p, cp2_m1, cp_cv, a_eta, b_eta, k_eta, l_eta)
+    return (e + dt / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e), ed + dt / 6.0 * (k1d + 2 * k2d + 2 * k3d + k4d))
+
+
 class ZouHuoController:
     """Zou-Huo law; ``output`` is "own" (zouhuo2016 model inverse) or "linear" (LinearAllocation)."""
 
@@ -106,6 +128,7 @@ class ZouHuoController:
         self._J_inv = self.J_inv.tolist()
         self._cp2_m1 = gains.c_p**2 - 1.0  # constants of D_eta (26)
         self._cp_cv = gains.c_p + gains.c_v
+        _eta_rk4(0.0, 0.0, 0.0, 0.0, 0.01, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0)  # load the compiled step now
         self.reset()
 
     @classmethod
@@ -154,26 +177,12 @@ class ZouHuoController:
 
     # -- internals -----------------------------------------------------------------------
 
-    def _eta_rhs(self, eta: float, eta_d: float, pe: float, ve: float) -> tuple[float, float]:
-        """(eta', eta'') of the auxiliary system (26) on one axis (the axes are decoupled)."""
-        G = self.gains
-        pbar = pe - eta
-        vbar = ve + G.c_p * pbar - eta_d  # v - alpha_p - eta'
-        d_eta = -self._cp2_m1 * pbar + self._cp_cv * vbar
-        return eta_d, (-G.alpha_eta * math.tanh(G.k_eta * eta + G.l_eta * eta_d)
-                       - G.beta_eta * math.tanh(G.l_eta * eta_d) + d_eta)
-
     def _integrate_eta(self, pe, ve, dt: float) -> None:
-        """RK4 of (26) over dt with p_e, v_e held (named approximation), axis by axis."""
-        f, h = self._eta_rhs, 0.5 * dt
+        """RK4 of (26) over dt with p_e, v_e held (named approximation), axis by axis (compiled)."""
+        G = self.gains
         for i in range(3):
-            e, ed, p, v = self._eta[i], self._eta_dot[i], pe[i], ve[i]
-            k1e, k1d = f(e, ed, p, v)
-            k2e, k2d = f(e + h * k1e, ed + h * k1d, p, v)
-            k3e, k3d = f(e + h * k2e, ed + h * k2d, p, v)
-            k4e, k4d = f(e + dt * k3e, ed + dt * k3d, p, v)
-            self._eta[i] = e + dt / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e)
-            self._eta_dot[i] = ed + dt / 6.0 * (k1d + 2 * k2d + 2 * k3d + k4d)
+            self._eta[i], self._eta_dot[i] = _eta_rk4(self._eta[i], self._eta_dot[i], pe[i], ve[i], dt, G.c_p,
+                                                      self._cp2_m1, self._cp_cv, G.alpha_eta, G.beta_eta, G.k_eta, G.l_eta)
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:  # noqa: C901
         """One step of the law, in scalars (z-up/FLU components; the equations of the module docstring)."""
