@@ -63,6 +63,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from scipy.linalg import expm
 
 from heliflight.control.allocation import LinearAllocation
@@ -77,15 +78,42 @@ _XI_MAX = 0.995  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever
 class PerformanceFunction:
     """rho(t) = (rho0 - rho_inf) e^(-l t) + rho_inf per axis (seed 003 eq. 17; Bechlioulis-Rovithakis)."""
 
-    rho0: np.ndarray
-    rho_inf: np.ndarray
+    rho0: tuple[float, ...]
+    rho_inf: tuple[float, ...]
     decay_1_s: float
 
-    def derivs(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(rho, rho', rho'') at time ``t_s`` since the start of the manoeuvre."""
-        e = math.exp(-self.decay_1_s * max(t_s, 0.0))
-        a = (self.rho0 - self.rho_inf) * e
-        return a + self.rho_inf, -self.decay_1_s * a, self.decay_1_s**2 * a
+    def __post_init__(self):
+        object.__setattr__(self, "rho0", tuple(float(v) for v in self.rho0))
+        object.__setattr__(self, "rho_inf", tuple(float(v) for v in self.rho_inf))
+
+    def derivs(self, t_s: float) -> tuple[list[float], list[float], list[float]]:
+        """(rho, rho', rho'') per axis at time ``t_s`` since the start of the manoeuvre."""
+        lam = self.decay_1_s
+        e = math.exp(-lam * max(t_s, 0.0))
+        a = [(r0 - ri) * e for r0, ri in zip(self.rho0, self.rho_inf)]
+        return [ai + ri for ai, ri in zip(a, self.rho_inf)], [-lam * ai for ai in a], [lam**2 * ai for ai in a]
+
+
+@njit(cache=True)
+def _rbf_basis(centres, inv_b2, x):
+    """Gaussian basis s_j = exp(-|x - c_j|^2 / b^2) (compiled)."""
+    n, m = centres.shape
+    s = np.empty(n)
+    for j in range(n):
+        acc = 0.0
+        for i in range(m):
+            d = centres[j, i] - x[i]
+            acc += d * d
+        s[j] = math.exp(-acc * inv_b2)
+    return s
+
+
+@njit(cache=True)
+def _rbf_adapt(w, s, err, k, sigma):
+    """W += k (S err^T - sigma W) in place, k = dt Gamma (compiled)."""
+    for j in range(w.shape[0]):
+        for i in range(w.shape[1]):
+            w[j, i] += k * (s[j] * err[i] - sigma * w[j, i])
 
 
 class RBFNetwork:
@@ -96,17 +124,22 @@ class RBFNetwork:
         self.inv_b2 = 1.0 / width**2
         self.gamma, self.sigma = gamma, sigma
         self.w = np.zeros((nodes, n_out))
+        _rbf_adapt(np.zeros((nodes, n_out)), _rbf_basis(self.centres, self.inv_b2, np.zeros(n_in)), np.zeros(n_out),
+                   0.0, sigma)  # load the compiled code now, not in the first control cycle
 
-    def basis(self, x: np.ndarray) -> np.ndarray:
-        d = self.centres - x
-        return np.exp(-np.einsum("ij,ij->i", d, d) * self.inv_b2)
+    def basis(self, x) -> np.ndarray:
+        return _rbf_basis(self.centres, self.inv_b2, np.asarray(x, dtype=float))
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
+    def __call__(self, x) -> np.ndarray:
         return self.basis(x) @ self.w
 
-    def update(self, x: np.ndarray, err: np.ndarray, dt_s: float) -> None:
+    def update(self, x, err, dt_s: float) -> None:
         """W' = Gamma (S(x) err^T - sigma W) (seed 003 eqs. 32/65), explicit Euler over dt."""
-        self.w += dt_s * self.gamma * (np.outer(self.basis(x), err) - self.sigma * self.w)
+        self.adapt(self.basis(x), err, dt_s)
+
+    def adapt(self, s: np.ndarray, err, dt_s: float) -> None:
+        """``update`` with the basis S(x) already evaluated."""
+        _rbf_adapt(self.w, s, np.asarray(err, dtype=float), dt_s * self.gamma, self.sigma)
 
 
 @lru_cache(maxsize=64)
@@ -125,25 +158,31 @@ class CommandFilter:
     """Second-order command filter giving a virtual control's derivative (Farrell et al. 2009).
 
     Driven by the linear interpolation of the sampled virtual control, so a ramp is differentiated
-    exactly in steady state (a zero-order hold would add half a sample of lag)."""
+    exactly in steady state (a zero-order hold would add half a sample of lag). Python floats
+    (2- and 3-vectors: numpy's per-call cost exceeds the arithmetic)."""
 
     def __init__(self, n: int, omega_rad_s: float):
         self.omega = float(omega_rad_s)
-        self.reset(np.zeros(n))
+        self._dt: float | None = None
+        self.reset([0.0] * n)
 
-    def reset(self, u: np.ndarray) -> None:
-        self.y = np.array(u, dtype=float)
-        self.yd = np.zeros_like(self.y)
-        self.u_prev = self.y.copy()
+    def reset(self, u) -> None:
+        self.y = [float(v) for v in u]
+        self.yd = [0.0] * len(self.y)
+        self.u_prev = list(self.y)
 
-    def update(self, u: np.ndarray, dt_s: float) -> np.ndarray:
+    def update(self, u, dt_s: float) -> list[float]:
         """Advance to the new sample ``u`` over dt; returns the derivative estimate."""
-        phi, g0, g1 = _filter_design(self.omega, round(dt_s, 9))
-        slope = (u - self.u_prev) / dt_s
-        y = phi[0, 0] * self.y + phi[0, 1] * self.yd + g0[0] * self.u_prev + g1[0] * slope
-        self.yd = phi[1, 0] * self.y + phi[1, 1] * self.yd + g0[1] * self.u_prev + g1[1] * slope
+        if dt_s != self._dt:
+            phi, g0, g1 = _filter_design(self.omega, round(dt_s, 9))
+            self._dt, self._design = dt_s, (*phi.ravel().tolist(), *g0.tolist(), *g1.tolist())
+        p00, p01, p10, p11, a0, a1, b0, b1 = self._design
+        u = [float(v) for v in u]
+        slope = [(a - b) / dt_s for a, b in zip(u, self.u_prev)]
+        y = [p00 * y + p01 * yd + a0 * up + b0 * sl for y, yd, up, sl in zip(self.y, self.yd, self.u_prev, slope)]
+        self.yd = [p10 * y + p11 * yd + a1 * up + b1 * sl for y, yd, up, sl in zip(self.y, self.yd, self.u_prev, slope)]
         self.y = y
-        self.u_prev = np.array(u, dtype=float)
+        self.u_prev = u
         return self.yd
 
 
@@ -162,13 +201,13 @@ def _zoh_rate_model(a_key: tuple, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
 class PPCGains:
     rho_pos: PerformanceFunction
     rho_yaw: PerformanceFunction
-    k_p: np.ndarray
-    k_v: np.ndarray
-    k_zeta: np.ndarray
+    k_p: tuple[float, float, float]
+    k_v: tuple[float, float, float]
+    k_zeta: tuple[float, float]
     k_psi: float
-    k_omega: np.ndarray
-    do_lambda_v: np.ndarray
-    do_lambda_omega: np.ndarray
+    k_omega: tuple[float, float, float]
+    do_lambda_v: tuple[float, float, float]
+    do_lambda_omega: tuple[float, float, float]
     filter_omega: float
     max_tilt_rad: float
     max_rate_rad_s: float
@@ -177,7 +216,7 @@ class PPCGains:
 
     @classmethod
     def from_section(cls, s) -> "PPCGains":
-        f = lambda v: np.array(v, dtype=float)  # noqa: E731
+        f = lambda v: tuple(float(x) for x in v)  # noqa: E731
         return cls(
             rho_pos=PerformanceFunction(f(s.rho0_m), f(s.rho_inf_m), s.rho_decay_1_s),
             rho_yaw=PerformanceFunction(f([s.rho0_yaw_rad]), f([s.rho_inf_yaw_rad]), s.rho_decay_1_s),
@@ -189,25 +228,33 @@ class PPCGains:
         )
 
 
-def _ppc_error(e: np.ndarray, rho: np.ndarray):
-    """(xi, w, M) of the error transformation; xi clamped to +-_XI_MAX."""
-    xi = np.clip(e / rho, -_XI_MAX, _XI_MAX)
-    return xi, np.arctanh(xi), 1.0 / (rho * (1.0 - xi * xi))
+def _ppc_error(e, rho) -> tuple[list[float], list[float], list[float]]:
+    """(xi, w, M) per axis of the error transformation; xi clamped to +-_XI_MAX."""
+    xi = [min(max(float(ei) / ri, -_XI_MAX), _XI_MAX) for ei, ri in zip(e, rho)]
+    return xi, [math.atanh(x) for x in xi], [1.0 / (ri * (1.0 - x * x)) for x, ri in zip(xi, rho)]
+
+
+def _mat_vec(m, v) -> list[float]:
+    """3x3 (nested lists) times a 3-vector, in scalars."""
+    return [r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in m]
 
 
 class PPCController:
-    """Seed-003 law on the profile's seed-000 linear model (thrust + angular acceleration allocation)."""
+    """Seed-003 law on the profile's seed-000 linear model (thrust + angular acceleration allocation).
+
+    The law runs on Python floats per axis (its vectors have 2 or 3 components); the RBF basis and
+    weight update are compiled (numba)."""
 
     def __init__(self, params: Wang2019Params, gains: PPCGains, rbf: dict, u_min_rad, u_max_rad, name: str = "ppc"):
         self.name = name
         self.params = params
         self.gains = gains
         self.alloc = LinearAllocation(params, u_min_rad, u_max_rad)
-        self._a = np.array(params.a_1_s)
-        self._b = np.array(params.b_1_s2)
-        self._j = np.array(params.inertia_kg_m2)
+        self._b = np.array(params.b_1_s2).tolist()
+        self._j = tuple(float(v) for v in params.inertia_kg_m2)
         self._a_key = tuple(tuple(r) for r in params.a_1_s)
         self._rbf = rbf
+        self._dt: float | None = None  # step of the cached rate-model design
         self.reset()
 
     @classmethod
@@ -226,20 +273,20 @@ class PPCController:
         self.nn_omega = RBFNetwork(3, 3, r["nodes"], r["span"], r["width"], r["gamma_omega"], r["sigma_omega"])
         self.filt_zeta = CommandFilter(2, self.gains.filter_omega)
         self.filt_omega = CommandFilter(3, self.gains.filter_omega)
-        self.d_v_hat = np.zeros(3)
-        self.d_omega_hat = np.zeros(3)
-        self._lumped_v = np.zeros(3)
-        self._lumped_o = np.zeros(3)
+        self.d_v_hat = [0.0, 0.0, 0.0]
+        self.d_omega_hat = [0.0, 0.0, 0.0]
+        self._lumped_v = [0.0, 0.0, 0.0]
+        self._lumped_o = [0.0, 0.0, 0.0]
         self.t0_s: float | None = None
         self.rho_pos = self.gains.rho_pos
         self.rho_yaw = self.gains.rho_yaw
         self.envelope_violated = False
-        self._prev: tuple | None = None  # (vel, euler, rates) at the previous step
-        self._u_prev = np.zeros(4)
+        self._prev: tuple | None = None  # (vel, rates, gamma, S(vel), S(rates)) at the previous step
+        self._u_prev = [0.0, 0.0, 0.0, 0.0]
 
     def feedback_applied(self, u_applied_rad) -> None:
         """A lower layer applied a different input: the observers use it (saturation error)."""
-        self._u_prev = np.array(u_applied_rad, dtype=float)
+        self._u_prev = [float(v) for v in u_applied_rad]
 
     def observer_status(self) -> ObserverStatus:
         """Lumped disturbance estimates (RBF + NDO) in seed-000 names d1..d6 (dw, dr, du, dv, dp, dq)."""
@@ -250,7 +297,7 @@ class PPCController:
     def envelope_m(self, t_s: float) -> np.ndarray:
         """The prescribed position-error bound rho(t) per NED axis at absolute time ``t_s``."""
         t0 = 0.0 if self.t0_s is None else self.t0_s
-        return self.rho_pos.derivs(t_s - t0)[0]
+        return np.array(self.rho_pos.derivs(t_s - t0)[0])
 
     # -- model terms ---------------------------------------------------------------------------
 
@@ -258,52 +305,68 @@ class PPCController:
         p = self.params
         return -p.g_m_s2 + p.z_w_1_s * w + p.z_col_m_rad_s2 * dcol
 
-    def _vel_model(self, vel: np.ndarray, euler: np.ndarray, dcol: float) -> np.ndarray:
-        """g e3 + gamma Tm + W_V^T S(V): nominal V' (seed 003 Step 2 / seed 000 eq. 7)."""
-        phi, th, psi = euler
-        sf, cf, st, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
-        gamma = np.array([cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct])
-        h = gamma * self._thrust(vel[2], dcol)
-        h[2] += self.params.g_m_s2
-        return h + self.nn_v(vel)
+    def _vel_model(self, vel, gamma, s_v: np.ndarray, dcol: float) -> list[float]:
+        """g e3 + gamma Tm + W_V^T S(V): nominal V' (seed 003 Step 2 / seed 000 eq. 7); gamma = R e3,
+        s_v = S(V)."""
+        tm = self._thrust(vel[2], dcol)
+        nn = (s_v @ self.nn_v.w).tolist()
+        return [gamma[0] * tm + nn[0], gamma[1] * tm + nn[1], (gamma[2] * tm + self.params.g_m_s2) + nn[2]]
 
-    def _update_observers(self, vel, euler, rates, dt_s: float) -> None:
+    def _rate_design(self, dt: float):
+        """(Phi, phi1(A dt)^-1) of the sampled rate model as nested lists, for the last step size."""
+        if dt != self._dt:
+            phi, phi1_inv = _zoh_rate_model(self._a_key, round(dt, 9))
+            self._dt, self._phi, self._phi1_inv = dt, phi.tolist(), phi1_inv.tolist()
+        return self._phi, self._phi1_inv
+
+    def _update_observers(self, vel, rates, gamma, s_v, dt_s: float) -> None:
         """Chen NDOs with the applied (saturated) input in the model (see module docstring)."""
-        v0, e0, o0 = self._prev
+        v0, o0, gamma0, s_v0, s_o0 = self._prev
         u = self._u_prev
         g = self.gains
-        h_v = 0.5 * (self._vel_model(v0, e0, u[0]) + self._vel_model(vel, euler, u[0]))
-        raw_v = (vel - v0) / dt_s - h_v
-        a = np.exp(-g.do_lambda_v * dt_s)
-        self.d_v_hat = a * self.d_v_hat + (1.0 - a) * raw_v
-        phi, phi1_inv = _zoh_rate_model(self._a_key, round(dt_s, 9))
+        h0, h1 = self._vel_model(v0, gamma0, s_v0, u[0]), self._vel_model(vel, gamma, s_v, u[0])
+        for i in range(3):
+            raw_v = (vel[i] - v0[i]) / dt_s - 0.5 * (h0[i] + h1[i])
+            a = math.exp(-g.do_lambda_v[i] * dt_s)
+            self.d_v_hat[i] = a * self.d_v_hat[i] + (1.0 - a) * raw_v
+        phi, phi1_inv = self._rate_design(dt_s)
         jx, jy, jz = self._j
         p, q, r = o0
-        gyro = np.array([(jy - jz) / jx * q * r, (jz - jx) / jy * p * r, (jx - jy) / jz * p * q])  # -J^-1 (O x J O)
-        forced = self._b @ u + gyro + self.nn_omega(o0)
-        raw_o = phi1_inv @ ((rates - phi @ o0) / dt_s) - forced
-        a = np.exp(-g.do_lambda_omega * dt_s)
-        self.d_omega_hat = a * self.d_omega_hat + (1.0 - a) * raw_o
+        gyro = ((jy - jz) / jx * q * r, (jz - jx) / jy * p * r, (jx - jy) / jz * p * q)  # -J^-1 (O x J O)
+        nn = (s_o0 @ self.nn_omega.w).tolist()
+        forced = [bi[0] * u[0] + bi[1] * u[1] + bi[2] * u[2] + bi[3] * u[3] + gy + n
+                  for bi, gy, n in zip(self._b, gyro, nn)]
+        po = _mat_vec(phi, o0)
+        raw_o = _mat_vec(phi1_inv, [(rates[i] - po[i]) / dt_s for i in range(3)])
+        for i in range(3):
+            a = math.exp(-g.do_lambda_omega[i] * dt_s)
+            self.d_omega_hat[i] = a * self.d_omega_hat[i] + (1.0 - a) * (raw_o[i] - forced[i])
 
     # -- the law ---------------------------------------------------------------------------
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         """One control step; ``dt_s`` is the time since the previous call (ignored on the first)."""
-        pos, vel = np.asarray(est.pos_ned_m, float), np.asarray(est.vel_ned_m_s, float)
-        euler, rates = np.asarray(est.euler_rad, float), np.asarray(est.rates_frd_rad_s, float)
-        if not all(np.all(np.isfinite(a)) for a in (pos, vel, euler, rates)):
+        pos, vel = est.pos_ned_m.tolist(), est.vel_ned_m_s.tolist()
+        euler, rates = est.euler_rad.tolist(), est.rates_frd_rad_s.tolist()
+        if not all(map(math.isfinite, pos + vel + euler + rates)):
             raise ValueError("ppc: non-finite state estimate")
         first = self._prev is None
         dt = min(max(float(dt_s), 1e-4), 0.5)
+        phi, th, psi = euler
+        sf, cf, st, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
+        rot = (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,  # R(Theta) rows 1, 2 and r33
+               ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp, cf * ct)
+        gamma = (rot[2], rot[5], rot[6])
+        s_v, s_o = self.nn_v.basis(vel), self.nn_omega.basis(rates)
         if first:
             self._start(est, ref)
         else:
-            self._update_observers(vel, euler, rates, dt)
-        cmd = self._law(est.t_s - self.t0_s, pos, vel, euler, rates, ref, dt, first)
-        if not (np.all(np.isfinite(cmd.u_rad)) and np.all(np.isfinite(cmd.u_unsat_rad))):
+            self._update_observers(vel, rates, gamma, s_v, dt)
+        cmd = self._law(est.t_s - self.t0_s, pos, vel, euler, rates, rot, s_v, s_o, ref, dt, first)
+        if not all(map(math.isfinite, cmd.u_rad.tolist() + cmd.u_unsat_rad.tolist())):
             raise ValueError("ppc: non-finite command")
-        self._prev = (vel, euler, rates)
-        self._u_prev = cmd.u_rad.copy()
+        self._prev = (vel, rates, gamma, s_v, s_o)
+        self._u_prev = cmd.u_rad.tolist()
         return cmd
 
     def _start(self, est: StateEstimate, ref: Reference) -> None:
@@ -316,76 +379,79 @@ class PPCController:
         ry = self.gains.rho_yaw
         self.rho_yaw = PerformanceFunction(np.maximum(ry.rho0, ey / 0.9), ry.rho_inf, ry.decay_1_s)
 
-    def _law(self, t: float, pos, vel, euler, rates, ref: Reference, dt: float, first: bool) -> ControlCommand:
+    def _law(self, t: float, pos, vel, euler, rates, rot, s_v, s_o, ref: Reference, dt: float,
+             first: bool) -> ControlCommand:
         g, G = self.params.g_m_s2, self.gains
-        Pd = ref.pos_ned_m
+        Pd0, Pd1, Pd2 = ref.pos_ned_m[:3].tolist()
         # Step 1: position, prescribed performance
         rho, rho_d, rho_dd = self.rho_pos.derivs(t)
-        e = pos - Pd[0]
-        if np.any(np.abs(e) >= rho):
+        rho_inf = self.rho_pos.rho_inf
+        e = [pos[i] - Pd0[i] for i in range(3)]
+        if any(abs(ei) >= ri for ei, ri in zip(e, rho)):
             self.envelope_violated = True
         xi, w, M = _ppc_error(e, rho)
-        kp = G.k_p * self.rho_pos.rho_inf
-        v_d = Pd[1] + rho_d * xi - kp * w
-        xi_d = (vel - Pd[1] - rho_d * xi) / rho
-        w_d = xi_d / (1.0 - xi * xi)
-        v_d_dot = Pd[2] + rho_dd * xi + rho_d * xi_d - kp * w_d
+        kp = [G.k_p[i] * rho_inf[i] for i in range(3)]
+        v_d = [Pd1[i] + rho_d[i] * xi[i] - kp[i] * w[i] for i in range(3)]
+        xi_d = [(vel[i] - Pd1[i] - rho_d[i] * xi[i]) / rho[i] for i in range(3)]
+        w_d = [xi_d[i] / (1.0 - xi[i] * xi[i]) for i in range(3)]
+        v_d_dot = [Pd2[i] + rho_dd[i] * xi[i] + rho_d[i] * xi_d[i] - kp[i] * w_d[i] for i in range(3)]
         # Step 2: thrust magnitude and direction
-        dv = vel - v_d
-        c_p = self.rho_pos.rho_inf**2
-        nn_v = self.nn_v(vel)
-        self._lumped_v = nn_v + self.d_v_hat
-        a_d = v_d_dot - G.k_v * dv - c_p * M * w - self._lumped_v
+        dv = [vel[i] - v_d[i] for i in range(3)]
+        nn_v = (s_v @ self.nn_v.w).tolist()
+        self._lumped_v = [nn_v[i] + self.d_v_hat[i] for i in range(3)]
+        a_d = [v_d_dot[i] - G.k_v[i] * dv[i] - rho_inf[i] ** 2 * M[i] * w[i] - self._lumped_v[i] for i in range(3)]
         a_d[2] -= g
-        phi, th, psi = euler
-        sf, cf, st, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
-        r11, r12, r13 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-        r21, r22, r23 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-        r33 = cf * ct
+        sf, cf, ct = math.sin(euler[0]), math.cos(euler[0]), math.cos(euler[1])
+        r11, r12, r13, r21, r22, r23, r33 = rot
         tm = min(a_d[2] / r33, -G.tm_min_g * g)
-        zeta_d = a_d[:2] / tm
+        zeta_d = [a_d[0] / tm, a_d[1] / tm]
         n = math.hypot(*zeta_d)
         s_max = math.sin(G.max_tilt_rad)
         if n > s_max:
-            zeta_d *= s_max / n
-        # Step 3: reduced attitude zeta = [r13, r23]
-        dz = np.array([r13, r23]) - zeta_d
+            zeta_d = [z * (s_max / n) for z in zeta_d]
+        # Step 3: reduced attitude zeta = [r13, r23], zeta' = Z [p, q]
+        dz = [r13 - zeta_d[0], r23 - zeta_d[1]]
         if first:
             self.filt_zeta.reset(zeta_d)
-            zeta_d_dot = np.zeros(2)
+            zeta_d_dot = [0.0, 0.0]
         else:
             zeta_d_dot = self.filt_zeta.update(zeta_d, dt)
-        Z = np.array([[-r12, r11], [-r22, r21]])
+        z00, z01, z10, z11 = -r12, r11, -r22, r21
         c_z = G.c_zeta_g * g
-        pq_d = np.linalg.solve(Z, zeta_d_dot - G.k_zeta * dz - tm * dv[:2] / c_z)
+        b = [zeta_d_dot[i] - G.k_zeta[i] * dz[i] - tm * dv[i] / c_z for i in range(2)]
+        det = z00 * z11 - z01 * z10
+        pq_d = ((z11 * b[0] - z01 * b[1]) / det, (z00 * b[1] - z10 * b[0]) / det)  # Z^-1 b
         # Step 4: yaw, prescribed performance
-        rho_y, rho_y_d, _ = (v[0] for v in self.rho_yaw.derivs(t))
-        e_y = (psi - ref.yaw_rad[0] + math.pi) % (2 * math.pi) - math.pi
+        (rho_y,), (rho_y_d,), _ = self.rho_yaw.derivs(t)
+        e_y = (euler[2] - float(ref.yaw_rad[0]) + math.pi) % (2 * math.pi) - math.pi
         if abs(e_y) >= rho_y:
             self.envelope_violated = True
-        xi_y, w_y, M_y = (float(v[0]) for v in _ppc_error(np.array([e_y]), np.array([rho_y])))
-        c_y = float(self.rho_yaw.rho_inf[0]) ** 2
-        psi_dot_d = ref.yaw_rad[1] + rho_y_d * xi_y - G.k_psi * self.rho_yaw.rho_inf[0] * w_y
+        (xi_y,), (w_y,), (M_y,) = _ppc_error((e_y,), (rho_y,))
+        rho_inf_y = self.rho_yaw.rho_inf[0]
+        c_y = rho_inf_y**2
+        psi_dot_d = float(ref.yaw_rad[1]) + rho_y_d * xi_y - G.k_psi * rho_inf_y * w_y
         r_d = (ct * psi_dot_d - sf * rates[1]) / cf
         # Step 5: angular rates -> angular acceleration
-        om_d = np.clip([pq_d[0], pq_d[1], r_d], -G.max_rate_rad_s, G.max_rate_rad_s)
+        lim = G.max_rate_rad_s
+        om_d = [min(max(v, -lim), lim) for v in (pq_d[0], pq_d[1], r_d)]
         if first:
             self.filt_omega.reset(om_d)
-            om_d_dot = np.zeros(3)
+            om_d_dot = [0.0, 0.0, 0.0]
         else:
             om_d_dot = self.filt_omega.update(om_d, dt)
-        d_om = rates - om_d
-        cross = np.concatenate((c_z * Z.T @ dz, [c_y * M_y * (cf / ct) * w_y]))
-        alpha = om_d_dot - G.k_omega * d_om - cross
-        nn_o = self.nn_omega(rates)
-        self._lumped_o = nn_o + self.d_omega_hat
-        _, phi1_inv = _zoh_rate_model(self._a_key, round(dt, 9))
-        omega_dot_req = phi1_inv @ alpha - self._lumped_o
+        d_om = [rates[i] - om_d[i] for i in range(3)]
+        cross = (c_z * z00 * dz[0] + c_z * z10 * dz[1], c_z * z01 * dz[0] + c_z * z11 * dz[1],  # c_zeta Z^T dzeta
+                 c_y * M_y * (cf / ct) * w_y)
+        alpha = [om_d_dot[i] - G.k_omega[i] * d_om[i] - cross[i] for i in range(3)]
+        nn_o = (s_o @ self.nn_omega.w).tolist()
+        self._lumped_o = [nn_o[i] + self.d_omega_hat[i] for i in range(3)]
+        _, phi1_inv = self._rate_design(dt)
+        omega_dot_req = [a - lo for a, lo in zip(_mat_vec(phi1_inv, alpha), self._lumped_o)]
         u_unsat, u_sat = self.alloc.inputs(tm, omega_dot_req, vel[2], rates)
         # adaptation (sigma-modification), driven by the velocity and rate errors
         if not first:
-            self.nn_v.update(vel, dv, dt)
-            self.nn_omega.update(rates, d_om, dt)
+            self.nn_v.adapt(s_v, dv, dt)
+            self.nn_omega.adapt(s_o, d_om, dt)
         sat = tuple(bool(a != b) for a, b in zip(u_sat, u_unsat))
-        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=om_d,
+        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=np.array(om_d),
                               thrust_per_mass_m_s2=float(tm), saturated=sat)
