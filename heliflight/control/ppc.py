@@ -63,15 +63,32 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from numba import njit
 from scipy.linalg import expm
 
 from heliflight.control.allocation import LinearAllocation
+from heliflight.control.ppc_kernel import (
+    N_OUT,
+    N_ST,
+    XI_MAX,
+    filter_step,
+    law,
+    ppc_error,
+    rbf_adapt,
+    rbf_basis,
+    rho_derivs,
+)
 from heliflight.models.wang2019 import Wang2019Params
-from heliflight.types import DISTURBANCE_NAMES, ControlCommand, ObserverStatus, Reference, StateEstimate
+from heliflight.types import (
+    DISTURBANCE_NAMES,
+    ControlCommand,
+    ObserverStatus,
+    Reference,
+    StateEstimate,
+)
+
+_XI_MAX = XI_MAX  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
 
 
-_XI_MAX = 0.995  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
 
 
 @dataclass(frozen=True)
@@ -86,34 +103,10 @@ class PerformanceFunction:
         object.__setattr__(self, "rho0", tuple(float(v) for v in self.rho0))
         object.__setattr__(self, "rho_inf", tuple(float(v) for v in self.rho_inf))
 
-    def derivs(self, t_s: float) -> tuple[list[float], list[float], list[float]]:
+    def derivs(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(rho, rho', rho'') per axis at time ``t_s`` since the start of the manoeuvre."""
-        lam = self.decay_1_s
-        e = math.exp(-lam * max(t_s, 0.0))
-        a = [(r0 - ri) * e for r0, ri in zip(self.rho0, self.rho_inf)]
-        return [ai + ri for ai, ri in zip(a, self.rho_inf)], [-lam * ai for ai in a], [lam**2 * ai for ai in a]
-
-
-@njit(cache=True)
-def _rbf_basis(centres, inv_b2, x):
-    """Gaussian basis s_j = exp(-|x - c_j|^2 / b^2) (compiled)."""
-    n, m = centres.shape
-    s = np.empty(n)
-    for j in range(n):
-        acc = 0.0
-        for i in range(m):
-            d = centres[j, i] - x[i]
-            acc += d * d
-        s[j] = math.exp(-acc * inv_b2)
-    return s
-
-
-@njit(cache=True)
-def _rbf_adapt(w, s, err, k, sigma):
-    """W += k (S err^T - sigma W) in place, k = dt Gamma (compiled)."""
-    for j in range(w.shape[0]):
-        for i in range(w.shape[1]):
-            w[j, i] += k * (s[j] * err[i] - sigma * w[j, i])
+        d = [rho_derivs(r0, ri, self.decay_1_s, t_s) for r0, ri in zip(self.rho0, self.rho_inf)]
+        return tuple(np.array(v) for v in zip(*d))
 
 
 class RBFNetwork:
@@ -124,22 +117,16 @@ class RBFNetwork:
         self.inv_b2 = 1.0 / width**2
         self.gamma, self.sigma = gamma, sigma
         self.w = np.zeros((nodes, n_out))
-        _rbf_adapt(np.zeros((nodes, n_out)), _rbf_basis(self.centres, self.inv_b2, np.zeros(n_in)), np.zeros(n_out),
-                   0.0, sigma)  # load the compiled code now, not in the first control cycle
 
     def basis(self, x) -> np.ndarray:
-        return _rbf_basis(self.centres, self.inv_b2, np.asarray(x, dtype=float))
+        return rbf_basis(self.centres, self.inv_b2, np.asarray(x, dtype=float))
 
     def __call__(self, x) -> np.ndarray:
         return self.basis(x) @ self.w
 
     def update(self, x, err, dt_s: float) -> None:
         """W' = Gamma (S(x) err^T - sigma W) (seed 003 eqs. 32/65), explicit Euler over dt."""
-        self.adapt(self.basis(x), err, dt_s)
-
-    def adapt(self, s: np.ndarray, err, dt_s: float) -> None:
-        """``update`` with the basis S(x) already evaluated."""
-        _rbf_adapt(self.w, s, np.asarray(err, dtype=float), dt_s * self.gamma, self.sigma)
+        rbf_adapt(self.w, self.basis(x), np.asarray(err, dtype=float), dt_s * self.gamma, self.sigma)
 
 
 @lru_cache(maxsize=64)
@@ -154,36 +141,30 @@ def _filter_design(omega: float, dt_s: float) -> tuple[np.ndarray, np.ndarray, n
     return e[:2, :2].copy(), e[:2, 2].copy(), e[:2, 3].copy()
 
 
+def _filter_dsg(omega: float, dt_s: float) -> np.ndarray:
+    """The filter design packed as ``ppc_kernel.filter_step`` reads it."""
+    phi, g0, g1 = _filter_design(omega, round(dt_s, 9))
+    return np.concatenate((phi.ravel(), g0, g1))
+
+
 class CommandFilter:
     """Second-order command filter giving a virtual control's derivative (Farrell et al. 2009).
 
     Driven by the linear interpolation of the sampled virtual control, so a ramp is differentiated
-    exactly in steady state (a zero-order hold would add half a sample of lag). Python floats
-    (2- and 3-vectors: numpy's per-call cost exceeds the arithmetic)."""
+    exactly in steady state (a zero-order hold would add half a sample of lag). State ``f``: rows
+    y, y', previous sample (the law's compiled step advances it in place)."""
 
     def __init__(self, n: int, omega_rad_s: float):
         self.omega = float(omega_rad_s)
-        self._dt: float | None = None
-        self.reset([0.0] * n)
+        self.f = np.zeros((3, n))
 
     def reset(self, u) -> None:
-        self.y = [float(v) for v in u]
-        self.yd = [0.0] * len(self.y)
-        self.u_prev = list(self.y)
+        self.f[0], self.f[1], self.f[2] = u, 0.0, u
 
-    def update(self, u, dt_s: float) -> list[float]:
+    def update(self, u, dt_s: float) -> np.ndarray:
         """Advance to the new sample ``u`` over dt; returns the derivative estimate."""
-        if dt_s != self._dt:
-            phi, g0, g1 = _filter_design(self.omega, round(dt_s, 9))
-            self._dt, self._design = dt_s, (*phi.ravel().tolist(), *g0.tolist(), *g1.tolist())
-        p00, p01, p10, p11, a0, a1, b0, b1 = self._design
-        u = [float(v) for v in u]
-        slope = [(a - b) / dt_s for a, b in zip(u, self.u_prev)]
-        y = [p00 * y + p01 * yd + a0 * up + b0 * sl for y, yd, up, sl in zip(self.y, self.yd, self.u_prev, slope)]
-        self.yd = [p10 * y + p11 * yd + a1 * up + b1 * sl for y, yd, up, sl in zip(self.y, self.yd, self.u_prev, slope)]
-        self.y = y
-        self.u_prev = u
-        return self.yd
+        filter_step(self.f, np.asarray(u, dtype=float), dt_s, _filter_dsg(self.omega, dt_s), 0)
+        return self.f[1].copy()
 
 
 @lru_cache(maxsize=64)
@@ -228,33 +209,36 @@ class PPCGains:
         )
 
 
-def _ppc_error(e, rho) -> tuple[list[float], list[float], list[float]]:
+def _ppc_error(e, rho) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(xi, w, M) per axis of the error transformation; xi clamped to +-_XI_MAX."""
-    xi = [min(max(float(ei) / ri, -_XI_MAX), _XI_MAX) for ei, ri in zip(e, rho)]
-    return xi, [math.atanh(x) for x in xi], [1.0 / (ri * (1.0 - x * x)) for x, ri in zip(xi, rho)]
-
-
-def _mat_vec(m, v) -> list[float]:
-    """3x3 (nested lists) times a 3-vector, in scalars."""
-    return [r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in m]
+    return tuple(np.array(v) for v in zip(*(ppc_error(float(ei), float(ri)) for ei, ri in zip(e, rho))))
 
 
 class PPCController:
     """Seed-003 law on the profile's seed-000 linear model (thrust + angular acceleration allocation).
 
-    The law runs on Python floats per axis (its vectors have 2 or 3 components); the RBF basis and
-    weight update are compiled (numba)."""
+    The equation chain is compiled (``heliflight.control.ppc_kernel``); this class holds its states
+    and packs the model, gains and per-step-size designs for it."""
 
     def __init__(self, params: Wang2019Params, gains: PPCGains, rbf: dict, u_min_rad, u_max_rad, name: str = "ppc"):
         self.name = name
         self.params = params
         self.gains = gains
         self.alloc = LinearAllocation(params, u_min_rad, u_max_rad)
-        self._b = np.array(params.b_1_s2).tolist()
-        self._j = tuple(float(v) for v in params.inertia_kg_m2)
         self._a_key = tuple(tuple(r) for r in params.a_1_s)
         self._rbf = rbf
-        self._dt: float | None = None  # step of the cached rate-model design
+        p, a = params, self.alloc
+        self._prm = np.concatenate(([p.g_m_s2, p.z_w_1_s, p.z_col_m_rad_s2], p.inertia_kg_m2, a._a.ravel(),
+                                    a._b.ravel(), a._b_cyc_ped_inv.ravel(), a.u_min, a.u_max))
+        G = gains
+        self._gains = np.array([*G.k_p, *G.k_v, *G.k_zeta, G.k_psi, *G.k_omega, *G.do_lambda_v, *G.do_lambda_omega,
+                                G.tm_min_g, G.c_zeta_g, G.max_tilt_rad, G.max_rate_rad_s, 1.0 / rbf["width"] ** 2,
+                                rbf["gamma_v"], rbf["sigma_v"], rbf["gamma_omega"], rbf["sigma_omega"]], dtype=float)
+        self._dt: float | None = None  # step size of the cached design
+        self._out = np.zeros(N_OUT)
+        self.reset()
+        z = np.zeros(3)  # load the compiled chain now, not in the first control cycle
+        self._kernel(z, z, z, z, np.zeros((5, 3)), np.zeros(5), 0.0, 0.02, True)
         self.reset()
 
     @classmethod
@@ -273,101 +257,71 @@ class PPCController:
         self.nn_omega = RBFNetwork(3, 3, r["nodes"], r["span"], r["width"], r["gamma_omega"], r["sigma_omega"])
         self.filt_zeta = CommandFilter(2, self.gains.filter_omega)
         self.filt_omega = CommandFilter(3, self.gains.filter_omega)
-        self.d_v_hat = [0.0, 0.0, 0.0]
-        self.d_omega_hat = [0.0, 0.0, 0.0]
-        self._lumped_v = [0.0, 0.0, 0.0]
-        self._lumped_o = [0.0, 0.0, 0.0]
+        self._st = np.zeros(N_ST)  # observer states and the previous step (ppc_kernel's packing)
+        self._s_prev = np.zeros((2, r["nodes"]))
         self.t0_s: float | None = None
         self.rho_pos = self.gains.rho_pos
         self.rho_yaw = self.gains.rho_yaw
-        self.envelope_violated = False
-        self._prev: tuple | None = None  # (vel, rates, gamma, S(vel), S(rates)) at the previous step
-        self._u_prev = [0.0, 0.0, 0.0, 0.0]
+        self._rho = self._pack_rho()
+        self._started = False
+
+    @property
+    def envelope_violated(self) -> bool:
+        """Whether a position or yaw error has reached its envelope rho(t) since the reset."""
+        return bool(self._st[25])
 
     def feedback_applied(self, u_applied_rad) -> None:
         """A lower layer applied a different input: the observers use it (saturation error)."""
-        self._u_prev = [float(v) for v in u_applied_rad]
+        self._st[21:25] = u_applied_rad
 
     def observer_status(self) -> ObserverStatus:
         """Lumped disturbance estimates (RBF + NDO) in seed-000 names d1..d6 (dw, dr, du, dv, dp, dq)."""
-        dv, do = self._lumped_v, self._lumped_o
+        dv, do = self._st[6:9], self._st[9:12]
         return ObserverStatus(names=DISTURBANCE_NAMES, d_hat=np.array([dv[2], do[2], dv[0], dv[1], do[0], do[1]]),
                               d_hat_dot=np.zeros(6))
 
     def envelope_m(self, t_s: float) -> np.ndarray:
         """The prescribed position-error bound rho(t) per NED axis at absolute time ``t_s``."""
         t0 = 0.0 if self.t0_s is None else self.t0_s
-        return np.array(self.rho_pos.derivs(t_s - t0)[0])
-
-    # -- model terms ---------------------------------------------------------------------------
-
-    def _thrust(self, w: float, dcol: float) -> float:
-        p = self.params
-        return -p.g_m_s2 + p.z_w_1_s * w + p.z_col_m_rad_s2 * dcol
-
-    def _vel_model(self, vel, gamma, s_v: np.ndarray, dcol: float) -> list[float]:
-        """g e3 + gamma Tm + W_V^T S(V): nominal V' (seed 003 Step 2 / seed 000 eq. 7); gamma = R e3,
-        s_v = S(V)."""
-        tm = self._thrust(vel[2], dcol)
-        nn = (s_v @ self.nn_v.w).tolist()
-        return [gamma[0] * tm + nn[0], gamma[1] * tm + nn[1], (gamma[2] * tm + self.params.g_m_s2) + nn[2]]
-
-    def _rate_design(self, dt: float):
-        """(Phi, phi1(A dt)^-1) of the sampled rate model as nested lists, for the last step size."""
-        if dt != self._dt:
-            phi, phi1_inv = _zoh_rate_model(self._a_key, round(dt, 9))
-            self._dt, self._phi, self._phi1_inv = dt, phi.tolist(), phi1_inv.tolist()
-        return self._phi, self._phi1_inv
-
-    def _update_observers(self, vel, rates, gamma, s_v, dt_s: float) -> None:
-        """Chen NDOs with the applied (saturated) input in the model (see module docstring)."""
-        v0, o0, gamma0, s_v0, s_o0 = self._prev
-        u = self._u_prev
-        g = self.gains
-        h0, h1 = self._vel_model(v0, gamma0, s_v0, u[0]), self._vel_model(vel, gamma, s_v, u[0])
-        for i in range(3):
-            raw_v = (vel[i] - v0[i]) / dt_s - 0.5 * (h0[i] + h1[i])
-            a = math.exp(-g.do_lambda_v[i] * dt_s)
-            self.d_v_hat[i] = a * self.d_v_hat[i] + (1.0 - a) * raw_v
-        phi, phi1_inv = self._rate_design(dt_s)
-        jx, jy, jz = self._j
-        p, q, r = o0
-        gyro = ((jy - jz) / jx * q * r, (jz - jx) / jy * p * r, (jx - jy) / jz * p * q)  # -J^-1 (O x J O)
-        nn = (s_o0 @ self.nn_omega.w).tolist()
-        forced = [bi[0] * u[0] + bi[1] * u[1] + bi[2] * u[2] + bi[3] * u[3] + gy + n
-                  for bi, gy, n in zip(self._b, gyro, nn)]
-        po = _mat_vec(phi, o0)
-        raw_o = _mat_vec(phi1_inv, [(rates[i] - po[i]) / dt_s for i in range(3)])
-        for i in range(3):
-            a = math.exp(-g.do_lambda_omega[i] * dt_s)
-            self.d_omega_hat[i] = a * self.d_omega_hat[i] + (1.0 - a) * (raw_o[i] - forced[i])
+        return self.rho_pos.derivs(t_s - t0)[0]
 
     # -- the law ---------------------------------------------------------------------------
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         """One control step; ``dt_s`` is the time since the previous call (ignored on the first)."""
-        pos, vel = est.pos_ned_m.tolist(), est.vel_ned_m_s.tolist()
-        euler, rates = est.euler_rad.tolist(), est.rates_frd_rad_s.tolist()
-        if not all(map(math.isfinite, pos + vel + euler + rates)):
-            raise ValueError("ppc: non-finite state estimate")
-        first = self._prev is None
+        first = not self._started
         dt = min(max(float(dt_s), 1e-4), 0.5)
-        phi, th, psi = euler
-        sf, cf, st, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
-        rot = (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,  # R(Theta) rows 1, 2 and r33
-               ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp, cf * ct)
-        gamma = (rot[2], rot[5], rot[6])
-        s_v, s_o = self.nn_v.basis(vel), self.nn_omega.basis(rates)
         if first:
+            if not all(math.isfinite(v) for a in (est.pos_ned_m, est.euler_rad) for v in a):
+                raise ValueError("ppc: non-finite state estimate")
             self._start(est, ref)
-        else:
-            self._update_observers(vel, rates, gamma, s_v, dt)
-        cmd = self._law(est.t_s - self.t0_s, pos, vel, euler, rates, rot, s_v, s_o, ref, dt, first)
-        if not all(map(math.isfinite, cmd.u_rad.tolist() + cmd.u_unsat_rad.tolist())):
+        out = self._kernel(est.pos_ned_m, est.vel_ned_m_s, est.euler_rad, est.rates_frd_rad_s, ref.pos_ned_m,
+                           ref.yaw_rad, est.t_s - self.t0_s, dt, first)
+        if out[12]:
+            raise ValueError("ppc: non-finite state estimate")
+        if out[13]:
             raise ValueError("ppc: non-finite command")
-        self._prev = (vel, rates, gamma, s_v, s_o)
-        self._u_prev = cmd.u_rad.tolist()
-        return cmd
+        self._started = True
+        u_sat, u_unsat = out[0:4].copy(), out[4:8].copy()
+        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=out[8:11].copy(),
+                              thrust_per_mass_m_s2=float(out[11]),
+                              saturated=tuple(bool(a != b) for a, b in zip(u_sat.tolist(), u_unsat.tolist())))
+
+    def _kernel(self, pos, vel, euler, rates, pos_ref, yaw_ref, t: float, dt: float, first: bool) -> np.ndarray:
+        """Run the compiled chain (``ppc_kernel.law``) on the law's states; its ``out`` array."""
+        if dt != self._dt:  # the design of the last step size is kept (real-time steps jitter)
+            phi, phi1_inv = _zoh_rate_model(self._a_key, round(dt, 9))
+            self._dt = dt
+            self._dsg = np.concatenate((phi.ravel(), phi1_inv.ravel(), _filter_dsg(self.gains.filter_omega, dt)))
+        f = lambda a: np.asarray(a, dtype=float)  # noqa: E731
+        law(f(pos), f(vel), f(euler), f(rates), f(pos_ref), f(yaw_ref), t, dt, first, self._prm, self._gains,
+            self._rho, self._dsg, self._st, self.filt_zeta.f, self.filt_omega.f, self.nn_v.centres, self.nn_v.w,
+            self.nn_omega.w, self._s_prev, self._out)
+        return self._out
+
+    def _pack_rho(self) -> np.ndarray:
+        rp, ry = self.rho_pos, self.rho_yaw
+        return np.array([*rp.rho0, *rp.rho_inf, ry.rho0[0], ry.rho_inf[0], rp.decay_1_s])
 
     def _start(self, est: StateEstimate, ref: Reference) -> None:
         """Start rho(t) now; widen rho0 where the initial error exceeds 0.9 rho0 (B-R need |e(0)| < rho0)."""
@@ -378,80 +332,4 @@ class PPCController:
         ey = abs((est.euler_rad[2] - ref.yaw_rad[0] + math.pi) % (2 * math.pi) - math.pi)
         ry = self.gains.rho_yaw
         self.rho_yaw = PerformanceFunction(np.maximum(ry.rho0, ey / 0.9), ry.rho_inf, ry.decay_1_s)
-
-    def _law(self, t: float, pos, vel, euler, rates, rot, s_v, s_o, ref: Reference, dt: float,
-             first: bool) -> ControlCommand:
-        g, G = self.params.g_m_s2, self.gains
-        Pd0, Pd1, Pd2 = ref.pos_ned_m[:3].tolist()
-        # Step 1: position, prescribed performance
-        rho, rho_d, rho_dd = self.rho_pos.derivs(t)
-        rho_inf = self.rho_pos.rho_inf
-        e = [pos[i] - Pd0[i] for i in range(3)]
-        if any(abs(ei) >= ri for ei, ri in zip(e, rho)):
-            self.envelope_violated = True
-        xi, w, M = _ppc_error(e, rho)
-        kp = [G.k_p[i] * rho_inf[i] for i in range(3)]
-        v_d = [Pd1[i] + rho_d[i] * xi[i] - kp[i] * w[i] for i in range(3)]
-        xi_d = [(vel[i] - Pd1[i] - rho_d[i] * xi[i]) / rho[i] for i in range(3)]
-        w_d = [xi_d[i] / (1.0 - xi[i] * xi[i]) for i in range(3)]
-        v_d_dot = [Pd2[i] + rho_dd[i] * xi[i] + rho_d[i] * xi_d[i] - kp[i] * w_d[i] for i in range(3)]
-        # Step 2: thrust magnitude and direction
-        dv = [vel[i] - v_d[i] for i in range(3)]
-        nn_v = (s_v @ self.nn_v.w).tolist()
-        self._lumped_v = [nn_v[i] + self.d_v_hat[i] for i in range(3)]
-        a_d = [v_d_dot[i] - G.k_v[i] * dv[i] - rho_inf[i] ** 2 * M[i] * w[i] - self._lumped_v[i] for i in range(3)]
-        a_d[2] -= g
-        sf, cf, ct = math.sin(euler[0]), math.cos(euler[0]), math.cos(euler[1])
-        r11, r12, r13, r21, r22, r23, r33 = rot
-        tm = min(a_d[2] / r33, -G.tm_min_g * g)
-        zeta_d = [a_d[0] / tm, a_d[1] / tm]
-        n = math.hypot(*zeta_d)
-        s_max = math.sin(G.max_tilt_rad)
-        if n > s_max:
-            zeta_d = [z * (s_max / n) for z in zeta_d]
-        # Step 3: reduced attitude zeta = [r13, r23], zeta' = Z [p, q]
-        dz = [r13 - zeta_d[0], r23 - zeta_d[1]]
-        if first:
-            self.filt_zeta.reset(zeta_d)
-            zeta_d_dot = [0.0, 0.0]
-        else:
-            zeta_d_dot = self.filt_zeta.update(zeta_d, dt)
-        z00, z01, z10, z11 = -r12, r11, -r22, r21
-        c_z = G.c_zeta_g * g
-        b = [zeta_d_dot[i] - G.k_zeta[i] * dz[i] - tm * dv[i] / c_z for i in range(2)]
-        det = z00 * z11 - z01 * z10
-        pq_d = ((z11 * b[0] - z01 * b[1]) / det, (z00 * b[1] - z10 * b[0]) / det)  # Z^-1 b
-        # Step 4: yaw, prescribed performance
-        (rho_y,), (rho_y_d,), _ = self.rho_yaw.derivs(t)
-        e_y = (euler[2] - float(ref.yaw_rad[0]) + math.pi) % (2 * math.pi) - math.pi
-        if abs(e_y) >= rho_y:
-            self.envelope_violated = True
-        (xi_y,), (w_y,), (M_y,) = _ppc_error((e_y,), (rho_y,))
-        rho_inf_y = self.rho_yaw.rho_inf[0]
-        c_y = rho_inf_y**2
-        psi_dot_d = float(ref.yaw_rad[1]) + rho_y_d * xi_y - G.k_psi * rho_inf_y * w_y
-        r_d = (ct * psi_dot_d - sf * rates[1]) / cf
-        # Step 5: angular rates -> angular acceleration
-        lim = G.max_rate_rad_s
-        om_d = [min(max(v, -lim), lim) for v in (pq_d[0], pq_d[1], r_d)]
-        if first:
-            self.filt_omega.reset(om_d)
-            om_d_dot = [0.0, 0.0, 0.0]
-        else:
-            om_d_dot = self.filt_omega.update(om_d, dt)
-        d_om = [rates[i] - om_d[i] for i in range(3)]
-        cross = (c_z * z00 * dz[0] + c_z * z10 * dz[1], c_z * z01 * dz[0] + c_z * z11 * dz[1],  # c_zeta Z^T dzeta
-                 c_y * M_y * (cf / ct) * w_y)
-        alpha = [om_d_dot[i] - G.k_omega[i] * d_om[i] - cross[i] for i in range(3)]
-        nn_o = (s_o @ self.nn_omega.w).tolist()
-        self._lumped_o = [nn_o[i] + self.d_omega_hat[i] for i in range(3)]
-        _, phi1_inv = self._rate_design(dt)
-        omega_dot_req = [a - lo for a, lo in zip(_mat_vec(phi1_inv, alpha), self._lumped_o)]
-        u_unsat, u_sat = self.alloc.inputs(tm, omega_dot_req, vel[2], rates)
-        # adaptation (sigma-modification), driven by the velocity and rate errors
-        if not first:
-            self.nn_v.adapt(s_v, dv, dt)
-            self.nn_omega.adapt(s_o, d_om, dt)
-        sat = tuple(bool(a != b) for a, b in zip(u_sat, u_unsat))
-        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=np.array(om_d),
-                              thrust_per_mass_m_s2=float(tm), saturated=sat)
+        self._rho = self._pack_rho()

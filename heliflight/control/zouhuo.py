@@ -199,7 +199,7 @@ class ZouHuoController:
         sf, cf, st, ct, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch), math.sin(yaw), math.cos(yaw)
         R00, R01, R02 = ct * cp, -(sf * st * cp - cf * sp), -(cf * st * cp + sf * sp)
         R10, R11, R12 = -(ct * sp), sf * st * sp + cf * cp, cf * st * sp - sf * cp
-        R20, R21, R22 = st, sf * ct, cf * ct
+        R22 = cf * ct  # (R20, R21 are not used)
         # paper's Euler angles: (phi, -theta, -psi) of ours
         phi, theta, psi = roll, -pitch, -yaw
         (r0x, r0y, r0z), (r1x, r1y, r1z), (r2x, r2y, r2z) = ref.pos_ned_m[:3].tolist()
