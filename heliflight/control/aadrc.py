@@ -60,7 +60,7 @@ class AADRCController(AFLCController):
         super().reset()
         for e in (*self.eso_pos, self.eso_yaw):
             e.initialized = False
-        self._v_prev = np.zeros(4)
+        self._v_prev = [0.0, 0.0, 0.0, 0.0]
 
     def observer_status(self) -> ObserverStatus:
         est = [e.f_hat for e in (*self.eso_pos, self.eso_yaw)]
@@ -74,17 +74,17 @@ class AADRCController(AFLCController):
             self.eso_yaw.reset([psi, psid, 0.0])
         else:
             a_bf = self.imap.body_force_accel_ned(est, rot, rot.T @ est.vel_ned_m_s, self._tm_held, self._u_prev)
-            pos, v_prev, a_bf = est.pos_ned_m.tolist(), self._v_prev.tolist(), a_bf.tolist()
+            pos, v_prev, a_bf = est.pos_ned_m.tolist(), self._v_prev, a_bf.tolist()
             for i, e in enumerate(self.eso_pos):
                 e.update(pos[i], v_prev[i], dt_s, known_accel=a_bf[i])
             # unwrap the measured yaw next to the estimate
             ey = self.eso_yaw
             y_hat = float(ey.x[0])
             ey.update(y_hat + wrap_pi(float(est.euler_rad[2]) - y_hat), v_prev[3], dt_s)
-        xs = np.array([e.x for e in self.eso_pos])  # (3, 5) per axis: Y, Y', Y'', Y''', f
-        ys = (xs[:, 0], xs[:, 1], xs[:, 2], xs[:, 3])
-        ey = self.eso_yaw.x
-        return ys, float(ey[0]), float(ey[1]), xs[:, 4], float(ey[-1])
+        rows = [e.x.tolist() for e in self.eso_pos]  # per axis: Y, Y', Y'', Y''', f
+        ys = tuple([row[k] for row in rows] for k in range(4))
+        ey = self.eso_yaw.x.tolist()
+        return ys, ey[0], ey[1], [row[4] for row in rows], ey[-1]
 
     def _after_law(self, v_p, v_psi) -> None:
-        self._v_prev = np.concatenate((v_p, [v_psi]))
+        self._v_prev = [*v_p, v_psi]

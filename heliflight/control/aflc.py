@@ -164,6 +164,7 @@ class AFLCController:
         self.k_pos = poly_from_poles(translation_poles)  # k0..k3
         self.k_yaw = poly_from_poles(yaw_poles)  # c0, c1
         self.rate_tau = np.asarray(rate_loop_tau_s, dtype=float)
+        self._k_pos, self._k_yaw, self._rate_tau = self.k_pos.tolist(), self.k_yaw.tolist(), self.rate_tau.tolist()
         self.tm_min, self.tm_max = input_map.thrust_range_n()
         self.reset()
 
@@ -198,10 +199,11 @@ class AFLCController:
     def _rates_setpoint(self, rates_frd, omega_dot, h: float) -> np.ndarray:
         """Rates-output setpoint Omega_ref + tau Omega' (module docstring), Omega_ref advanced over h."""
         if self._rate_ref is None:
-            self._rate_ref = np.array(rates_frd, dtype=float)
-        ref = self._rate_ref + h * omega_dot
-        self._rate_ref = np.clip(ref, rates_frd - RATE_REF_BAND_RAD_S, rates_frd + RATE_REF_BAND_RAD_S)
-        return self._rate_ref + self.rate_tau * omega_dot
+            self._rate_ref = list(rates_frd)
+        band = RATE_REF_BAND_RAD_S
+        self._rate_ref = [min(max(ref + h * od, om - band), om + band)
+                          for ref, od, om in zip(self._rate_ref, omega_dot, rates_frd)]
+        return np.array([ref + tau * od for ref, tau, od in zip(self._rate_ref, self._rate_tau, omega_dot)])
 
     def _advance_thrust(self, dt_s: float) -> None:
         """TM'' held over the last interval (exact double integration), then the anti-windup clamp."""
@@ -212,61 +214,62 @@ class AFLCController:
             self.tm_dot = 0.0
 
     def _model_outputs(self, est: StateEstimate, rot: np.ndarray):
-        """Y, Y', Y'', Y''' (NED, each (3,)) of the approximate model (9) and psi, psi'."""
-        p, q, r = (float(v) for v in est.rates_frd_rad_s)
-        r3 = rot[:, 2]
-        om_x_e3 = np.array([q, -p, 0.0])
-        y2 = np.array([0.0, 0.0, self.g]) + r3 * self.tm / self.m
-        y3 = (rot @ om_x_e3 * self.tm + r3 * self.tm_dot) / self.m
+        """Y, Y', Y'', Y''' (NED, 3 floats each) of the approximate model (9) and psi, psi'."""
+        p, q, r = est.rates_frd_rad_s.tolist()
+        tm, tmd, m = self.tm, self.tm_dot, self.m
+        rows = rot.tolist()
+        # Y'' = g e3 + r3 TM / m;  Y''' = (R (Omega x e3) TM + r3 TM') / m with Omega x e3 = (q, -p, 0)
+        y2 = [rows[0][2] * tm / m, rows[1][2] * tm / m, self.g + rows[2][2] * tm / m]
+        y3 = [((a * q + b * -p + c * 0.0) * tm + c * tmd) / m for a, b, c in rows]
         phi, th = float(est.euler_rad[0]), float(est.euler_rad[1])
         psi_dot = (math.sin(phi) * q + math.cos(phi) * r) / math.cos(th)
-        return (est.pos_ned_m, est.vel_ned_m_s, y2, y3), (float(est.euler_rad[2]), psi_dot)
+        return (est.pos_ned_m.tolist(), est.vel_ned_m_s.tolist(), y2, y3), (float(est.euler_rad[2]), psi_dot)
 
     def _derivatives(self, est, rot, dt_s):
         """(Y0..Y3, psi, psi', f_p (3,), f_psi) used by the law; AFLC: the model's, no compensation."""
         ys, (psi, psid) = self._model_outputs(est, rot)
-        return ys, psi, psid, np.zeros(3), 0.0
+        return ys, psi, psid, (0.0, 0.0, 0.0), 0.0
 
-    def _after_law(self, v_p: np.ndarray, v_psi: float) -> None:
+    def _after_law(self, v_p, v_psi: float) -> None:
         """Hook: the virtual inputs actually realised (AADRC feeds them to its ESOs); when an
         actuator saturates they are recomputed from the saturated inputs through the nominal model."""
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
-        rot = rotation_body_to_ned(*(float(v) for v in est.euler_rad))
+        """One step of the law (module docstring), in scalars where the vectors have 3 or 4 components."""
+        rot = rotation_body_to_ned(*est.euler_rad.tolist())
         vel_frd = rot.T @ est.vel_ned_m_s
         if self._started:
             self._advance_thrust(dt_s)
         self.imap.advance(est, vel_frd, dt_s)
         (y0, y1, y2, y3), psi, psid, f_p, f_psi = self._derivatives(est, rot, dt_s if self._started else 0.0)
         self._started = True
-        P = ref.pos_ned_m
-        k0, k1, k2, k3 = self.k_pos
-        v_p = P[4] - k3 * (y3 - P[3]) - k2 * (y2 - P[2]) - k1 * (y1 - P[1]) - k0 * (y0 - P[0]) - f_p
-        c0, c1 = self.k_yaw
-        yr = ref.yaw_rad
-        v_psi = float(yr[2] - c1 * (psid - yr[1]) - c0 * wrap_pi(psi - float(yr[0])) - f_psi)
+        P0, P1, P2, P3, P4 = ref.pos_ned_m[:5].tolist()
+        k0, k1, k2, k3 = self._k_pos
+        v_p = [P4[i] - k3 * (y3[i] - P3[i]) - k2 * (y2[i] - P2[i]) - k1 * (y1[i] - P1[i]) - k0 * (y0[i] - P0[i]) - f_p[i]
+               for i in range(3)]
+        c0, c1 = self._k_yaw
+        yr0, yr1, yr2 = ref.yaw_rad[:3].tolist()
+        v_psi = yr2 - c1 * (psid - yr1) - c0 * wrap_pi(psi - yr0) - f_psi
         # decoupling (eq. 11): [xi'''', psi''] = A_e [TM'', p', q', r'] + b
-        p, q, r = (float(v) for v in est.rates_frd_rad_s)
+        p, q, r = est.rates_frd_rad_s.tolist()
         phi, th = float(est.euler_rad[0]), float(est.euler_rad[1])
         sf, cf, ct, tt = math.sin(phi), math.cos(phi), math.cos(th), math.tan(th)
         tm, m, tmd = self.tm, self.m, self.tm_dot
         (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = rot.tolist()
         # b_p = (R (Omega x (Omega x e3)) TM + 2 R (Omega x e3) TM') / m, in scalars
         o0, o1, o2 = r * p, r * q, -(p * p + q * q)
-        b_p = np.array([((r11 * o0 + r12 * o1 + r13 * o2) * tm + 2.0 * (r11 * q - r12 * p) * tmd) / m,
-                        ((r21 * o0 + r22 * o1 + r23 * o2) * tm + 2.0 * (r21 * q - r22 * p) * tmd) / m,
-                        ((r31 * o0 + r32 * o1 + r33 * o2) * tm + 2.0 * (r31 * q - r32 * p) * tmd) / m])
+        b_p = [((r11 * o0 + r12 * o1 + r13 * o2) * tm + 2.0 * (r11 * q - r12 * p) * tmd) / m,
+               ((r21 * o0 + r22 * o1 + r23 * o2) * tm + 2.0 * (r21 * q - r22 * p) * tmd) / m,
+               ((r31 * o0 + r32 * o1 + r33 * o2) * tm + 2.0 * (r31 * q - r32 * p) * tmd) / m]
         phid = p + sf * tt * q + cf * tt * r
         thd = cf * q - sf * r
         b_psi = phid * (cf * q - sf * r) / ct + thd * tt * psid
         # A_e w = rhs in closed form: the upper block is R diag-permuted (R orthonormal), row 4 is
         # triangular: w0 = m r3.e, w1 = -m/TM r2.e, w2 = m/TM r1.e (e = v_p - b_p), then r'
-        e0, e1, e2 = (v_p - b_p).tolist()
+        e0, e1, e2 = v_p[0] - b_p[0], v_p[1] - b_p[1], v_p[2] - b_p[2]
         w2 = m * (r11 * e0 + r21 * e1 + r31 * e2) / tm
-        w = np.array([m * (r13 * e0 + r23 * e1 + r33 * e2), -m * (r12 * e0 + r22 * e1 + r32 * e2) / tm, w2,
-                      (v_psi - b_psi - sf / ct * w2) * ct / cf])
-        self.tm_ddot = float(w[0])
-        omega_dot = w[1:4]
+        self.tm_ddot = m * (r13 * e0 + r23 * e1 + r33 * e2)
+        omega_dot = (-m * (r12 * e0 + r22 * e1 + r32 * e2) / tm, w2, (v_psi - b_psi - sf / ct * w2) * ct / cf)
         # Held inputs over the coming interval h (ZOH): realise the interval means of the model's
         # thrust ramp and of Omega' at the mid-interval rates (otherwise the sampled plant lags the
         # continuous chain by ~h/2, which the ESOs would read as a fast disturbance).
@@ -276,7 +279,8 @@ class AFLCController:
         tm_mean = self.tm + 0.5 * h * self.tm_dot + h * h * self.tm_ddot / 6.0
         tm_mean = min(max(tm_mean, self.tm_min), self.tm_max)
         est_mid = StateEstimate(est.t_s, est.pos_ned_m, est.vel_ned_m_s, est.euler_rad,
-                                est.rates_frd_rad_s + 0.5 * h * omega_dot)
+                                np.array([p + 0.5 * h * omega_dot[0], q + 0.5 * h * omega_dot[1],
+                                          r + 0.5 * h * omega_dot[2]]))
         u_unsat, u = self.imap.inputs(tm_mean, omega_dot, est_mid, vel_frd)
         if not math.isfinite(math.fsum(u.tolist())):
             raise FloatingPointError(f"{self.name}: non-finite actuator command {u}")
@@ -291,14 +295,14 @@ class AFLCController:
             a_e[3, 2] = sf / ct
             a_e[3, 3] = cf / ct
             w_real = np.concatenate(([self.tm_ddot], self.imap.omega_dot_for(u, est_mid, rot)))
-            v_real = a_e @ w_real + np.concatenate((b_p, [b_psi]))
-            self._after_law(v_real[0:3], float(v_real[3]))
+            v_real = (a_e @ w_real + np.array([*b_p, b_psi])).tolist()
+            self._after_law(v_real[0:3], v_real[3])
         else:
             self._after_law(v_p, v_psi)
         return ControlCommand(
             u_rad=u,
             u_unsat_rad=u_unsat,
-            rates_sp_frd_rad_s=self._rates_setpoint(est.rates_frd_rad_s, omega_dot, h),
+            rates_sp_frd_rad_s=self._rates_setpoint([p, q, r], omega_dot, h),
             thrust_per_mass_m_s2=self.tm / m,
             saturated=tuple(sat),
         )
