@@ -25,7 +25,7 @@ class LinearAllocation:
         if abs(np.linalg.det(self._b_cyc_ped)) < 1e-12:
             raise ValueError("linear model B[:, 1:4] is singular: cannot allocate cyclic/pedal")
         self._b_cyc_ped_inv = np.linalg.inv(self._b_cyc_ped)
-        self._a_rows, self._b_rows = self._a.tolist(), self._b.tolist()
+        self._a_rows, self._b_col0 = self._a.tolist(), self._b[:, 0].tolist()
         self._b_cyc_ped_inv_rows = self._b_cyc_ped_inv.tolist()
 
     @classmethod
@@ -46,13 +46,16 @@ class LinearAllocation:
     def inputs(self, tm_m_s2: float, omega_dot_frd_rad_s2, w_ned_m_s: float, rates_frd_rad_s) -> tuple[np.ndarray, np.ndarray]:
         """(U unsaturated, U saturated) realising Tm and Omega' = omega_dot at the current state
         (scalar arithmetic on the 3x3 model: this runs in every control step of several laws)."""
-        p, q, r = (float(v) for v in rates_frd_rad_s)
+        p, q, r = np.asarray(rates_frd_rad_s, dtype=float).tolist()
+        od0, od1, od2 = np.asarray(omega_dot_frd_rad_s2, dtype=float).tolist()
         dcol = self.dcol_for_thrust(tm_m_s2, w_ned_m_s)
-        gyro = self._gyro(p, q, r)
-        a, b = self._a_rows, self._b_rows
-        rhs = [float(od) - gy - (ai[0] * p + ai[1] * q + ai[2] * r) - bi[0] * dcol
-               for od, gy, ai, bi in zip(omega_dot_frd_rad_s2, gyro, a, b)]
-        u = np.array([dcol, *(m[0] * rhs[0] + m[1] * rhs[1] + m[2] * rhs[2] for m in self._b_cyc_ped_inv_rows)])
+        g0, g1, g2 = self._gyro(p, q, r)
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._a_rows
+        b0, b1, b2 = self._b_col0
+        rhs0 = od0 - g0 - (a00 * p + a01 * q + a02 * r) - b0 * dcol
+        rhs1 = od1 - g1 - (a10 * p + a11 * q + a12 * r) - b1 * dcol
+        rhs2 = od2 - g2 - (a20 * p + a21 * q + a22 * r) - b2 * dcol
+        u = np.array([dcol, *(m0 * rhs0 + m1 * rhs1 + m2 * rhs2 for m0, m1, m2 in self._b_cyc_ped_inv_rows)])
         return u, np.minimum(np.maximum(u, self.u_min), self.u_max)
 
     def omega_dot(self, u_rad, rates_frd_rad_s) -> np.ndarray:
