@@ -66,14 +66,14 @@ class AADRCController(AFLCController):
         est = [e.f_hat for e in (*self.eso_pos, self.eso_yaw)]
         return ObserverStatus(names=ESO_NAMES, d_hat=np.array(est), d_hat_dot=np.zeros(4))
 
-    def _derivatives(self, est, rot, dt_s):
+    def _derivatives(self, est, rot, vel_frd, dt_s):
         if dt_s <= 0.0:  # first step: measured Y, Y', model Y'', Y''', no disturbance yet
             (y0, y1, y2, y3), (psi, psid) = self._model_outputs(est, rot)
             for i, e in enumerate(self.eso_pos):
                 e.reset([y0[i], y1[i], y2[i], y3[i], 0.0])
             self.eso_yaw.reset([psi, psid, 0.0])
         else:
-            a_bf = self.imap.body_force_accel_ned(est, rot, rot.T @ est.vel_ned_m_s, self._tm_held, self._u_prev)
+            a_bf = self.imap.body_force_accel_ned(est, rot, vel_frd, self._tm_held, self._u_prev)
             pos, v_prev, a_bf = est.pos_ned_m.tolist(), self._v_prev, a_bf.tolist()
             for i, e in enumerate(self.eso_pos):
                 e.update(pos[i], v_prev[i], dt_s, known_accel=a_bf[i])
@@ -81,10 +81,9 @@ class AADRCController(AFLCController):
             ey = self.eso_yaw
             y_hat = float(ey.x[0])
             ey.update(y_hat + wrap_pi(float(est.euler_rad[2]) - y_hat), v_prev[3], dt_s)
-        rows = [e.x.tolist() for e in self.eso_pos]  # per axis: Y, Y', Y'', Y''', f
-        ys = tuple([row[k] for row in rows] for k in range(4))
+        y0, y1, y2, y3, f = zip(*(e.x.tolist() for e in self.eso_pos))  # per axis: Y, Y', Y'', Y''', f
         ey = self.eso_yaw.x.tolist()
-        return ys, ey[0], ey[1], [row[4] for row in rows], ey[-1]
+        return (y0, y1, y2, y3), ey[0], ey[1], f, ey[-1]
 
     def _after_law(self, v_p, v_psi) -> None:
         self._v_prev = [*v_p, v_psi]

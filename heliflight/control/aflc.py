@@ -225,7 +225,7 @@ class AFLCController:
         psi_dot = (math.sin(phi) * q + math.cos(phi) * r) / math.cos(th)
         return (est.pos_ned_m.tolist(), est.vel_ned_m_s.tolist(), y2, y3), (float(est.euler_rad[2]), psi_dot)
 
-    def _derivatives(self, est, rot, dt_s):
+    def _derivatives(self, est, rot, vel_frd, dt_s):
         """(Y0..Y3, psi, psi', f_p (3,), f_psi) used by the law; AFLC: the model's, no compensation."""
         ys, (psi, psid) = self._model_outputs(est, rot)
         return ys, psi, psid, (0.0, 0.0, 0.0), 0.0
@@ -241,7 +241,7 @@ class AFLCController:
         if self._started:
             self._advance_thrust(dt_s)
         self.imap.advance(est, vel_frd, dt_s)
-        (y0, y1, y2, y3), psi, psid, f_p, f_psi = self._derivatives(est, rot, dt_s if self._started else 0.0)
+        (y0, y1, y2, y3), psi, psid, f_p, f_psi = self._derivatives(est, rot, vel_frd, dt_s if self._started else 0.0)
         self._started = True
         P0, P1, P2, P3, P4 = ref.pos_ned_m[:5].tolist()
         k0, k1, k2, k3 = self._k_pos
