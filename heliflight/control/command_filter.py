@@ -30,8 +30,7 @@ def _discrete(omega_n: float, zeta: float, dt_s: float) -> tuple[np.ndarray, np.
 
 
 class CommandFilter:
-    """Vector command filter; ``update(x_c, dt_s)`` returns (filtered x_c, derivative estimate) as
-    lists of floats."""
+    """Vector command filter; ``update(x_c, dt_s)`` returns (filtered x_c, derivative estimate)."""
 
     def __init__(self, omega_n_rad_s: float, zeta: float, name: str = ""):
         if not (omega_n_rad_s > 0 and zeta > 0):
@@ -46,12 +45,12 @@ class CommandFilter:
         self._x1: list[float] | None = None
         self._x2: list[float] | None = None
 
-    def update(self, x_c, dt_s: float) -> tuple[list[float], list[float]]:
+    def update(self, x_c, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         xc = [float(v) for v in x_c]
         if self._x1 is None or dt_s <= 0.0:
             if self._x1 is None:
                 self._x1, self._x2 = xc, [0.0] * len(xc)
-            return list(self._x1), list(self._x2)
+            return np.array(self._x1), np.array(self._x2)
         if dt_s != self._dt:  # the design of the last step size is kept (real-time steps jitter)
             phi, gam = _discrete(self.omega_n, self.zeta, round(float(dt_s), 9))
             self._dt = dt_s
@@ -60,4 +59,4 @@ class CommandFilter:
         x1 = [p00 * a + p01 * b + g0 * c for a, b, c in zip(self._x1, self._x2, xc)]
         x2 = [p10 * a + p11 * b + g1 * c for a, b, c in zip(self._x1, self._x2, xc)]
         self._x1, self._x2 = x1, x2
-        return list(x1), list(x2)
+        return np.array(x1), np.array(x2)

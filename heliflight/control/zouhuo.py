@@ -224,7 +224,7 @@ class ZouHuoController:
         r3c_norm = math.sqrt(r3c0 * r3c0 + r3c1 * r3c1)
         k_r = 1.0 - r3c_norm
         e0, e1 = R02 - r3c0, R12 - r3c1  # Rbar3e
-        _, (r3cd0, r3cd1) = self.r3c_filter.update((r3c0, r3c1), dt)
+        r3cd0, r3cd1 = self.r3c_filter.update((r3c0, r3c1), dt)[1].tolist()
         k_r_dot = -(r3c0 * r3cd0 + r3c1 * r3cd1) / r3c_norm if r3c_norm > 0.0 else 0.0
         e2 = e0 * e0 + e1 * e1
         den = max(k_r * k_r - e2, BARRIER_FLOOR * k_r * k_r)
@@ -247,7 +247,7 @@ class ZouHuoController:
 
         # ---- angular velocity loop (43) ----
         alpha_g = (alpha_r0, alpha_r1, alpha_psi)
-        _, alpha_g_dot = self.alpha_filter.update(alpha_g, dt)
+        alpha_g_dot = self.alpha_filter.update(alpha_g, dt)[1].tolist()
         om_e = [om[i] - alpha_g[i] for i in range(3)]
         bd = G.b_r * den
         rho = ((h00 * e0 + h10 * e1) / bd, (h01 * e0 + h11 * e1) / bd, (cf / ct) * psi_e)
