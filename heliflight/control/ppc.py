@@ -55,6 +55,8 @@ Not in the paper (named, stated):
   actually prescribed; its time origin is the first update).
 Inputs are produced through heliflight.control.allocation (the profile's linear_model) and
 saturated at the profile limits.
+The observers and Steps 1-5 run compiled (``heliflight.control.ppc_kernel``, numba): in Python on
+numpy 3-vectors one step took ~270 us.
 """
 from __future__ import annotations
 
@@ -227,9 +229,9 @@ class PPCController:
         self.alloc = LinearAllocation(params, u_min_rad, u_max_rad)
         self._a_key = tuple(tuple(r) for r in params.a_1_s)
         self._rbf = rbf
-        p, a = params, self.alloc
-        self._prm = np.concatenate(([p.g_m_s2, p.z_w_1_s, p.z_col_m_rad_s2], p.inertia_kg_m2, a._a.ravel(),
-                                    a._b.ravel(), a._b_cyc_ped_inv.ravel(), a.u_min, a.u_max))
+        p = params
+        self._prm = np.concatenate(([p.g_m_s2, p.z_w_1_s, p.z_col_m_rad_s2], p.inertia_kg_m2, np.ravel(p.a_1_s),
+                                    np.ravel(p.b_1_s2))).astype(float)
         G = gains
         self._gains = np.array([*G.k_p, *G.k_v, *G.k_zeta, G.k_psi, *G.k_omega, *G.do_lambda_v, *G.do_lambda_omega,
                                 G.tm_min_g, G.c_zeta_g, G.max_tilt_rad, G.max_rate_rad_s, 1.0 / rbf["width"] ** 2,
@@ -297,14 +299,16 @@ class PPCController:
             self._start(est, ref)
         out = self._kernel(est.pos_ned_m, est.vel_ned_m_s, est.euler_rad, est.rates_frd_rad_s, ref.pos_ned_m,
                            ref.yaw_rad, est.t_s - self.t0_s, dt, first)
-        if out[12]:
+        if out[7]:
             raise ValueError("ppc: non-finite state estimate")
-        if out[13]:
-            raise ValueError("ppc: non-finite command")
         self._started = True
-        u_sat, u_unsat = out[0:4].copy(), out[4:8].copy()
-        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=out[8:11].copy(),
-                              thrust_per_mass_m_s2=float(out[11]),
+        tm = float(out[3])
+        u_unsat, u_sat = self.alloc.inputs(tm, out[4:7], float(est.vel_ned_m_s[2]), est.rates_frd_rad_s)
+        if not all(map(math.isfinite, u_unsat.tolist())):
+            raise ValueError("ppc: non-finite command")
+        self._st[21:25] = u_sat  # the observers' input over the coming interval
+        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=out[0:3].copy(),
+                              thrust_per_mass_m_s2=tm,
                               saturated=tuple(bool(a != b) for a, b in zip(u_sat.tolist(), u_unsat.tolist())))
 
     def _kernel(self, pos, vel, euler, rates, pos_ref, yaw_ref, t: float, dt: float, first: bool) -> np.ndarray:

@@ -1,5 +1,5 @@
-"""Compiled (numba) equation chain of the seed-003 law: the Chen NDOs, Steps 1-5 and the linear
-allocation; see ``heliflight.control.ppc`` for the derivation and the named approximations.
+"""Compiled (numba) equation chain of the seed-003 law: the Chen NDOs and Steps 1-5 up to the specific
+thrust and angular acceleration the allocation realises (``heliflight.control.allocation``); see ``heliflight.control.ppc`` for the derivation and the named approximations.
 
 Pure: numbers in, numbers out; the law's states are arrays updated in place. The operations are
 the former Python law's, in its order, without fastmath, so the outputs are the same to rounding
@@ -7,16 +7,16 @@ the former Python law's, in its order, without fastmath, so the outputs are the 
 network, command filter) are the functions ``ppc``'s classes call too.
 
 Packing (``PPCController`` builds these once, ``dsg`` once per step size):
-- ``prm``: g, Zw, Zcol, Jx, Jy, Jz, A (3x3 row-major), B (3x4), B[:, 1:4]^-1 (3x3), u_min (4), u_max (4)
+- ``prm``: g, Zw, Zcol, Jx, Jy, Jz, A (3x3 row-major), B (3x4)
 - ``gains``: k_p (3), k_v (3), k_zeta (2), k_psi, k_omega (3), NDO lambda_v (3), lambda_omega (3),
   tm_min_g, c_zeta_g, max_tilt_rad, max_rate_rad_s, RBF 1/b^2, gamma_v, sigma_v, gamma_omega, sigma_omega
 - ``rho``: rho0 (3), rho_inf (3), rho0_yaw, rho_inf_yaw, decay (the prescribed envelope, eq. 17)
 - ``dsg``: sampled rate model Phi (9), phi1(A dt)^-1 (9); command filter Phi (4), Gamma_u0 (2), Gamma_slope (2)
 - ``st``: d_V_hat (3), d_O_hat (3), lumped V (3), lumped O (3), previous V (3), Omega (3), R e3 (3),
-  applied input U (4), envelope left (1)
+  applied input U (4, set by the caller), envelope left (1)
 - filters ``fz`` (3, 2), ``fo`` (3, 3): rows y, y', previous sample
 - ``s_prev`` (2, nodes): S(V), S(Omega) of the previous step (the networks share centres and width)
-- ``out``: u (4), u_unsat (4), rates setpoint (3), Tm, non-finite input, non-finite command
+- ``out``: rates setpoint (3), Tm, angular acceleration request (3), non-finite input
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from numba import njit
 
 XI_MAX = 0.995  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
 N_ST = 26
-N_OUT = 14
+N_OUT = 8
 
 
 @njit(cache=True)
@@ -125,14 +125,14 @@ def _observers(vel, rates, gam, s_v, dt, prm, gains, dsg, st, w_v, w_o, s_prev):
 @njit(cache=True)
 def law(pos, vel, euler, rates, P, yaw_ref, t, dt, first, prm, gains, rho, dsg, st, fz, fo,  # noqa: C901
         centres, w_v, w_o, s_prev, out):
-    """One step: observers (not on the first), Steps 1-5, allocation, adaptation (not on the first)."""
+    """One step: observers (not on the first), Steps 1-5, adaptation (not on the first)."""
     for a in (pos, vel, euler, rates):
         for v in a:
             if not math.isfinite(v):
-                out[12] = 1.0
+                out[7] = 1.0
                 return
-    out[12] = 0.0
-    g, zw, zcol, jx, jy, jz = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5]
+    out[7] = 0.0
+    g = prm[0]
     phi, th, psi = euler[0], euler[1], euler[2]
     sf, cf, st_, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
     r11, r12, r13 = ct * cp, sf * st_ * cp - cf * sp, cf * st_ * cp + sf * sp
@@ -206,32 +206,15 @@ def law(pos, vel, euler, rates, P, yaw_ref, t, dt, first, prm, gains, rho, dsg, 
         d_om[i] = rates[i] - om_d[i]
         alpha[i] = fo[1, i] - gains[9 + i] * d_om[i] - cross[i]
         st[9 + i] = _rbf_out(s_o, w_o, i) + st[3 + i]  # lumped Omega uncertainty W_O^T S(Omega) + d_O_hat
-    # allocation through the linear model (heliflight.control.allocation): dcol, then B[:, 1:4]^-1
-    dcol = (tm + g - zw * vel[2]) / zcol
-    p, q, r = rates[0], rates[1], rates[2]
-    jp, jq, jr = jx * p, jy * q, jz * r
-    gyro = (-(q * jr - r * jq) / jx, -(r * jp - p * jr) / jy, -(p * jq - q * jp) / jz)
-    rhs = np.empty(3)
-    for i in range(3):
-        od = dsg[9 + 3 * i] * alpha[0] + dsg[10 + 3 * i] * alpha[1] + dsg[11 + 3 * i] * alpha[2] - st[9 + i]
-        rhs[i] = od - gyro[i] - (prm[6 + 3 * i] * p + prm[7 + 3 * i] * q + prm[8 + 3 * i] * r) - prm[15 + 4 * i] * dcol
-    out[4] = dcol
-    for i in range(3):
-        out[5 + i] = prm[27 + 3 * i] * rhs[0] + prm[28 + 3 * i] * rhs[1] + prm[29 + 3 * i] * rhs[2]
-    finite = True
-    for k in range(4):
-        out[k] = min(max(out[4 + k], prm[36 + k]), prm[40 + k])
-        finite = finite and math.isfinite(out[4 + k])
-    out[13] = 0.0 if finite else 1.0
-    out[8], out[9], out[10] = om_d[0], om_d[1], om_d[2]
-    out[11] = tm
+    for i in range(3):  # the angular acceleration asked of the allocation: phi1(A dt)^-1 alpha - lumped
+        out[4 + i] = dsg[9 + 3 * i] * alpha[0] + dsg[10 + 3 * i] * alpha[1] + dsg[11 + 3 * i] * alpha[2] - st[9 + i]
+    out[0], out[1], out[2] = om_d[0], om_d[1], om_d[2]
+    out[3] = tm
     # adaptation (sigma-modification), driven by the velocity and rate errors
     if not first:
         rbf_adapt(w_v, s_v, dv, dt * gains[23], gains[24])
         rbf_adapt(w_o, s_o, d_om, dt * gains[25], gains[26])
     for i in range(3):
         st[12 + i], st[15 + i], st[18 + i] = vel[i], rates[i], gam[i]
-    for k in range(4):
-        st[21 + k] = out[k]
     s_prev[0, :] = s_v
     s_prev[1, :] = s_o
