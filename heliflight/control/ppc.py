@@ -91,8 +91,6 @@ from heliflight.types import (
 _XI_MAX = XI_MAX  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
 
 
-
-
 @dataclass(frozen=True)
 class PerformanceFunction:
     """rho(t) = (rho0 - rho_inf) e^(-l t) + rho_inf per axis (seed 003 eq. 17; Bechlioulis-Rovithakis)."""
