@@ -25,6 +25,8 @@ class LinearAllocation:
         if abs(np.linalg.det(self._b_cyc_ped)) < 1e-12:
             raise ValueError("linear model B[:, 1:4] is singular: cannot allocate cyclic/pedal")
         self._b_cyc_ped_inv = np.linalg.inv(self._b_cyc_ped)
+        self._a_rows, self._b_col0 = self._a.tolist(), self._b[:, 0].tolist()
+        self._b_cyc_ped_inv_rows = self._b_cyc_ped_inv.tolist()
 
     @classmethod
     def from_profile(cls, profile) -> "LinearAllocation":
@@ -35,24 +37,28 @@ class LinearAllocation:
         p = self.params
         return (tm_m_s2 + p.g_m_s2 - p.z_w_1_s * w_ned_m_s) / p.z_col_m_rad_s2
 
-    def _gyro(self, om: np.ndarray) -> np.ndarray:
+    def _gyro(self, p: float, q: float, r: float) -> tuple[float, float, float]:
         """-J^-1 (Omega x J Omega), in scalars (numpy's cross costs more than the arithmetic)."""
-        p, q, r = om.tolist()
         jx, jy, jz = self.params.inertia_kg_m2
         jp, jq, jr = jx * p, jy * q, jz * r
-        return np.array([-(q * jr - r * jq) / jx, -(r * jp - p * jr) / jy, -(p * jq - q * jp) / jz])
+        return -(q * jr - r * jq) / jx, -(r * jp - p * jr) / jy, -(p * jq - q * jp) / jz
 
     def inputs(self, tm_m_s2: float, omega_dot_frd_rad_s2, w_ned_m_s: float, rates_frd_rad_s) -> tuple[np.ndarray, np.ndarray]:
-        """(U unsaturated, U saturated) realising Tm and Omega' = omega_dot at the current state."""
-        om = np.asarray(rates_frd_rad_s, dtype=float)
+        """(U unsaturated, U saturated) realising Tm and Omega' = omega_dot at the current state
+        (scalar arithmetic on the 3x3 model: this runs in every control step of several laws)."""
+        p, q, r = np.asarray(rates_frd_rad_s, dtype=float).tolist()
+        od0, od1, od2 = np.asarray(omega_dot_frd_rad_s2, dtype=float).tolist()
         dcol = self.dcol_for_thrust(tm_m_s2, w_ned_m_s)
-        rhs = np.asarray(omega_dot_frd_rad_s2, dtype=float) - self._gyro(om) - self._a @ om - self._b[:, 0] * dcol
-        u = np.empty(4)
-        u[0] = dcol
-        u[1:] = self._b_cyc_ped_inv @ rhs
+        g0, g1, g2 = self._gyro(p, q, r)
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._a_rows
+        b0, b1, b2 = self._b_col0
+        rhs0 = od0 - g0 - (a00 * p + a01 * q + a02 * r) - b0 * dcol
+        rhs1 = od1 - g1 - (a10 * p + a11 * q + a12 * r) - b1 * dcol
+        rhs2 = od2 - g2 - (a20 * p + a21 * q + a22 * r) - b2 * dcol
+        u = np.array([dcol, *(m0 * rhs0 + m1 * rhs1 + m2 * rhs2 for m0, m1, m2 in self._b_cyc_ped_inv_rows)])
         return u, np.minimum(np.maximum(u, self.u_min), self.u_max)
 
     def omega_dot(self, u_rad, rates_frd_rad_s) -> np.ndarray:
         """Forward model: Omega' of eq. (7) for inputs U (e.g. saturated ones) at the current rates."""
         om = np.asarray(rates_frd_rad_s, dtype=float)
-        return self._gyro(om) + self._a @ om + self._b @ np.asarray(u_rad, dtype=float)
+        return np.array(self._gyro(*om.tolist())) + self._a @ om + self._b @ np.asarray(u_rad, dtype=float)

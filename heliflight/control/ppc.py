@@ -55,6 +55,8 @@ Not in the paper (named, stated):
   actually prescribed; its time origin is the first update).
 Inputs are produced through heliflight.control.allocation (the profile's linear_model) and
 saturated at the profile limits.
+The observers and Steps 1-5 run compiled (``heliflight.control.ppc_kernel``, numba): in Python on
+numpy 3-vectors one step took ~270 us.
 """
 from __future__ import annotations
 
@@ -66,26 +68,45 @@ import numpy as np
 from scipy.linalg import expm
 
 from heliflight.control.allocation import LinearAllocation
+from heliflight.control.ppc_kernel import (
+    N_OUT,
+    N_ST,
+    XI_MAX,
+    filter_step,
+    law,
+    ppc_error,
+    rbf_adapt,
+    rbf_basis,
+    rho_derivs,
+)
 from heliflight.models.wang2019 import Wang2019Params
-from heliflight.types import DISTURBANCE_NAMES, ControlCommand, ObserverStatus, Reference, StateEstimate
+from heliflight.types import (
+    DISTURBANCE_NAMES,
+    ControlCommand,
+    ObserverStatus,
+    Reference,
+    StateEstimate,
+)
 
-
-_XI_MAX = 0.995  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
+_XI_MAX = XI_MAX  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
 
 
 @dataclass(frozen=True)
 class PerformanceFunction:
     """rho(t) = (rho0 - rho_inf) e^(-l t) + rho_inf per axis (seed 003 eq. 17; Bechlioulis-Rovithakis)."""
 
-    rho0: np.ndarray
-    rho_inf: np.ndarray
+    rho0: tuple[float, ...]
+    rho_inf: tuple[float, ...]
     decay_1_s: float
 
+    def __post_init__(self):
+        object.__setattr__(self, "rho0", tuple(float(v) for v in self.rho0))
+        object.__setattr__(self, "rho_inf", tuple(float(v) for v in self.rho_inf))
+
     def derivs(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(rho, rho', rho'') at time ``t_s`` since the start of the manoeuvre."""
-        e = math.exp(-self.decay_1_s * max(t_s, 0.0))
-        a = (self.rho0 - self.rho_inf) * e
-        return a + self.rho_inf, -self.decay_1_s * a, self.decay_1_s**2 * a
+        """(rho, rho', rho'') per axis at time ``t_s`` since the start of the manoeuvre."""
+        d = [rho_derivs(r0, ri, self.decay_1_s, t_s) for r0, ri in zip(self.rho0, self.rho_inf)]
+        return tuple(np.array(v) for v in zip(*d))
 
 
 class RBFNetwork:
@@ -97,16 +118,15 @@ class RBFNetwork:
         self.gamma, self.sigma = gamma, sigma
         self.w = np.zeros((nodes, n_out))
 
-    def basis(self, x: np.ndarray) -> np.ndarray:
-        d = self.centres - x
-        return np.exp(-np.einsum("ij,ij->i", d, d) * self.inv_b2)
+    def basis(self, x) -> np.ndarray:
+        return rbf_basis(self.centres, self.inv_b2, np.asarray(x, dtype=float))
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
+    def __call__(self, x) -> np.ndarray:
         return self.basis(x) @ self.w
 
-    def update(self, x: np.ndarray, err: np.ndarray, dt_s: float) -> None:
+    def update(self, x, err, dt_s: float) -> None:
         """W' = Gamma (S(x) err^T - sigma W) (seed 003 eqs. 32/65), explicit Euler over dt."""
-        self.w += dt_s * self.gamma * (np.outer(self.basis(x), err) - self.sigma * self.w)
+        rbf_adapt(self.w, self.basis(x), np.asarray(err, dtype=float), dt_s * self.gamma, self.sigma)
 
 
 @lru_cache(maxsize=64)
@@ -121,30 +141,30 @@ def _filter_design(omega: float, dt_s: float) -> tuple[np.ndarray, np.ndarray, n
     return e[:2, :2].copy(), e[:2, 2].copy(), e[:2, 3].copy()
 
 
+def _filter_dsg(omega: float, dt_s: float) -> np.ndarray:
+    """The filter design packed as ``ppc_kernel.filter_step`` reads it."""
+    phi, g0, g1 = _filter_design(omega, round(dt_s, 9))
+    return np.concatenate((phi.ravel(), g0, g1))
+
+
 class CommandFilter:
     """Second-order command filter giving a virtual control's derivative (Farrell et al. 2009).
 
     Driven by the linear interpolation of the sampled virtual control, so a ramp is differentiated
-    exactly in steady state (a zero-order hold would add half a sample of lag)."""
+    exactly in steady state (a zero-order hold would add half a sample of lag). State ``f``: rows
+    y, y', previous sample (the law's compiled step advances it in place)."""
 
     def __init__(self, n: int, omega_rad_s: float):
         self.omega = float(omega_rad_s)
-        self.reset(np.zeros(n))
+        self.f = np.zeros((3, n))
 
-    def reset(self, u: np.ndarray) -> None:
-        self.y = np.array(u, dtype=float)
-        self.yd = np.zeros_like(self.y)
-        self.u_prev = self.y.copy()
+    def reset(self, u) -> None:
+        self.f[0], self.f[1], self.f[2] = u, 0.0, u
 
-    def update(self, u: np.ndarray, dt_s: float) -> np.ndarray:
+    def update(self, u, dt_s: float) -> np.ndarray:
         """Advance to the new sample ``u`` over dt; returns the derivative estimate."""
-        phi, g0, g1 = _filter_design(self.omega, round(dt_s, 9))
-        slope = (u - self.u_prev) / dt_s
-        y = phi[0, 0] * self.y + phi[0, 1] * self.yd + g0[0] * self.u_prev + g1[0] * slope
-        self.yd = phi[1, 0] * self.y + phi[1, 1] * self.yd + g0[1] * self.u_prev + g1[1] * slope
-        self.y = y
-        self.u_prev = np.array(u, dtype=float)
-        return self.yd
+        filter_step(self.f, np.asarray(u, dtype=float), dt_s, _filter_dsg(self.omega, dt_s), 0)
+        return self.f[1].copy()
 
 
 @lru_cache(maxsize=64)
@@ -162,13 +182,13 @@ def _zoh_rate_model(a_key: tuple, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
 class PPCGains:
     rho_pos: PerformanceFunction
     rho_yaw: PerformanceFunction
-    k_p: np.ndarray
-    k_v: np.ndarray
-    k_zeta: np.ndarray
+    k_p: tuple[float, float, float]
+    k_v: tuple[float, float, float]
+    k_zeta: tuple[float, float]
     k_psi: float
-    k_omega: np.ndarray
-    do_lambda_v: np.ndarray
-    do_lambda_omega: np.ndarray
+    k_omega: tuple[float, float, float]
+    do_lambda_v: tuple[float, float, float]
+    do_lambda_omega: tuple[float, float, float]
     filter_omega: float
     max_tilt_rad: float
     max_rate_rad_s: float
@@ -177,7 +197,7 @@ class PPCGains:
 
     @classmethod
     def from_section(cls, s) -> "PPCGains":
-        f = lambda v: np.array(v, dtype=float)  # noqa: E731
+        f = lambda v: tuple(float(x) for x in v)  # noqa: E731
         return cls(
             rho_pos=PerformanceFunction(f(s.rho0_m), f(s.rho_inf_m), s.rho_decay_1_s),
             rho_yaw=PerformanceFunction(f([s.rho0_yaw_rad]), f([s.rho_inf_yaw_rad]), s.rho_decay_1_s),
@@ -189,25 +209,36 @@ class PPCGains:
         )
 
 
-def _ppc_error(e: np.ndarray, rho: np.ndarray):
-    """(xi, w, M) of the error transformation; xi clamped to +-_XI_MAX."""
-    xi = np.clip(e / rho, -_XI_MAX, _XI_MAX)
-    return xi, np.arctanh(xi), 1.0 / (rho * (1.0 - xi * xi))
+def _ppc_error(e, rho) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(xi, w, M) per axis of the error transformation; xi clamped to +-_XI_MAX."""
+    return tuple(np.array(v) for v in zip(*(ppc_error(float(ei), float(ri)) for ei, ri in zip(e, rho))))
 
 
 class PPCController:
-    """Seed-003 law on the profile's seed-000 linear model (thrust + angular acceleration allocation)."""
+    """Seed-003 law on the profile's seed-000 linear model (thrust + angular acceleration allocation).
+
+    The equation chain is compiled (``heliflight.control.ppc_kernel``); this class holds its states
+    and packs the model, gains and per-step-size designs for it."""
 
     def __init__(self, params: Wang2019Params, gains: PPCGains, rbf: dict, u_min_rad, u_max_rad, name: str = "ppc"):
         self.name = name
         self.params = params
         self.gains = gains
         self.alloc = LinearAllocation(params, u_min_rad, u_max_rad)
-        self._a = np.array(params.a_1_s)
-        self._b = np.array(params.b_1_s2)
-        self._j = np.array(params.inertia_kg_m2)
         self._a_key = tuple(tuple(r) for r in params.a_1_s)
         self._rbf = rbf
+        p = params
+        self._prm = np.concatenate(([p.g_m_s2, p.z_w_1_s, p.z_col_m_rad_s2], p.inertia_kg_m2, np.ravel(p.a_1_s),
+                                    np.ravel(p.b_1_s2))).astype(float)
+        G = gains
+        self._gains = np.array([*G.k_p, *G.k_v, *G.k_zeta, G.k_psi, *G.k_omega, *G.do_lambda_v, *G.do_lambda_omega,
+                                G.tm_min_g, G.c_zeta_g, G.max_tilt_rad, G.max_rate_rad_s, 1.0 / rbf["width"] ** 2,
+                                rbf["gamma_v"], rbf["sigma_v"], rbf["gamma_omega"], rbf["sigma_omega"]], dtype=float)
+        self._dt: float | None = None  # step size of the cached design
+        self._out = np.zeros(N_OUT)
+        self.reset()
+        z = np.zeros(3)  # load the compiled chain now, not in the first control cycle
+        self._kernel(z, z, z, z, np.zeros((5, 3)), np.zeros(5), 0.0, 0.02, True)
         self.reset()
 
     @classmethod
@@ -226,24 +257,26 @@ class PPCController:
         self.nn_omega = RBFNetwork(3, 3, r["nodes"], r["span"], r["width"], r["gamma_omega"], r["sigma_omega"])
         self.filt_zeta = CommandFilter(2, self.gains.filter_omega)
         self.filt_omega = CommandFilter(3, self.gains.filter_omega)
-        self.d_v_hat = np.zeros(3)
-        self.d_omega_hat = np.zeros(3)
-        self._lumped_v = np.zeros(3)
-        self._lumped_o = np.zeros(3)
+        self._st = np.zeros(N_ST)  # observer states and the previous step (ppc_kernel's packing)
+        self._s_prev = np.zeros((2, r["nodes"]))
         self.t0_s: float | None = None
         self.rho_pos = self.gains.rho_pos
         self.rho_yaw = self.gains.rho_yaw
-        self.envelope_violated = False
-        self._prev: tuple | None = None  # (vel, euler, rates) at the previous step
-        self._u_prev = np.zeros(4)
+        self._rho = self._pack_rho()
+        self._started = False
+
+    @property
+    def envelope_violated(self) -> bool:
+        """Whether a position or yaw error has reached its envelope rho(t) since the reset."""
+        return bool(self._st[25])
 
     def feedback_applied(self, u_applied_rad) -> None:
         """A lower layer applied a different input: the observers use it (saturation error)."""
-        self._u_prev = np.array(u_applied_rad, dtype=float)
+        self._st[21:25] = u_applied_rad
 
     def observer_status(self) -> ObserverStatus:
         """Lumped disturbance estimates (RBF + NDO) in seed-000 names d1..d6 (dw, dr, du, dv, dp, dq)."""
-        dv, do = self._lumped_v, self._lumped_o
+        dv, do = self._st[6:9], self._st[9:12]
         return ObserverStatus(names=DISTURBANCE_NAMES, d_hat=np.array([dv[2], do[2], dv[0], dv[1], do[0], do[1]]),
                               d_hat_dot=np.zeros(6))
 
@@ -252,59 +285,45 @@ class PPCController:
         t0 = 0.0 if self.t0_s is None else self.t0_s
         return self.rho_pos.derivs(t_s - t0)[0]
 
-    # -- model terms ---------------------------------------------------------------------------
-
-    def _thrust(self, w: float, dcol: float) -> float:
-        p = self.params
-        return -p.g_m_s2 + p.z_w_1_s * w + p.z_col_m_rad_s2 * dcol
-
-    def _vel_model(self, vel: np.ndarray, euler: np.ndarray, dcol: float) -> np.ndarray:
-        """g e3 + gamma Tm + W_V^T S(V): nominal V' (seed 003 Step 2 / seed 000 eq. 7)."""
-        phi, th, psi = euler
-        sf, cf, st, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
-        gamma = np.array([cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct])
-        h = gamma * self._thrust(vel[2], dcol)
-        h[2] += self.params.g_m_s2
-        return h + self.nn_v(vel)
-
-    def _update_observers(self, vel, euler, rates, dt_s: float) -> None:
-        """Chen NDOs with the applied (saturated) input in the model (see module docstring)."""
-        v0, e0, o0 = self._prev
-        u = self._u_prev
-        g = self.gains
-        h_v = 0.5 * (self._vel_model(v0, e0, u[0]) + self._vel_model(vel, euler, u[0]))
-        raw_v = (vel - v0) / dt_s - h_v
-        a = np.exp(-g.do_lambda_v * dt_s)
-        self.d_v_hat = a * self.d_v_hat + (1.0 - a) * raw_v
-        phi, phi1_inv = _zoh_rate_model(self._a_key, round(dt_s, 9))
-        jx, jy, jz = self._j
-        p, q, r = o0
-        gyro = np.array([(jy - jz) / jx * q * r, (jz - jx) / jy * p * r, (jx - jy) / jz * p * q])  # -J^-1 (O x J O)
-        forced = self._b @ u + gyro + self.nn_omega(o0)
-        raw_o = phi1_inv @ ((rates - phi @ o0) / dt_s) - forced
-        a = np.exp(-g.do_lambda_omega * dt_s)
-        self.d_omega_hat = a * self.d_omega_hat + (1.0 - a) * raw_o
-
     # -- the law ---------------------------------------------------------------------------
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         """One control step; ``dt_s`` is the time since the previous call (ignored on the first)."""
-        pos, vel = np.asarray(est.pos_ned_m, float), np.asarray(est.vel_ned_m_s, float)
-        euler, rates = np.asarray(est.euler_rad, float), np.asarray(est.rates_frd_rad_s, float)
-        if not all(np.all(np.isfinite(a)) for a in (pos, vel, euler, rates)):
-            raise ValueError("ppc: non-finite state estimate")
-        first = self._prev is None
+        first = not self._started
         dt = min(max(float(dt_s), 1e-4), 0.5)
         if first:
+            if not all(math.isfinite(v) for a in (est.pos_ned_m, est.euler_rad) for v in a):
+                raise ValueError("ppc: non-finite state estimate")
             self._start(est, ref)
-        else:
-            self._update_observers(vel, euler, rates, dt)
-        cmd = self._law(est.t_s - self.t0_s, pos, vel, euler, rates, ref, dt, first)
-        if not (np.all(np.isfinite(cmd.u_rad)) and np.all(np.isfinite(cmd.u_unsat_rad))):
+        out = self._kernel(est.pos_ned_m, est.vel_ned_m_s, est.euler_rad, est.rates_frd_rad_s, ref.pos_ned_m,
+                           ref.yaw_rad, est.t_s - self.t0_s, dt, first)
+        if out[7]:
+            raise ValueError("ppc: non-finite state estimate")
+        self._started = True
+        tm = float(out[3])
+        u_unsat, u_sat = self.alloc.inputs(tm, out[4:7], float(est.vel_ned_m_s[2]), est.rates_frd_rad_s)
+        if not all(map(math.isfinite, u_unsat.tolist())):
             raise ValueError("ppc: non-finite command")
-        self._prev = (vel, euler, rates)
-        self._u_prev = cmd.u_rad.copy()
-        return cmd
+        self._st[21:25] = u_sat  # the observers' input over the coming interval
+        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=out[0:3].copy(),
+                              thrust_per_mass_m_s2=tm,
+                              saturated=tuple(bool(a != b) for a, b in zip(u_sat.tolist(), u_unsat.tolist())))
+
+    def _kernel(self, pos, vel, euler, rates, pos_ref, yaw_ref, t: float, dt: float, first: bool) -> np.ndarray:
+        """Run the compiled chain (``ppc_kernel.law``) on the law's states; its ``out`` array."""
+        if dt != self._dt:  # the design of the last step size is kept (real-time steps jitter)
+            phi, phi1_inv = _zoh_rate_model(self._a_key, round(dt, 9))
+            self._dt = dt
+            self._dsg = np.concatenate((phi.ravel(), phi1_inv.ravel(), _filter_dsg(self.gains.filter_omega, dt)))
+        f = lambda a: np.asarray(a, dtype=float)  # noqa: E731
+        law(f(pos), f(vel), f(euler), f(rates), f(pos_ref), f(yaw_ref), t, dt, first, self._prm, self._gains,
+            self._rho, self._dsg, self._st, self.filt_zeta.f, self.filt_omega.f, self.nn_v.centres, self.nn_v.w,
+            self.nn_omega.w, self._s_prev, self._out)
+        return self._out
+
+    def _pack_rho(self) -> np.ndarray:
+        rp, ry = self.rho_pos, self.rho_yaw
+        return np.array([*rp.rho0, *rp.rho_inf, ry.rho0[0], ry.rho_inf[0], rp.decay_1_s])
 
     def _start(self, est: StateEstimate, ref: Reference) -> None:
         """Start rho(t) now; widen rho0 where the initial error exceeds 0.9 rho0 (B-R need |e(0)| < rho0)."""
@@ -315,77 +334,4 @@ class PPCController:
         ey = abs((est.euler_rad[2] - ref.yaw_rad[0] + math.pi) % (2 * math.pi) - math.pi)
         ry = self.gains.rho_yaw
         self.rho_yaw = PerformanceFunction(np.maximum(ry.rho0, ey / 0.9), ry.rho_inf, ry.decay_1_s)
-
-    def _law(self, t: float, pos, vel, euler, rates, ref: Reference, dt: float, first: bool) -> ControlCommand:
-        g, G = self.params.g_m_s2, self.gains
-        Pd = ref.pos_ned_m
-        # Step 1: position, prescribed performance
-        rho, rho_d, rho_dd = self.rho_pos.derivs(t)
-        e = pos - Pd[0]
-        if np.any(np.abs(e) >= rho):
-            self.envelope_violated = True
-        xi, w, M = _ppc_error(e, rho)
-        kp = G.k_p * self.rho_pos.rho_inf
-        v_d = Pd[1] + rho_d * xi - kp * w
-        xi_d = (vel - Pd[1] - rho_d * xi) / rho
-        w_d = xi_d / (1.0 - xi * xi)
-        v_d_dot = Pd[2] + rho_dd * xi + rho_d * xi_d - kp * w_d
-        # Step 2: thrust magnitude and direction
-        dv = vel - v_d
-        c_p = self.rho_pos.rho_inf**2
-        nn_v = self.nn_v(vel)
-        self._lumped_v = nn_v + self.d_v_hat
-        a_d = v_d_dot - G.k_v * dv - c_p * M * w - self._lumped_v
-        a_d[2] -= g
-        phi, th, psi = euler
-        sf, cf, st, ct, sp, cp = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
-        r11, r12, r13 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-        r21, r22, r23 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-        r33 = cf * ct
-        tm = min(a_d[2] / r33, -G.tm_min_g * g)
-        zeta_d = a_d[:2] / tm
-        n = math.hypot(*zeta_d)
-        s_max = math.sin(G.max_tilt_rad)
-        if n > s_max:
-            zeta_d *= s_max / n
-        # Step 3: reduced attitude zeta = [r13, r23]
-        dz = np.array([r13, r23]) - zeta_d
-        if first:
-            self.filt_zeta.reset(zeta_d)
-            zeta_d_dot = np.zeros(2)
-        else:
-            zeta_d_dot = self.filt_zeta.update(zeta_d, dt)
-        Z = np.array([[-r12, r11], [-r22, r21]])
-        c_z = G.c_zeta_g * g
-        pq_d = np.linalg.solve(Z, zeta_d_dot - G.k_zeta * dz - tm * dv[:2] / c_z)
-        # Step 4: yaw, prescribed performance
-        rho_y, rho_y_d, _ = (v[0] for v in self.rho_yaw.derivs(t))
-        e_y = (psi - ref.yaw_rad[0] + math.pi) % (2 * math.pi) - math.pi
-        if abs(e_y) >= rho_y:
-            self.envelope_violated = True
-        xi_y, w_y, M_y = (float(v[0]) for v in _ppc_error(np.array([e_y]), np.array([rho_y])))
-        c_y = float(self.rho_yaw.rho_inf[0]) ** 2
-        psi_dot_d = ref.yaw_rad[1] + rho_y_d * xi_y - G.k_psi * self.rho_yaw.rho_inf[0] * w_y
-        r_d = (ct * psi_dot_d - sf * rates[1]) / cf
-        # Step 5: angular rates -> angular acceleration
-        om_d = np.clip([pq_d[0], pq_d[1], r_d], -G.max_rate_rad_s, G.max_rate_rad_s)
-        if first:
-            self.filt_omega.reset(om_d)
-            om_d_dot = np.zeros(3)
-        else:
-            om_d_dot = self.filt_omega.update(om_d, dt)
-        d_om = rates - om_d
-        cross = np.concatenate((c_z * Z.T @ dz, [c_y * M_y * (cf / ct) * w_y]))
-        alpha = om_d_dot - G.k_omega * d_om - cross
-        nn_o = self.nn_omega(rates)
-        self._lumped_o = nn_o + self.d_omega_hat
-        _, phi1_inv = _zoh_rate_model(self._a_key, round(dt, 9))
-        omega_dot_req = phi1_inv @ alpha - self._lumped_o
-        u_unsat, u_sat = self.alloc.inputs(tm, omega_dot_req, vel[2], rates)
-        # adaptation (sigma-modification), driven by the velocity and rate errors
-        if not first:
-            self.nn_v.update(vel, dv, dt)
-            self.nn_omega.update(rates, d_om, dt)
-        sat = tuple(bool(a != b) for a, b in zip(u_sat, u_unsat))
-        return ControlCommand(u_rad=u_sat, u_unsat_rad=u_unsat, rates_sp_frd_rad_s=om_d,
-                              thrust_per_mass_m_s2=float(tm), saturated=sat)
+        self._rho = self._pack_rho()
