@@ -22,6 +22,7 @@ Servo-level clipping is exact: ``u_applied_rad`` is the input the clipped servos
 from __future__ import annotations
 
 import math
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,13 +133,20 @@ class ActuatorMap:
             math.radians(self._tail_deg(tail_norm) - self.tail_trim_deg),
         ])
 
-    def _swash_matrix(self) -> tuple[np.ndarray, np.ndarray]:
-        """(M, o): unreversed swash servo norms s = M [roll, pitch, c] + o."""
+    @functools.cached_property
+    def _swash(self) -> tuple[np.ndarray, np.ndarray]:
+        """(M, o): unreversed swash servo norms s = M [roll, pitch, c] + o (fixed geometry: built once)."""
         f = np.array(_SWASH_FACTORS[self.swashplate])
         m = np.column_stack((2 * _CYCLIC_SCALE * f[:, 0], 2 * _CYCLIC_SCALE * f[:, 1], 2 * f[:, 2]))
         return m, 2 * f[:, 3] - 1.0
 
-    def _sign(self) -> np.ndarray:
+    @functools.cached_property
+    def _swash_inverse(self) -> np.ndarray:
+        """M^-1 (every swash type's M is invertible): [roll, pitch, c] = M^-1 (s - o)."""
+        return np.linalg.inv(self._swash[0])
+
+    @functools.cached_property
+    def _signs(self) -> np.ndarray:
         return np.array([-1.0 if r else 1.0 for r in self.reversed])
 
     # -- mixing --------------------------------------------------------------------------------
@@ -146,8 +154,8 @@ class ActuatorMap:
     def servo_norm_of(self, u_rad) -> tuple[np.ndarray, list[bool]]:
         """Servo norms (unclipped, after reversal) and the pitch-clamp flags."""
         n, sat = self._clamped_norms(u_rad)
-        m, o = self._swash_matrix()
-        s = np.concatenate((m @ n[:3] + o, [n[3]])) * self._sign()
+        m, o = self._swash
+        s = np.concatenate((m @ n[:3] + o, [n[3]])) * self._signs
         return s, sat
 
     def mix(self, u_rad) -> MixResult:
@@ -180,9 +188,8 @@ class ActuatorMap:
         The swash solve is exact for servo norms a valid input produced; others are realised by the
         least-squares inverse with the pitch clamps applied (what a swashplate would do).
         """
-        s = np.clip(np.asarray(servo_norm, dtype=float), -1.0, 1.0) * self._sign()
-        m, o = self._swash_matrix()
-        roll, pitch, c = np.linalg.solve(m, s[:3] - o)
+        s = np.clip(np.asarray(servo_norm, dtype=float), -1.0, 1.0) * self._signs
+        roll, pitch, c = (self._swash_inverse @ (s[:3] - self._swash[1])).tolist()
         roll, pitch = min(max(roll, -1.0), 1.0), min(max(pitch, -1.0), 1.0)
         c = min(max(c, 0.0), 1.0)
         return self._u_from_norms(roll, pitch, c, float(s[3]))

@@ -1,10 +1,25 @@
 """Real-time habits shared by the bridge's loop and the SITL's: Python's cyclic garbage collector
 runs where the loop chooses (after a cycle's output has gone), never between a sample and its
-setpoint."""
+setpoint; the loop's thread may run under SCHED_FIFO, as ArduPilot's Linux HAL runs its loops."""
 from __future__ import annotations
 
 import contextlib
 import gc
+import os
+
+FIFO_PRIORITY_RANGE = (1, 99)
+
+
+def set_fifo_priority(priority: int) -> None:
+    """Run the calling thread (and the threads it starts) under SCHED_FIFO at ``priority``, so
+    ordinary processes on its core cannot delay a cycle (Linux; ArduPilot's Linux HAL does this
+    for its loop threads). Raises OSError with the OS's reason (no CAP_SYS_NICE / rtprio limit)."""
+    lo, hi = FIFO_PRIORITY_RANGE
+    if not lo <= int(priority) <= hi:
+        raise ValueError(f"SCHED_FIFO priority must be in [{lo}, {hi}], got {priority}")
+    if not hasattr(os, "sched_setscheduler"):
+        raise OSError("SCHED_FIFO is not available on this OS")
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
 
 
 @contextlib.contextmanager

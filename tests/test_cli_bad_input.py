@@ -82,6 +82,8 @@ def test_sitl_numbers(capsys, argv, says):
     (["--slew-full-travel-s", "0"], "--slew-full-travel-s"),
     (["--rate", "nan"], "--rate"),
     (["--takeoff-alt", "nan"], "--takeoff-alt"),
+    (["--realtime-priority", "0"], "--realtime-priority must be in [1, 99]"),
+    (["--realtime-priority", "100"], "--realtime-priority must be in [1, 99]"),
 ])
 def test_fly_flags(capsys, argv, says):
     args = ["fly", "--profile", str(PROFILE), "--mission", "hover", "--connect", NO_SERVER]

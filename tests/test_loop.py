@@ -164,39 +164,3 @@ def test_telemetry_driven_counts_overruns():
     assert s.stats.overruns == 1 and t == pytest.approx(0.026)  # at once, with the newest queued sample
     assert s._used == pytest.approx(0.021)
 
-
-def test_spin_polls_only_near_the_sample_due_and_still_ticks_on_arrival():
-    """With ``spin_s`` the wait sleeps until spin_s before the sample due one period after the last
-    tick, then polls (timeout 0) until it arrives; the ticks are the arrivals, as without spin."""
-    from heliflight.bridge.loop import TelemetryDrivenScheduler
-
-    T, spin = 0.0025, 0.0003
-    arrivals = [0.0007 + k * T + (0.0001 if k % 2 else -0.0001) for k in range(20)]
-    clk = FakeClock(0.0)
-    tel = FakeTelemetry(clk, arrivals)
-    calls = []  # (now, timeout, last tick)
-    s = TelemetryDrivenScheduler(400.0, tel.sample_time, clk, spin_s=spin)
-
-    def service(timeout):
-        calls.append((clk.t, timeout, s._last_tick))
-        tel.service(timeout)
-        if timeout == 0.0:
-            clk.t += 1e-5  # a poll takes time
-
-    s.start()
-    ticks = []
-    while clk.t < arrivals[-1]:
-        ticks.append(s.wait_next(service))
-        clk.t += 0.0002
-    assert ticks == pytest.approx(arrivals[:len(ticks)], abs=3e-5)  # within the polls' own time
-    after_first = [c for c in calls if c[2] is not None]
-    polls = [c for c in after_first if c[1] == 0.0]
-    assert len(polls) >= len(ticks) - 2  # each cycle polled for its sample
-    for now, timeout, last in after_first:
-        expect = last + T
-        if timeout > 0.0:  # a sleep never reaches into the spin window before the expected sample
-            assert now + timeout <= expect - spin + 1e-12 or now >= expect + spin - 1e-12
-        else:
-            assert expect - spin - 1e-12 <= now  # polling only inside the window
-    with pytest.raises(ValueError):
-        TelemetryDrivenScheduler(400.0, tel.sample_time, clk, spin_s=-1.0)

@@ -2,8 +2,12 @@
 from __future__ import annotations
 
 import gc
+import subprocess
+import sys
 
-from heliflight.realtime import collect_if_due, collector_in_slack
+import pytest
+
+from heliflight.realtime import collect_if_due, collector_in_slack, set_fifo_priority
 
 
 class Node:
@@ -56,3 +60,15 @@ def test_older_generations_are_collected_when_their_counts_are_due():
         assert 1 in gens and 2 in gens and gens.count(0) > gens.count(1) > gens.count(2)
     finally:
         gc.callbacks.remove(cb)
+
+
+def test_fifo_priority_is_applied_or_refused_with_the_os_reason():
+    """In a child process (the test runner keeps its own scheduling): SCHED_FIFO is in force after
+    the call, or the OS's refusal comes back as OSError (then ``fly`` exits 2 with its reason)."""
+    code = ("import os\nfrom heliflight.realtime import set_fifo_priority\n"
+            "try:\n    set_fifo_priority(10)\nexcept OSError as exc:\n    print('refused', exc.strerror or exc)\n"
+            "else:\n    print('fifo', os.sched_getscheduler(0) == os.SCHED_FIFO, os.sched_getparam(0).sched_priority)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60).stdout.split()
+    assert out[:3] == ["fifo", "True", "10"] or out[0] == "refused", out
+    with pytest.raises(ValueError):
+        set_fifo_priority(0)

@@ -9,23 +9,23 @@ asserts: run it on an idle machine.
 The SITL runs in its own process (as the real autopilot is another computer), so the bridge has
 the interpreter to itself. ``--sitl-thread`` runs it in the bridge's process instead, as
 ``heliflight demo`` does: the two then share the GIL (switch interval 0.5 ms), which alone can
-delay a cycle by that, and the bridge does not poll (``--loop-spin-us`` 0).
-``--scheduler fixed`` swaps the bridge's ``TelemetryDrivenScheduler`` for the clock-grid
-``FixedRateScheduler`` (the loop before the telemetry-driven one), for side-by-side numbers.
-``--spin-us N``: the bridge's ``--loop-spin-us`` (default: the bridge's own default).
+delay a cycle by that. ``--scheduler fixed`` swaps the bridge's ``TelemetryDrivenScheduler`` for
+the clock-grid ``FixedRateScheduler`` (the loop before the telemetry-driven one), for side-by-side
+numbers. ``--realtime-priority N``: the bridge as ``heliflight fly --realtime-priority N`` runs it
+(SCHED_FIFO), and the SITL process at the same priority, standing in for an autopilot whose
+telemetry no other process on this computer delays.
 
     PYTHONPATH=. python tools/bench_loop.py [--rates 100 200 400] [--duration 10] [--output rates]
-        [--scheduler telemetry|fixed] [--sitl-thread] [--spin-us N] [--json [FILE]]
+        [--scheduler telemetry|fixed] [--sitl-thread] [--realtime-priority N] [--json [FILE]]
 
 ``--json`` (no FILE or ``-``: stdout, the table then goes to stderr) writes one object per rate
 with rate_hz, achieved_rate_hz, period_p50_ms, period_p99_ms, jitter_p50_ms, jitter_p99_ms,
-overruns, cycles, latency_p50_ms, latency_p99_ms, failsafe, scheduler, sitl, spin_us.
+overruns, cycles, latency_p50_ms, latency_p99_ms, failsafe, scheduler, sitl, realtime_priority.
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import json
 import os
 import subprocess
@@ -35,7 +35,9 @@ from unittest import mock
 
 ROOT = Path(__file__).resolve().parent.parent
 _SITL_MAIN = """
-import sys, time
+import os, sys, time
+if int(os.environ.get("HELIFLIGHT_BENCH_FIFO", "0")):
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(os.environ["HELIFLIGHT_BENCH_FIFO"])))
 from heliflight.profile import load_profile
 from sitl.simulator import Simulator
 with Simulator(load_profile("xcell60_wang2019"), flavour="ardupilot", listen=("tcp:127.0.0.1:0",), lockstep=False,
@@ -47,9 +49,10 @@ with Simulator(load_profile("xcell60_wang2019"), flavour="ardupilot", listen=("t
 
 
 @contextlib.contextmanager
-def sitl_process():
-    """The built-in SITL in a child process on 127.0.0.1; yields its TCP port."""
-    env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+def sitl_process(fifo_priority: int = 0):
+    """The built-in SITL in a child process on 127.0.0.1 (SCHED_FIFO if ``fifo_priority``); yields its TCP port."""
+    env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+               HELIFLIGHT_BENCH_FIFO=str(int(fifo_priority)))
     proc = subprocess.Popen([sys.executable, "-c", _SITL_MAIN], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                             text=True, env=env, cwd=ROOT)
     try:
@@ -66,13 +69,11 @@ def sitl_process():
             proc.wait(timeout=5)
 
 
-def _fly_external(profile, port: int, output: str, rate_hz: float, duration_s: float, spin_s: float | None = None):
+def _fly_external(profile, port: int, output: str, rate_hz: float, duration_s: float):
     from heliflight.bridge import Bridge, BridgeConfig
 
     cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{port}", mission="hover", output=output, rate_hz=rate_hz,
                        controller="bbs-gpio", arm=True, duration_s=duration_s, source="sitl")
-    if spin_s is not None:
-        cfg = dataclasses.replace(cfg, loop_spin_s=spin_s)
     return Bridge(profile, cfg, log=lambda s: None).run()
 
 
@@ -84,7 +85,7 @@ def _fixed_scheduler(rate_hz, sample_time, clock):
 
 
 def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry",
-          separate_sitl: bool = True, spin_s: float | None = None) -> dict:
+          separate_sitl: bool = True, fifo_priority: int = 0) -> dict:
     from heliflight.commands.demo import fly_against_sitl
     from heliflight.profile import load_profile
 
@@ -93,8 +94,8 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
              if scheduler == "fixed" else contextlib.nullcontext())
     with patch:
         if separate_sitl:
-            with sitl_process() as port:
-                res = _fly_external(profile, port, output, rate_hz, duration_s, spin_s)
+            with sitl_process(fifo_priority) as port:
+                res = _fly_external(profile, port, output, rate_hz, duration_s)
         else:
             res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s,
                                       mission="hover", scenario="hover", noise="none", latency_s=0.0,
@@ -103,9 +104,7 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
     out["failsafe"] = res.failsafe
     out["scheduler"] = scheduler
     out["sitl"] = "process" if separate_sitl else "thread"
-    from heliflight.bridge.loop import DEFAULT_LOOP_SPIN_S
-
-    out["spin_us"] = (DEFAULT_LOOP_SPIN_S if spin_s is None else spin_s) * 1e6 if separate_sitl else 0.0
+    out["realtime_priority"] = fifo_priority or None
     return out
 
 
@@ -117,12 +116,15 @@ def main(argv=None) -> int:
     p.add_argument("--scheduler", choices=("telemetry", "fixed"), default="telemetry")
     p.add_argument("--sitl-thread", action="store_true",
                    help="run the SITL in the bridge's process (as heliflight demo does), not its own")
-    p.add_argument("--spin-us", type=float, default=None,
-                   help="the bridge's --loop-spin-us (SITL in its own process; default: the bridge's)")
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                   help="SCHED_FIFO priority N (1-99) for the bridge and the SITL process (default: none)")
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE")
     a = p.parse_args(argv)
-    spin_s = None if a.spin_us is None else a.spin_us * 1e-6
-    rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, spin_s) for r in a.rates]
+    if a.realtime_priority:
+        from heliflight.realtime import set_fifo_priority
+
+        set_fifo_priority(a.realtime_priority)
+    rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, a.realtime_priority) for r in a.rates]
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
            f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
     out = sys.stderr if a.json == "-" else sys.stdout

@@ -21,7 +21,7 @@ from heliflight.bridge import setup, startup
 from heliflight.bridge.actuator_check import ActuatorOps, verify_actuator_path
 from heliflight.bridge.estimate import Estimator
 from heliflight.bridge.link import Link, LinkError, canonical_mode, enable_signing, mavlink
-from heliflight.bridge.loop import DEFAULT_LOOP_SPIN_S, LockstepScheduler, TelemetryDrivenScheduler
+from heliflight.bridge.loop import LockstepScheduler, TelemetryDrivenScheduler
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
 from heliflight.bridge.output import Output
 from heliflight.bridge.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor, State
@@ -75,7 +75,6 @@ class BridgeConfig:
     source: str = "hardware"
     slew_full_travel_s: float = 0.2  # actuator slew limit: full travel in this time (servo speed class)
     input_delay_s: float = 0.0  # telemetry latency + actuator delay: observers pair inputs with measurements
-    loop_spin_s: float = DEFAULT_LOOP_SPIN_S  # poll, not sleep, this close to the sample due next (real time)
     signing_key: bytes | None = None  # MAVLink 2 signing (32-byte secret): sign all, accept only signed
 
 
@@ -313,8 +312,7 @@ class Bridge:
                                       cfg.lockstep_timeout_s, self.clock)
             f.last_tick_t = f.last_t
         else:
-            sched = TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock,
-                                             spin_s=cfg.loop_spin_s)
+            sched = TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock)
         self._t_commanding = True
         self.log(f"streaming {cfg.output} setpoints at {cfg.rate_hz:g} Hz{' (lockstep)' if cfg.lockstep else ''}; "
                  + ("switching to GUIDED" if f.target_mode == "GUIDED" else f"OFFBOARD after {cfg.px4_prestream_s:.1f} s"))

@@ -101,8 +101,7 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
             sim.set_param("GUID_OPTIONS", 8)  # direct-thrust collective, as a user sets it for rates output
         if on_start is not None:
             on_start(sim)
-        # the SITL's thread needs the GIL the bridge would hold while polling: the bridge sleeps
-        bkw = {"input_delay_s": input_delay_for(profile, kw["latency_s"]), "loop_spin_s": 0.0}
+        bkw = {"input_delay_s": input_delay_for(profile, kw["latency_s"])}
         bkw.update(bridge_kwargs or {})
         cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{sim.tcp_port}", mission=mission, output=output, rate_hz=rate_hz,
                            controller=controller, record_path=record_path, arm=True, lockstep=lockstep,

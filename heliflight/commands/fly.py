@@ -1,7 +1,6 @@
 """``heliflight fly``: connect to an autopilot, fly a mission with a law, hand back safely."""
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 
@@ -43,9 +42,9 @@ def register(sub) -> None:
     p.add_argument("--input-delay-ms", type=float, default=0.0,
                    help="known delay from a command to its effect in the telemetry (telemetry latency + servo "
                         "delay and lag, ms): the observers pair each measurement with the input acting then")
-    p.add_argument("--loop-spin-us", type=float, default=None,
-                   help="poll (instead of sleeping) for this long around the sample due next, so its cycle "
-                        "starts on a running core (us; 0: always sleep; default: heliflight.bridge.loop's)")
+    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+                   help="run the bridge under SCHED_FIFO at priority N (1-99; Linux, needs root or "
+                        "CAP_SYS_NICE / an rtprio limit), so other processes cannot delay a cycle")
     p.add_argument("--lockstep", action="store_true", help="drive the loop by the SITL's lockstep telemetry")
     p.add_argument("--json", default=None, help="write loop statistics and the outcome as JSON")
     p.add_argument("--signing-key", default=None, metavar="FILE",
@@ -101,8 +100,8 @@ def run(args) -> int:
         raise UserError(f"--rate must be in (0, 400] Hz, got {args.rate:g}")
     if args.controller not in FACTORIES:
         raise UserError(f"unknown controller '{args.controller}'; available: {sorted(FACTORIES)}")
-    if args.loop_spin_us is not None and not 0.0 <= args.loop_spin_us <= 2000.0:
-        raise UserError(f"--loop-spin-us must be in [0, 2000] us, got {args.loop_spin_us:g}")
+    if args.realtime_priority is not None and not 1 <= args.realtime_priority <= 99:
+        raise UserError(f"--realtime-priority must be in [1, 99], got {args.realtime_priority}")
     if not 0.0 <= args.input_delay_ms < 500.0:
         raise UserError(f"--input-delay-ms must be in [0, 500) ms, got {args.input_delay_ms:g}")
     if args.takeoff_alt is not None and not 0.5 <= args.takeoff_alt <= 100:
@@ -133,8 +132,15 @@ def run(args) -> int:
         input_delay_s=args.input_delay_ms * 1e-3, virtual_rc=args.virtual_rc, confirm_virtual_rc=args.confirm_virtual_rc,
         estimate_timeout_s=args.estimate_timeout, pilot_timeout_s=args.pilot_timeout, signing_key=key,
     )
-    if args.loop_spin_us is not None:
-        cfg = dataclasses.replace(cfg, loop_spin_s=args.loop_spin_us * 1e-6)
+    if args.realtime_priority is not None:  # before the link opens: refused here, nothing has been touched
+        from heliflight.realtime import set_fifo_priority
+
+        try:
+            set_fifo_priority(args.realtime_priority)
+        except OSError as exc:
+            raise UserError(f"--realtime-priority {args.realtime_priority}: the OS refused SCHED_FIFO "
+                            f"({exc.strerror or exc}); run as root, or grant CAP_SYS_NICE or an rtprio "
+                            "limit (ulimit -r)") from None
     try:
         res = Bridge(profile, cfg).run()
     except BridgeError as exc:
