@@ -7,7 +7,8 @@ p50/p99 (receipt of the newest telemetry sample -> setpoint written to the socke
 asserts: run it on an idle machine.
 
 The SITL runs in its own process (as the real autopilot is another computer), so the bridge has
-the interpreter to itself. ``--sitl-thread`` runs it in the bridge's process instead, as
+the interpreter to itself, with its fast rate loop (as ``heliflight demo`` flies rates output): this
+measures the loop, not a law against the firmware-like rate loop (docs/identify.md). ``--sitl-thread`` runs it in the bridge's process instead, as
 ``heliflight demo`` does: the two then share the GIL (switch interval 0.5 ms), which alone can
 delay a cycle by that. ``--scheduler fixed`` swaps the bridge's ``TelemetryDrivenScheduler`` for
 the clock-grid ``FixedRateScheduler`` (the loop before the telemetry-driven one), for side-by-side
@@ -41,7 +42,7 @@ if int(os.environ.get("HELIFLIGHT_BENCH_FIFO", "0")):
 from heliflight.profile import load_profile
 from sitl.simulator import Simulator
 with Simulator(load_profile("xcell60_wang2019"), flavour="ardupilot", listen=("tcp:127.0.0.1:0",), lockstep=False,
-               scenario="hover", seed=0, start="air", noise="none", latency_s=0.0) as sim:
+               scenario="hover", seed=0, start="air", noise="none", latency_s=0.0, rate_loop="fast") as sim:
     sim.set_param("GUID_OPTIONS", 8)
     print(sim.tcp_port, flush=True)
     sys.stdin.read()  # until the benchmark closes our stdin
