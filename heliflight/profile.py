@@ -141,6 +141,7 @@ class AirframeProfile:
     controllers: Mapping[str, Section]
     sitl: Section
     source_path: str
+    default_controller: str = "bbs-gpio"  # the law `heliflight fly` flies without --controller
 
     @property
     def u_min_rad(self) -> np.ndarray:
@@ -175,6 +176,8 @@ def _top_schema(model: str) -> Map:
             "envelope": ENVELOPE_SCHEMA,
             "actuators": ACTUATOR_SCHEMA,
             "controllers": MapOf(None, keys=tuple(CONTROLLER_SCHEMAS)),  # validated below
+            # the law `heliflight fly` flies when no --controller is given (it needs gains below)
+            "default_controller": Str(tuple(CONTROLLER_SCHEMAS), required=False, default="bbs-gpio"),
             "sitl": SITL_SCHEMA,
         }
     )
@@ -215,6 +218,9 @@ def load_profile(name_or_path: str | Path) -> AirframeProfile:
                 f"{fname}: unknown key 'controllers.{cname}'; allowed here: {sorted(CONTROLLER_SCHEMAS)}"
             )
         controllers[cname] = _validate(CONTROLLER_SCHEMAS[cname], gains, f"controllers.{cname}", fname)
+    if top.default_controller not in controllers:
+        raise ProfileError(f"{fname}: key 'default_controller': '{top.default_controller}' has no gains under "
+                           f"'controllers'; available: {sorted(controllers)}")
     lim = top.limits
     if np.any(lim.input_min_rad >= lim.input_max_rad):
         raise ProfileError(f"{fname}: key 'limits': every input_min_rad must be below input_max_rad")
@@ -235,4 +241,5 @@ def load_profile(name_or_path: str | Path) -> AirframeProfile:
         controllers=MappingProxyType(controllers),
         sitl=top.sitl,
         source_path=fname,
+        default_controller=top.default_controller,
     )

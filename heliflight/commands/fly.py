@@ -19,7 +19,8 @@ def register(sub) -> None:
     p.add_argument("--output", choices=("rates", "actuators", "position"), default="rates",
                    help="rates: SET_ATTITUDE_TARGET; actuators: servo level; position: autopilot's own controller")
     p.add_argument("--rate", type=float, default=100.0, help="control loop rate in Hz (up to 400)")
-    p.add_argument("--controller", default="bbs-gpio", help="control law (default bbs-gpio)")
+    p.add_argument("--controller", default=None,
+                   help="control law (default: the profile's default_controller, else bbs-gpio)")
     p.add_argument("--record", default=None, help="write the flight record to this file")
     p.add_argument("--arm", action="store_true", help="arm the vehicle if it is not armed")
     p.add_argument("--takeoff-alt", type=float, default=None, help="take off to this height (m) first")
@@ -96,7 +97,7 @@ def run(args) -> int:
 
     if not 0 < args.rate <= 400:
         raise UserError(f"--rate must be in (0, 400] Hz, got {args.rate:g}")
-    if args.controller not in FACTORIES:
+    if args.controller is not None and args.controller not in FACTORIES:
         raise UserError(f"unknown controller '{args.controller}'; available: {sorted(FACTORIES)}")
     if not 0.0 <= args.input_delay_ms < 500.0:
         raise UserError(f"--input-delay-ms must be in [0, 500) ms, got {args.input_delay_ms:g}")
@@ -114,6 +115,8 @@ def run(args) -> int:
     check_inputs(args)
     key = signing_key_flag(args.signing_key)
     profile = load_profile(args.profile)
+    if args.controller is None:
+        args.controller = profile.default_controller
     from heliflight.bridge.missions import MissionError, make_mission
 
     try:  # validate the mission (file) before touching the vehicle; it is rebuilt at take-over

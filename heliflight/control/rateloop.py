@@ -20,6 +20,16 @@ Design, two parts (after an optional slope limit of the law's rate command,
    (the rotation already commanded but not yet seen), velocity and position advanced over T with
    the last thrust direction. The law's observers then see no input-to-output lag, so they do not
    read it as a disturbance (the GPIO's d-hat-dot terms in p*, q* are what diverged).
+3. Bias-free velocity (complementary filter, e.g. Higgins 1975): the law's velocity is the
+   telemetry's with its low-frequency disagreement with the position's derivative removed,
+   p_hat' = v - b + k1 (p - p_hat), b' = -k2 (p - p_hat), k1 = 2 zeta_b w_b, k2 = w_b^2
+   (``vel_bias_bw_rad_s`` = w_b, zeta_b = 0.7). Measured on the firmware: LOCAL_POSITION_NED's
+   velocity holds a steady (-0.013, +0.013) m/s while the position stands still, and the BBS
+   law's steady state turns a velocity bias b into a position offset of ~0.8 b.
+   The prediction's acceleration model g e3 + R(Theta) T e3 gets the low-pass (``acc_bias_tau_s``)
+   of its disagreement with the measured acceleration added: in hover the tail rotor's side force
+   (the firmware hovers at ~3 deg roll) is not in it and would read as 0.05 m/s of predicted
+   lateral velocity.
 The wrapped law is unchanged (composition). Bandwidth separation is checked at construction,
 conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
 law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
@@ -96,7 +106,8 @@ class RateLoopController:
     """Wraps a rates-output law with the damping prefilter and Smith predictor described above."""
 
     def __init__(self, inner, gain, wn_rad_s, zeta, delay_s, zeta_target: float = 0.7, predict: str = "smith",
-                 g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf)):
+                 g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf),
+                 vel_bias_bw_rad_s: float = 0.0, acc_bias_tau_s: float = 0.0):
         self.inner = inner
         self.name = name
         self.k = np.asarray(gain, float)
@@ -107,6 +118,8 @@ class RateLoopController:
         self.predict = predict
         self.accel_max = np.asarray(accel_max_rad_s2, float)
         self.g = float(g_m_s2)
+        self.vel_bias_bw = float(vel_bias_bw_rad_s)
+        self.acc_bias_tau_s = float(acc_bias_tau_s)
         self.measurement_delay_s = 0.0
         self.reset()
 
@@ -118,7 +131,8 @@ class RateLoopController:
         inner = make_controller(s.law, profile)
         ctrl = cls(inner, s.gain, s.wn_rad_s, s.zeta, s.delay_s, s.zeta_target, s.predict,
                    g_m_s2=getattr(profile.physics, "gravity_m_s2", 9.81), name=name,
-                   accel_max_rad_s2=s.accel_max_rad_s2)
+                   accel_max_rad_s2=s.accel_max_rad_s2, vel_bias_bw_rad_s=s.vel_bias_bw_rad_s,
+                   acc_bias_tau_s=s.acc_bias_tau_s)
         k_att = _attitude_gains(profile, s.law)
         for i, ax in enumerate(("roll", "pitch")):
             if k_att is None:
@@ -143,6 +157,10 @@ class RateLoopController:
         self._thrust = -self.g
         self._started = False
         self._u_prev = np.zeros(3)
+        self._p_hat: np.ndarray | None = None  # complementary filter: position, velocity bias
+        self.vel_bias_ned_m_s = np.zeros(3)
+        self.acc_bias_ned_m_s2 = np.zeros(3)
+        self._v_prev: tuple[float, np.ndarray] | None = None
 
     def set_measurement_delay(self, delay_s: float) -> None:
         self.measurement_delay_s = float(delay_s)
@@ -177,6 +195,34 @@ class RateLoopController:
                 hi = mid - 1
         return h[lo][1]
 
+    def _acc_model_ned(self, euler_rad: np.ndarray) -> np.ndarray:
+        from heliflight.frames import rotation_body_to_ned
+        return np.array([0.0, 0.0, self.g]) + rotation_body_to_ned(*euler_rad) @ np.array([0.0, 0.0, self._thrust])
+
+    def _debiased(self, est: StateEstimate) -> StateEstimate:
+        """Velocity without its low-frequency disagreement with the position (3. above); the
+        acceleration model's bias updated from the measured velocity's change."""
+        t, p, v = est.t_s, est.pos_ned_m, est.vel_ned_m_s
+        if self._v_prev is not None and self.acc_bias_tau_s > 0.0:
+            h = t - self._v_prev[0]
+            if 1e-4 <= h <= 0.1:
+                a_meas = (v - self._v_prev[1]) / h
+                w = h / (self.acc_bias_tau_s + h)
+                self.acc_bias_ned_m_s2 += w * (a_meas - self._acc_model_ned(est.euler_rad) - self.acc_bias_ned_m_s2)
+        self._v_prev = (t, v.copy())
+        if self.vel_bias_bw <= 0.0:
+            return est
+        if self._p_hat is None:
+            self._p_hat, self._t_bias = p.copy(), t
+            return est
+        h = min(max(t - self._t_bias, 0.0), 0.1)
+        self._t_bias = t
+        wb = self.vel_bias_bw
+        innov = p - self._p_hat
+        self._p_hat = self._p_hat + h * (v - self.vel_bias_ned_m_s + 2.0 * 0.7 * wb * innov)
+        self.vel_bias_ned_m_s = self.vel_bias_ned_m_s - h * wb * wb * innov
+        return replace(est, vel_ned_m_s=v - self.vel_bias_ned_m_s)
+
     def _predicted(self, est: StateEstimate) -> StateEstimate:
         t = est.t_s
         horizon = self.delay_s + self.measurement_delay_s
@@ -198,14 +244,14 @@ class RateLoopController:
         H = np.array([[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / math.cos(th_), cf / math.cos(th_)]])
         euler = est.euler_rad + H @ d_body
         T = float(np.mean(horizon[:2]))
-        from heliflight.frames import rotation_body_to_ned
-        acc_ned = np.array([0.0, 0.0, self.g]) + rotation_body_to_ned(*est.euler_rad) @ np.array([0.0, 0.0, self._thrust])
+        acc_ned = self._acc_model_ned(est.euler_rad) + self.acc_bias_ned_m_s2
         vel = est.vel_ned_m_s + acc_ned * T
         pos = est.pos_ned_m + est.vel_ned_m_s * T + 0.5 * acc_ned * T * T
         return replace(est, pos_ned_m=pos, vel_ned_m_s=vel, euler_rad=euler,
                        rates_frd_rad_s=est.rates_frd_rad_s + d_rates)
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
+        est = self._debiased(est)
         seen = self._predicted(est) if self.predict == "smith" and self._hist else est
         cmd = self.inner.update(seen, ref, dt_s)
         u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)

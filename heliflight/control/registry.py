@@ -127,6 +127,10 @@ LAWS: dict[str, Law] = {
             # (60000 cdeg/s^2 in copter-heli.parm = 10.47 rad/s^2). Off by default: measured, the figure
             # eight's climb diverged with 10.47 and held 7 s without it (docs/identify.md)
             "accel_max_rad_s2": Arr((3,), 0.1, 1000.0, required=False, default=[1000.0, 1000.0, 1000.0]),
+            # velocity-bias complementary filter bandwidth (0: off) and the prediction's
+            # acceleration-bias low-pass (0: off); heliflight/control/rateloop.py, part 3
+            "vel_bias_bw_rad_s": Num(0.0, 10.0, required=False, default=0.0),
+            "acc_bias_tau_s": Num(0.0, 100.0, required=False, default=0.0),
         }
     )),
 }
