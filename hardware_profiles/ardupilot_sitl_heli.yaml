@@ -146,6 +146,8 @@ controllers:
     delay_s: [0.071, 0.095, 0.05]
     vel_bias_bw_rad_s: 0.3   # firmware LOCAL_POSITION_NED velocity bias ~0.018 m/s (docs/identify.md)
     acc_bias_tau_s: 1.0      # tail-rotor side force missing from the prediction's model
+    rate_max_rad_s: [1.5, 1.5, 1.5]  # the law's rate command, as the prediction sees it (no wind-up)
+    ref_smooth_rad_s: 5.0    # the figure eight's velocity steps (0 s climb, 7 s lateral) become smooth
 sitl: {servo_delay_s: 0.005, servo_lag_s: 0.015, servo_rate_norm_s: 10.0, gyro_noise_rad_s: 0.015, att_noise_rad: 0.002,
   pos_noise_m: 0.02, pos_noise_gnss_m: 0.5, pos_noise_tau_s: 2.0, vel_noise_m_s: 0.02, vel_noise_gnss_m_s: 0.1,
   accel_noise_m_s2: 0.05, latency_s: 0.03, rate_kp_rp_1_s: 25.0, rate_ki_rp_1_s2: 100.0, rate_kp_yaw_1_s: 12.0,

@@ -94,3 +94,67 @@ def test_default_controller_without_gains_is_one_line(tmp_path, capsys):
     rc = main(["fly", "--profile", str(bad), "--connect", "tcp:127.0.0.1:9", "--mission", "hover"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "default_controller" in err[0]
+
+
+def test_reference_smoother_turns_the_velocity_step_into_a_catch_up():
+    """The figure eight's lateral velocity jumps by 1.05 m/s at 7 s: the law is handed a reference
+    whose position, velocity and acceleration are continuous, that needs at most ~3.5 m/s^2, and
+    that is back on the mission's within 1 cm 2.5 s later (a = 5 rad/s). On a smooth reference
+    started at the vehicle's state it is the reference itself."""
+    from heliflight.bridge.missions import make_mission
+
+    mission = make_mission("figure8", (0.0, 0.0, -5.0), 0.0)
+    inner = Seen(-G)
+    rl = _wrapper(inner, predict="none", ref_smooth_rad_s=5.0)
+    seen_refs = []
+
+    class Keep(Seen):
+        def update(self, est, ref, dt):
+            seen_refs.append(ref)
+            return super().update(est, ref, dt)
+
+    rl.inner = Keep(-G)
+    dt = 0.01
+    for k in range(int(12.0 / dt)):
+        t = 5.0 + k * dt
+        ref = mission.trajectory(t)
+        if k == 0:  # the vehicle is on the reference, moving with it
+            est = StateEstimate(t, ref.pos_ned_m[0].copy(), ref.pos_ned_m[1].copy(), np.zeros(3), np.zeros(3))
+        rl.update(replace_t(est, t), replace_t(ref, t), dt)
+    ts = 5.0 + dt * np.arange(len(seen_refs))
+    pos = np.array([r.pos_ned_m[0] for r in seen_refs])
+    vel = np.array([r.pos_ned_m[1] for r in seen_refs])
+    acc = np.array([r.pos_ned_m[2] for r in seen_refs])
+    raw = np.array([mission.trajectory(t).pos_ned_m[0] for t in ts])
+    before = ts < 7.0
+    # the smooth climb passes through (the smoother starts with the vehicle's zero acceleration: 4 mm)
+    assert np.abs(pos[before] - raw[before]).max() < 5e-3
+    assert np.abs(np.diff(vel, axis=0)).max() < 0.05 and np.abs(np.diff(acc, axis=0)).max() < 0.5  # no jumps
+    assert np.abs(acc[:, :2]).max() < 3.5
+    late = ts > 9.5
+    assert np.abs(pos[late] - raw[late]).max() < 0.01
+
+
+def replace_t(obj, t):
+    from dataclasses import replace
+    return replace(obj, t_s=t)
+
+
+def test_rate_command_limit_is_what_the_model_sees():
+    """A law asking 5 rad/s: the wrapper sends the limit (1.5 rad/s through 1/K), and its
+    prediction integrates 1.5 rad/s, not 5 (no wind-up of the predicted attitude)."""
+
+    class Ask(Seen):
+        def update(self, est, ref, dt):
+            self.seen.append(est)
+            return ControlCommand(np.zeros(4), np.zeros(4), np.array([5.0, -5.0, 0.0]), -G)
+
+    inner = Ask(-G)
+    rl = _wrapper(inner, rate_max_rad_s=(1.5, 1.5, 1.5))
+    sent = None
+    for k in range(300):
+        est = StateEstimate(k * 0.01, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+        sent = rl.update(est, REF, 0.01).rates_sp_frd_rad_s
+    assert sent[0] == pytest.approx(1.5 / 1.02, rel=1e-3) and sent[1] == pytest.approx(-1.5 / 1.07, rel=1e-3)
+    # predicted roll = int over the delay of the model's 1.5 rad/s
+    assert inner.seen[-1].euler_rad[0] == pytest.approx(1.5 * 0.071, rel=0.05)

@@ -107,7 +107,8 @@ class RateLoopController:
 
     def __init__(self, inner, gain, wn_rad_s, zeta, delay_s, zeta_target: float = 0.7, predict: str = "smith",
                  g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf),
-                 vel_bias_bw_rad_s: float = 0.0, acc_bias_tau_s: float = 0.0):
+                 vel_bias_bw_rad_s: float = 0.0, acc_bias_tau_s: float = 0.0,
+                 rate_max_rad_s=(math.inf, math.inf, math.inf), ref_smooth_rad_s: float = 0.0):
         self.inner = inner
         self.name = name
         self.k = np.asarray(gain, float)
@@ -117,6 +118,8 @@ class RateLoopController:
         self.zeta_d = float(zeta_target)
         self.predict = predict
         self.accel_max = np.asarray(accel_max_rad_s2, float)
+        self.rate_max = np.asarray(rate_max_rad_s, float)
+        self.ref_smooth = float(ref_smooth_rad_s)
         self.g = float(g_m_s2)
         self.vel_bias_bw = float(vel_bias_bw_rad_s)
         self.acc_bias_tau_s = float(acc_bias_tau_s)
@@ -132,7 +135,8 @@ class RateLoopController:
         ctrl = cls(inner, s.gain, s.wn_rad_s, s.zeta, s.delay_s, s.zeta_target, s.predict,
                    g_m_s2=getattr(profile.physics, "gravity_m_s2", 9.81), name=name,
                    accel_max_rad_s2=s.accel_max_rad_s2, vel_bias_bw_rad_s=s.vel_bias_bw_rad_s,
-                   acc_bias_tau_s=s.acc_bias_tau_s)
+                   acc_bias_tau_s=s.acc_bias_tau_s, rate_max_rad_s=s.rate_max_rad_s,
+                   ref_smooth_rad_s=s.ref_smooth_rad_s)
         k_att = _attitude_gains(profile, s.law)
         for i, ax in enumerate(("roll", "pitch")):
             if k_att is None:
@@ -161,6 +165,8 @@ class RateLoopController:
         self.vel_bias_ned_m_s = np.zeros(3)
         self.acc_bias_ned_m_s2 = np.zeros(3)
         self._v_prev: tuple[float, np.ndarray] | None = None
+        self._ref_x: np.ndarray | None = None  # smoothed reference: 4 derivatives x 4 axes (n, e, d, yaw)
+        self._ref_t: float | None = None
 
     def set_measurement_delay(self, delay_s: float) -> None:
         self.measurement_delay_s = float(delay_s)
@@ -250,13 +256,47 @@ class RateLoopController:
         return replace(est, pos_ned_m=pos, vel_ned_m_s=vel, euler_rad=euler,
                        rates_frd_rad_s=est.rates_frd_rad_s + d_rates)
 
+    def _smoothed(self, est: StateEstimate, ref: Reference) -> Reference:
+        """The reference through x = r + sum_k c_k (r^(k) - x^(k)), c from (s + a)^4: the
+        error r - x decays without overshoot (a = ``ref_smooth_rad_s``), and a jump in a derivative
+        of r (the figure eight's lateral velocity step at 7 s, the climb's at 0 s) becomes a smooth
+        catch-up instead of a rate-command spike. Starts at the vehicle's position, velocity, yaw."""
+        r = np.vstack([ref.pos_ned_m.T, ref.yaw_rad[None, :]])  # (4 axes, 5 derivatives)
+        if self._ref_x is None:
+            self._ref_x = np.zeros((4, 4))
+            self._ref_x[:3, 0], self._ref_x[:3, 1] = est.pos_ned_m, est.vel_ned_m_s
+            self._ref_x[3, 0] = r[3, 0] - _wrap(r[3, 0] - est.euler_rad[2])
+            self._ref_t = ref.t_s
+        a = self.ref_smooth
+        c = np.array([a ** 4, 4 * a ** 3, 6 * a * a, 4 * a])
+        h_total = min(max(ref.t_s - self._ref_t, 0.0), 0.1)
+        self._ref_t = ref.t_s
+        n = max(1, int(math.ceil(h_total * a / 0.05)))
+        x = self._ref_x
+        for _ in range(n):  # semi-implicit Euler, a h <= 0.05
+            h = h_total / n
+            e = r[:, :4] - x
+            e[3, 0] = _wrap(e[3, 0])
+            x4 = r[:, 4] + e @ c
+            x[:, 3] += h * x4
+            x[:, 2] += h * x[:, 3]
+            x[:, 1] += h * x[:, 2]
+            x[:, 0] += h * x[:, 1]
+        e = r[:, :4] - x
+        e[3, 0] = _wrap(e[3, 0])
+        out = np.hstack([x, (r[:, 4] + e @ c)[:, None]])
+        return replace(ref, pos_ned_m=out[:3].T.copy(), yaw_rad=out[3].copy())
+
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         est = self._debiased(est)
+        if self.ref_smooth > 0.0:
+            ref = self._smoothed(est, ref)
         seen = self._predicted(est) if self.predict == "smith" and self._hist else est
         cmd = self.inner.update(seen, ref, dt_s)
         u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)
         if not np.all(np.isfinite(u_star)):
             return cmd
+        u_star = np.clip(u_star, -self.rate_max, self.rate_max)  # what the model sees is what is sent
         h = min(max(float(dt_s), 1e-4), 0.1)
         if self._started:  # slope limit (what the firmware's ATC_ACCEL_*_MAX would do, seen by the model)
             step = self.accel_max * h
@@ -286,6 +326,10 @@ class RateLoopController:
         if math.isfinite(cmd.thrust_per_mass_m_s2):
             self._thrust = float(cmd.thrust_per_mass_m_s2)
         return replace(cmd, rates_sp_frd_rad_s=sent)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _attitude_gains(profile, law: str):

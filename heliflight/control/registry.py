@@ -131,6 +131,10 @@ LAWS: dict[str, Law] = {
             # acceleration-bias low-pass (0: off); heliflight/control/rateloop.py, part 3
             "vel_bias_bw_rad_s": Num(0.0, 10.0, required=False, default=0.0),
             "acc_bias_tau_s": Num(0.0, 100.0, required=False, default=0.0),
+            # the law's rate command limit (the model sees it: no wind-up of the prediction) and
+            # the reference smoother's bandwidth (0: the mission's reference as it is)
+            "rate_max_rad_s": Arr((3,), 0.1, 20.0, required=False, default=[20.0, 20.0, 20.0]),
+            "ref_smooth_rad_s": Num(0.0, 50.0, required=False, default=0.0),
         }
     )),
 }

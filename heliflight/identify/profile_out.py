@@ -93,6 +93,13 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
                 if ax in fits:
                     vals[i] = round(float(getattr(fits[ax], key)), 4)
             rl[key] = vals
+        # the telemetry's velocity bias and the prediction's missing side force (rateloop part 3):
+        # measured on the firmware, harmless where there is none
+        rl.setdefault("vel_bias_bw_rad_s", 0.3)
+        rl.setdefault("acc_bias_tau_s", 1.0)
+        new["default_controller"] = "rateloop"
+        prov.append({"key": "default_controller", "value": "rateloop", "status": "derived",
+                     "derived_from": "a rate loop was identified: rates output flies the rateloop wrapper"})
         for i, ax in enumerate(AXES):
             f = fits.get(ax)
             vval = ident.axes[ax].validation_vaf_pct if ax in ident.axes else None
