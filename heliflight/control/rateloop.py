@@ -287,10 +287,29 @@ class RateLoopController:
         out = np.hstack([x, (r[:, 4] + e @ c)[:, None]])
         return replace(ref, pos_ned_m=out[:3].T.copy(), yaw_rad=out[3].copy())
 
+    def _advanced(self, ref: Reference) -> Reference:
+        """The reference T ahead (Taylor series on its derivatives 0..4), to go with the state
+        predicted T ahead: otherwise the law steers the state at t + T to the reference at t, a
+        lag of T on every moving reference (measured: 5-8 cm on the figure eight's 1 m/s)."""
+        horizon = self.delay_s + self.measurement_delay_s
+        T, Ty = float(np.mean(horizon[:2])), float(horizon[2])
+        def shift(d, tau):
+            out = np.array(d, float, copy=True)
+            for k in range(len(d)):
+                acc, f = 0.0, 1.0
+                for j in range(k, len(d)):
+                    acc = acc + d[j] * f
+                    f *= tau / (j - k + 1)
+                out[k] = acc
+            return out
+        return replace(ref, pos_ned_m=shift(ref.pos_ned_m, T), yaw_rad=shift(ref.yaw_rad, Ty))
+
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         est = self._debiased(est)
         if self.ref_smooth > 0.0:
             ref = self._smoothed(est, ref)
+        if self.predict == "smith":
+            ref = self._advanced(ref)
         seen = self._predicted(est) if self.predict == "smith" and self._hist else est
         cmd = self.inner.update(seen, ref, dt_s)
         u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)
