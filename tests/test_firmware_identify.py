@@ -2,7 +2,10 @@
 
 One cold boot, ``heliflight setup --output rates --apply`` (GUID_OPTIONS 8: rates-output thrust is the
 collective; GUID_TIMEOUT, FS_GCS_ENABLE), one flight of ``--mission identify:roll,pitch`` in rates output (the rateloop law holds the hover), then ``heliflight identify`` on its
-record and on the firmware's own DataFlash log of the same flight. Bounded: <= 4 min.
+record; then, on the same boot (the EKF is up), the profile's default law (no --controller: the
+rateloop wrapper) holds a 20 s hover within 0.025 m 3-D RMS and flies the first 30 s of the
+figure eight (the climb and the 7 s lateral velocity step) within 0.10 m, no failsafe. Bounded:
+<= 8 min.
 """
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from firmware import heliflight, requires_firmware, start_firmware
@@ -33,6 +37,15 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
         assert rec.exists(), out[-3000:]
         assert "GUIDED confirmed" in out, out[-3000:]
         assert "mission complete" in out, out[-3000:]  # no failsafe through the excitation
+        for mission, duration, limit_m in (("hover", "20", 0.025), ("figure8", "30", 0.10)):
+            rec_m = tmp_path / f"{mission}.hfr"
+            res = heliflight("fly", "--profile", str(PROFILE), "--connect", fw.conn(), "--mission", mission,
+                             "--duration", duration, "--output", "rates", "--arm", "--takeoff-alt", "5",
+                             "--virtual-rc", "--record", str(rec_m), timeout_s=200)
+            out = res.stdout + res.stderr
+            assert "flying " + mission + " (rateloop)" in out, out[-3000:]
+            assert "mission complete" in out, out[-3000:]
+            assert _rms_3d_m(rec_m) <= limit_m, (mission, _rms_3d_m(rec_m))
     finally:
         fw.stop()
     new = tmp_path / "id.yaml"
@@ -48,4 +61,12 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
     val = [v.get("validation_vaf_pct") for v in side["values"] if v["key"].startswith("controllers.rateloop.")
            and v.get("validation_vaf_pct") is not None]
     assert val and max(val) >= 80.0, ident.stdout
-    assert time.monotonic() - t0 < 240
+    assert time.monotonic() - t0 < 480
+
+
+def _rms_3d_m(path: Path) -> float:
+    from heliflight.recorder import read_record
+
+    r = read_record(path)
+    e = np.stack([r.column(f"est.pos_ned_m.{a}") - r.column(f"ref.pos_ned_m.{a}") for a in "xyz"], axis=1)
+    return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))

@@ -158,3 +158,30 @@ def test_rate_command_limit_is_what_the_model_sees():
     assert sent[0] == pytest.approx(1.5 / 1.02, rel=1e-3) and sent[1] == pytest.approx(-1.5 / 1.07, rel=1e-3)
     # predicted roll = int over the delay of the model's 1.5 rad/s
     assert inner.seen[-1].euler_rad[0] == pytest.approx(1.5 * 0.071, rel=0.05)
+
+
+def _f8_on_our_sitl(profile_path, duration_s: float):
+    """Our SITL (lockstep, the firmware-like GUIDED rate loop, no noise) flying the figure eight in
+    rates output with the profile's default law; returns (FlightResult, 3-D RMS of est - ref)."""
+    from heliflight.commands.demo import fly_against_sitl
+
+    prof = load_profile(profile_path)
+    res, _ = fly_against_sitl(prof, output="rates", controller=prof.default_controller, lockstep=True,
+                              duration_s=duration_s, scenario="hover", mission="figure8",
+                              sim_kwargs={"rate_loop": "firmware"}, log=lambda s: None)
+    err = res.x[:, :3] - res.ref_pos_ned_m
+    return res, float(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
+
+
+def test_figure_eight_step_on_the_firmware_like_rate_loop(tmp_path):
+    """The failure of the firmware's figure eight, on our SITL: through the lateral velocity step at
+    7 s the shipped wrapper (rate limit + reference smoother) holds on (3-D RMS < 0.1 m over 12 s);
+    without both the roll rate command saturates into a limit cycle and trips the envelope."""
+    res, rms = _f8_on_our_sitl("ardupilot_sitl_heli", 12.0)
+    assert res.completed, res.failsafe
+    assert rms < 0.1
+    src = open(load_profile("ardupilot_sitl_heli").source_path).read()
+    bare = tmp_path / "bare.yaml"
+    bare.write_text(src.replace("    rate_max_rad_s: [1.5, 1.5, 1.5]", "").replace("    ref_smooth_rad_s: 5.0", ""))
+    res, _ = _f8_on_our_sitl(bare, 12.0)
+    assert not res.completed and "envelope" in (res.failsafe or "")
