@@ -4,6 +4,11 @@
 #   physics.z_w_1_s = -2.1936: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.0054, confidence high
 #   physics.z_col_m_rad_s2 = -102.124: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.229, confidence high
 #   actuators.collective_deg.trim = 4.54: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.0012, confidence high
+#   controllers.rateloop.vel_bias_bw_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   controllers.rateloop.acc_bias_tau_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   controllers.rateloop.rate_max_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   controllers.rateloop.ref_smooth_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   default_controller: derived (a rate loop was identified: rates output flies the rateloop wrapper)
 #   controllers.rateloop.gain[0] = 1.0188: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.0227, confidence high
 #   controllers.rateloop.wn_rad_s[0] = 29.9807: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.7505, confidence high
 #   controllers.rateloop.zeta[0] = 0.2504: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.0239, confidence medium
@@ -25,8 +30,6 @@ schema_version: 1
 name: ardupilot_sitl_heli
 description: identified by `heliflight identify` from ardupilot_heli_sitl_flight.bin (base xcell60_wang2019)
 model: wang2019
-# rates output on the firmware needs the rate-loop-aware wrapper (docs/identify.md): bbs-gpio alone diverges
-default_controller: rateloop
 physics:
   gravity_m_s2: 9.81
   mass_kg: 4.54
@@ -144,13 +147,14 @@ controllers:
     wn_rad_s: [29.9807, 22.4037, 30.0]
     zeta: [0.2504, 0.2266, 0.7]
     delay_s: [0.071, 0.095, 0.05]
-    vel_bias_bw_rad_s: 0.3   # firmware LOCAL_POSITION_NED velocity bias ~0.018 m/s (docs/identify.md)
-    acc_bias_tau_s: 1.0      # tail-rotor side force missing from the prediction's model
-    rate_max_rad_s: [1.5, 1.5, 1.5]  # the law's rate command, as the prediction sees it (no wind-up)
-    ref_smooth_rad_s: 5.0    # the figure eight's velocity steps (0 s climb, 7 s lateral) become smooth
+    vel_bias_bw_rad_s: 0.3
+    acc_bias_tau_s: 1.0
+    rate_max_rad_s: [1.5, 1.5, 1.5]
+    ref_smooth_rad_s: 5.0
 sitl: {servo_delay_s: 0.005, servo_lag_s: 0.015, servo_rate_norm_s: 10.0, gyro_noise_rad_s: 0.015, att_noise_rad: 0.002,
   pos_noise_m: 0.02, pos_noise_gnss_m: 0.5, pos_noise_tau_s: 2.0, vel_noise_m_s: 0.02, vel_noise_gnss_m_s: 0.1,
   accel_noise_m_s2: 0.05, latency_s: 0.03, rate_kp_rp_1_s: 25.0, rate_ki_rp_1_s2: 100.0, rate_kp_yaw_1_s: 12.0,
   rate_ki_yaw_1_s2: 30.0, ang_p_rp_1_s: 4.5, ang_p_yaw_1_s: 4.5, pos_xy_p_1_s: 1.0, vel_xy_p_1_s: 1.5, vel_xy_i_1_s2: 0.5,
   pos_z_p_1_s: 1.0, vel_z_p_1_s: 3.0, vel_z_i_1_s2: 1.5, max_lean_rad: 0.35, wind_n_m_s: 0.0, wind_e_m_s: 0.0, gust_std_m_s: 0.0,
   gust_tau_s: 2.0, drag_area_m2: 0.15}
+default_controller: rateloop
