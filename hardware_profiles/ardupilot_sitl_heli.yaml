@@ -22,6 +22,8 @@
 #   controllers.bbs-gpio.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified roll/pitch rate loop)
 #   controllers.aflc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
 #   controllers.aadrc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
+#   controllers.zouhuo.c_r = 2.0: tuned after identify (base 4.0: 1-2 Hz limit cycle on the firmware; docs/identify.md)
+#   controllers.ppc.k_zeta_1_s = [3.0, 3.0]: tuned after identify (base 6.0: rate commands chatter at the limit on the firmware; docs/identify.md)
 #   physics.gravity_m_s2: from base xcell60_wang2019 (not identified)
 #   physics.inertia_kg_m2: from base xcell60_wang2019 (not identified)
 #   physics.a_matrix_1_s: from base xcell60_wang2019 (not identified)
@@ -105,7 +107,7 @@ controllers:
   zouhuo:
     c_p: 0.5
     c_v: 0.5
-    c_r: 4.0
+    c_r: 2.0
     b_r: 0.2
     c_psi: 1.0
     c_omega: 15.0
@@ -126,7 +128,7 @@ controllers:
     rho_inf_yaw_rad: 0.15
     k_p_1_s: [1.0, 1.0, 1.2]
     k_v_1_s: [2.0, 2.0, 3.0]
-    k_zeta_1_s: [6.0, 6.0]
+    k_zeta_1_s: [3.0, 3.0]
     k_psi_1_s: 1.5
     k_omega_1_s: [15.0, 15.0, 8.0]
     rbf_nodes: 7

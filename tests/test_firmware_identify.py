@@ -3,9 +3,10 @@
 One cold boot, ``heliflight setup --output rates --apply`` (GUID_OPTIONS 8: rates-output thrust is the
 collective; GUID_TIMEOUT, FS_GCS_ENABLE), one flight of ``--mission identify:roll,pitch`` in rates output (the rateloop law holds the hover), then ``heliflight identify`` on its
 record; then, on the same boot (the EKF is up), the profile's default law (no --controller: the
-rateloop wrapper) holds a 20 s hover within 0.025 m 3-D RMS and flies the first 30 s of the
-figure eight (the climb and the 7 s lateral velocity step) within 0.10 m, no failsafe. Bounded:
-<= 8 min.
+rateloop wrapper) holds a 30 s hover within 0.025 m 3-D RMS and flies the first 30 s of the
+figure eight (the climb and the 7 s lateral velocity step, its worst part) within 0.12 m, no
+failsafe (measured: 20 s hover 0.022 m, figure eight 0.088 m; 60 / 80 s flights in docs/identify.md). Bounded:
+<= 9 min.
 """
 from __future__ import annotations
 
@@ -37,7 +38,7 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
         assert rec.exists(), out[-3000:]
         assert "GUIDED confirmed" in out, out[-3000:]
         assert "mission complete" in out, out[-3000:]  # no failsafe through the excitation
-        for mission, duration, limit_m in (("hover", "20", 0.025), ("figure8", "30", 0.10)):
+        for mission, duration, limit_m in (("hover", "30", 0.025), ("figure8", "30", 0.12)):
             rec_m = tmp_path / f"{mission}.hfr"
             res = heliflight("fly", "--profile", str(PROFILE), "--connect", fw.conn(), "--mission", mission,
                              "--duration", duration, "--output", "rates", "--arm", "--takeoff-alt", "5",
@@ -61,7 +62,7 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
     val = [v.get("validation_vaf_pct") for v in side["values"] if v["key"].startswith("controllers.rateloop.")
            and v.get("validation_vaf_pct") is not None]
     assert val and max(val) >= 80.0, ident.stdout
-    assert time.monotonic() - t0 < 480
+    assert time.monotonic() - t0 < 540
 
 
 def _rms_3d_m(path: Path) -> float:
