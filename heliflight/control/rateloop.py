@@ -7,8 +7,8 @@ e^(-sT) u with T = 70-95 ms and zeta = 0.23-0.25 at wn = 22-30 rad/s: around the
 (k_r1 ~ 10 1/s) the delay costs ~45 deg of phase and the resonance peak 1/(2 zeta) ~ 2 brings the
 angle loop to its stability limit (the oscillation and tilt trip of the issue).
 
-Design, two parts (after an optional slope limit of the law's rate command,
-``accel_max_rad_s2``), both from the identified model (``controllers.rateloop`` of the profile):
+Design, from the identified model (``controllers.rateloop`` of the profile; parts 1-2 act on what
+the law sends and sees of the rate loop, 3-6 on the state and reference it is handed):
 1. Damping prefilter (model inversion of the resonance): the sent command is
    u = C(s) u* with C(s) = (s^2 + 2 zeta wn s + wn^2) / (K (s^2 + 2 zeta_d wn s + wn^2)), so the
    autopilot's loop seen by the law becomes wn^2 / (s^2 + 2 zeta_d wn s + wn^2) e^(-sT), zeta_d = 0.7
@@ -26,10 +26,17 @@ Design, two parts (after an optional slope limit of the law's rate command,
    (``vel_bias_bw_rad_s`` = w_b, zeta_b = 0.7). Measured on the firmware: LOCAL_POSITION_NED's
    velocity holds a steady (-0.013, +0.013) m/s while the position stands still, and the BBS
    law's steady state turns a velocity bias b into a position offset of ~0.8 b.
-   The prediction's acceleration model g e3 + R(Theta) T e3 gets the low-pass (``acc_bias_tau_s``)
-   of its disagreement with the measured acceleration added: in hover the tail rotor's side force
-   (the firmware hovers at ~3 deg roll) is not in it and would read as 0.05 m/s of predicted
-   lateral velocity.
+4. Acceleration bias of the prediction: its model g e3 + R(Theta) T e3 gets the low-pass
+   (``acc_bias_tau_s``) of its disagreement with the measured acceleration added; in hover the tail
+   rotor's side force (the firmware hovers at 3.3 deg roll) is not in it and read as 0.046 m/s of
+   predicted lateral velocity.
+5. The reference advanced by the same horizon T (Taylor series on its derivatives 0..4), to go
+   with the state predicted T ahead (otherwise a lag of T on every moving reference).
+6. A limit of the law's rate command (``rate_max_rad_s``), applied before 1. and 2. so the model
+   integrates what is sent, an optional slope limit (``accel_max_rad_s2``), and a reference
+   smoother (``ref_smooth_rad_s``): a 4th-order filter with full feed-forward whose error decays
+   as (s + a)^4, so the figure eight's velocity steps become a smooth catch-up instead of a
+   saturating rate-command spike (the roll limit cycle and tilt trip measured on the firmware).
 The wrapped law is unchanged (composition). Bandwidth separation is checked at construction,
 conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
 law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
@@ -49,6 +56,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from heliflight.control.registry import WRAPPABLE
+from heliflight.frames import rotation_body_to_ned
 from heliflight.types import ControlCommand, Reference, StateEstimate
 
 MIN_PHASE_MARGIN_DEG = 45.0
@@ -202,7 +210,7 @@ class RateLoopController:
         return h[lo][1]
 
     def _acc_model_ned(self, euler_rad: np.ndarray) -> np.ndarray:
-        from heliflight.frames import rotation_body_to_ned
+        """Specific force of the last thrust command in NED plus gravity (the prediction's model)."""
         return np.array([0.0, 0.0, self.g]) + rotation_body_to_ned(*euler_rad) @ np.array([0.0, 0.0, self._thrust])
 
     def _debiased(self, est: StateEstimate) -> StateEstimate:
