@@ -5,7 +5,8 @@ collective; GUID_TIMEOUT, FS_GCS_ENABLE), one flight of ``--mission identify:rol
 record; then, on the same boot (the EKF is up), the profile's default law (no --controller: the
 rateloop wrapper) holds a 30 s hover within 0.025 m 3-D RMS and flies the first 30 s of the
 figure eight (the climb and the 7 s lateral velocity step, its worst part) within 0.12 m, no
-failsafe (measured: 20 s hover 0.022 m, figure eight 0.088 m; 60 / 80 s flights in docs/identify.md). Bounded:
+failsafe (measured: 30 s hover 0.019 m, figure eight 0.088 m; the 60 / 80 s flights are in
+docs/identify.md). Bounded:
 <= 9 min.
 """
 from __future__ import annotations
