@@ -22,6 +22,7 @@
 #   controllers.bbs-gpio.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified roll/pitch rate loop)
 #   controllers.aflc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
 #   controllers.aadrc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
+#   controllers.bbs-do.k_z, k_w, do_lambda[0] = 4.0, 5.0, 5.0: tuned after identify (base 2.6, 3.1, 2.1: the heave loop lost to ArduPilot in SIM_WIND turbulence; docs/identify.md)
 #   controllers.zouhuo.c_r = 2.0: tuned after identify (base 4.0: 1-2 Hz limit cycle on the firmware; docs/identify.md)
 #   controllers.ppc.k_zeta_1_s = [3.0, 3.0]: tuned after identify (base 6.0: rate commands chatter at the limit on the firmware; docs/identify.md)
 #   physics.gravity_m_s2: from base xcell60_wang2019 (not identified)
@@ -82,15 +83,15 @@ controllers:
       d5: [11, 40, 48]
       d6: [10, 33, 36]
   bbs-do:
-    k_z: 2.6
-    k_w: 3.1
+    k_z: 4.0
+    k_w: 5.0
     k_psi: 3.0
     k_r: 3.0
     k_p1: [3.9, 4.0]
     k_v1: [1.4, 1.3]
     k_r1: [5.7, 4.3]
     k_omega1: [13.2, 14.2]
-    do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]
+    do_lambda: [5.0, 2.0, 2.0, 2.5, 4.0, 3.0]
   aflc:
     translation_poles_1_s: [-5.0, -5.0, -5.0, -5.0]
     yaw_poles_1_s: [-5.0, -5.0]
