@@ -176,7 +176,7 @@ def _f8_on_our_sitl(profile_path, duration_s: float):
 def test_figure_eight_step_on_the_firmware_like_rate_loop(tmp_path):
     """The failure of the firmware's figure eight, on our SITL: the climb's and the 7 s lateral
     velocity step. The shipped wrapper (rate limit 1.5 rad/s + reference smoother) flies them with
-    roll rates <= 1.5 rad/s and roll <= 0.41 rad (measured 0.084 m 3-D RMS over 20 s); without both
+    roll rates <= 1.5 rad/s and roll <= 0.41 rad (measured 0.086 m 3-D RMS over 20 s); without both
     the step drives the roll rate to 2.8 rad/s and the roll to 0.51 rad, at the envelope's edge
     (3 rad/s, 0.6 rad), where the firmware's flights tripped."""
     res, rms = _f8_on_our_sitl("ardupilot_sitl_heli", 20.0)
