@@ -4,6 +4,11 @@
 #   physics.z_w_1_s = -2.1936: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.0054, confidence high
 #   physics.z_col_m_rad_s2 = -102.124: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.229, confidence high
 #   actuators.collective_deg.trim = 4.54: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.0012, confidence high
+#   controllers.rateloop.vel_bias_bw_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   controllers.rateloop.acc_bias_tau_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   controllers.rateloop.rate_max_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   controllers.rateloop.ref_smooth_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   default_controller: derived (a rate loop was identified: rates output flies the rateloop wrapper)
 #   controllers.rateloop.gain[0] = 1.0188: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.0227, confidence high
 #   controllers.rateloop.wn_rad_s[0] = 29.9807: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.7505, confidence high
 #   controllers.rateloop.zeta[0] = 0.2504: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.0239, confidence medium
@@ -17,6 +22,9 @@
 #   controllers.bbs-gpio.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified roll/pitch rate loop)
 #   controllers.aflc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
 #   controllers.aadrc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
+#   controllers.bbs-do.k_z, k_w, do_lambda[0] = 4.0, 5.0, 5.0: tuned after identify (base 2.6, 3.1, 2.1: the heave loop lost to ArduPilot in SIM_WIND turbulence; docs/identify.md)
+#   controllers.zouhuo.c_r = 2.0: tuned after identify (base 4.0: 1-2 Hz limit cycle on the firmware; docs/identify.md)
+#   controllers.ppc.k_zeta_1_s = [3.0, 3.0]: tuned after identify (base 6.0: rate commands chatter at the limit on the firmware; docs/identify.md)
 #   physics.gravity_m_s2: from base xcell60_wang2019 (not identified)
 #   physics.inertia_kg_m2: from base xcell60_wang2019 (not identified)
 #   physics.a_matrix_1_s: from base xcell60_wang2019 (not identified)
@@ -75,15 +83,15 @@ controllers:
       d5: [11, 40, 48]
       d6: [10, 33, 36]
   bbs-do:
-    k_z: 2.6
-    k_w: 3.1
+    k_z: 4.0
+    k_w: 5.0
     k_psi: 3.0
     k_r: 3.0
     k_p1: [3.9, 4.0]
     k_v1: [1.4, 1.3]
     k_r1: [5.7, 4.3]
     k_omega1: [13.2, 14.2]
-    do_lambda: [2.1, 2.0, 2.0, 2.5, 4.0, 3.0]
+    do_lambda: [5.0, 2.0, 2.0, 2.5, 4.0, 3.0]
   aflc:
     translation_poles_1_s: [-5.0, -5.0, -5.0, -5.0]
     yaw_poles_1_s: [-5.0, -5.0]
@@ -100,7 +108,7 @@ controllers:
   zouhuo:
     c_p: 0.5
     c_v: 0.5
-    c_r: 4.0
+    c_r: 2.0
     b_r: 0.2
     c_psi: 1.0
     c_omega: 15.0
@@ -121,7 +129,7 @@ controllers:
     rho_inf_yaw_rad: 0.15
     k_p_1_s: [1.0, 1.0, 1.2]
     k_v_1_s: [2.0, 2.0, 3.0]
-    k_zeta_1_s: [6.0, 6.0]
+    k_zeta_1_s: [3.0, 3.0]
     k_psi_1_s: 1.5
     k_omega_1_s: [15.0, 15.0, 8.0]
     rbf_nodes: 7
@@ -142,9 +150,14 @@ controllers:
     wn_rad_s: [29.9807, 22.4037, 30.0]
     zeta: [0.2504, 0.2266, 0.7]
     delay_s: [0.071, 0.095, 0.05]
+    vel_bias_bw_rad_s: 0.3
+    acc_bias_tau_s: 1.0
+    rate_max_rad_s: [1.5, 1.5, 1.5]
+    ref_smooth_rad_s: 5.0
 sitl: {servo_delay_s: 0.005, servo_lag_s: 0.015, servo_rate_norm_s: 10.0, gyro_noise_rad_s: 0.015, att_noise_rad: 0.002,
   pos_noise_m: 0.02, pos_noise_gnss_m: 0.5, pos_noise_tau_s: 2.0, vel_noise_m_s: 0.02, vel_noise_gnss_m_s: 0.1,
   accel_noise_m_s2: 0.05, latency_s: 0.03, rate_kp_rp_1_s: 25.0, rate_ki_rp_1_s2: 100.0, rate_kp_yaw_1_s: 12.0,
   rate_ki_yaw_1_s2: 30.0, ang_p_rp_1_s: 4.5, ang_p_yaw_1_s: 4.5, pos_xy_p_1_s: 1.0, vel_xy_p_1_s: 1.5, vel_xy_i_1_s2: 0.5,
   pos_z_p_1_s: 1.0, vel_z_p_1_s: 3.0, vel_z_i_1_s2: 1.5, max_lean_rad: 0.35, wind_n_m_s: 0.0, wind_e_m_s: 0.0, gust_std_m_s: 0.0,
   gust_tau_s: 2.0, drag_area_m2: 0.15}
+default_controller: rateloop

@@ -7,8 +7,8 @@ e^(-sT) u with T = 70-95 ms and zeta = 0.23-0.25 at wn = 22-30 rad/s: around the
 (k_r1 ~ 10 1/s) the delay costs ~45 deg of phase and the resonance peak 1/(2 zeta) ~ 2 brings the
 angle loop to its stability limit (the oscillation and tilt trip of the issue).
 
-Design, two parts (after an optional slope limit of the law's rate command,
-``accel_max_rad_s2``), both from the identified model (``controllers.rateloop`` of the profile):
+Design, from the identified model (``controllers.rateloop`` of the profile; parts 1-2 act on what
+the law sends and sees of the rate loop, 3-6 on the state and reference it is handed):
 1. Damping prefilter (model inversion of the resonance): the sent command is
    u = C(s) u* with C(s) = (s^2 + 2 zeta wn s + wn^2) / (K (s^2 + 2 zeta_d wn s + wn^2)), so the
    autopilot's loop seen by the law becomes wn^2 / (s^2 + 2 zeta_d wn s + wn^2) e^(-sT), zeta_d = 0.7
@@ -20,6 +20,23 @@ Design, two parts (after an optional slope limit of the law's rate command,
    (the rotation already commanded but not yet seen), velocity and position advanced over T with
    the last thrust direction. The law's observers then see no input-to-output lag, so they do not
    read it as a disturbance (the GPIO's d-hat-dot terms in p*, q* are what diverged).
+3. Bias-free velocity (complementary filter, e.g. Higgins 1975): the law's velocity is the
+   telemetry's with its low-frequency disagreement with the position's derivative removed,
+   p_hat' = v - b + k1 (p - p_hat), b' = -k2 (p - p_hat), k1 = 2 zeta_b w_b, k2 = w_b^2
+   (``vel_bias_bw_rad_s`` = w_b, zeta_b = 0.7). Measured on the firmware: LOCAL_POSITION_NED's
+   velocity holds a steady (-0.013, +0.013) m/s while the position stands still, and the BBS
+   law's steady state turns a velocity bias b into a position offset of ~0.8 b.
+4. Acceleration bias of the prediction: its model g e3 + R(Theta) T e3 gets the low-pass
+   (``acc_bias_tau_s``) of its disagreement with the measured acceleration added; in hover the tail
+   rotor's side force (the firmware hovers at 3.3 deg roll) is not in it and read as 0.046 m/s of
+   predicted lateral velocity.
+5. The reference advanced by the same horizon T (Taylor series on its derivatives 0..4), to go
+   with the state predicted T ahead (otherwise a lag of T on every moving reference).
+6. A limit of the law's rate command (``rate_max_rad_s``), applied before 1. and 2. so the model
+   integrates what is sent, an optional slope limit (``accel_max_rad_s2``), and a reference
+   smoother (``ref_smooth_rad_s``): a 4th-order filter with full feed-forward whose error decays
+   as (s + a)^4, so the figure eight's velocity steps become a smooth catch-up instead of a
+   saturating rate-command spike (the roll limit cycle and tilt trip measured on the firmware).
 The wrapped law is unchanged (composition). Bandwidth separation is checked at construction,
 conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
 law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
@@ -39,6 +56,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from heliflight.control.registry import WRAPPABLE
+from heliflight.frames import rotation_body_to_ned
 from heliflight.types import ControlCommand, Reference, StateEstimate
 
 MIN_PHASE_MARGIN_DEG = 45.0
@@ -96,7 +114,9 @@ class RateLoopController:
     """Wraps a rates-output law with the damping prefilter and Smith predictor described above."""
 
     def __init__(self, inner, gain, wn_rad_s, zeta, delay_s, zeta_target: float = 0.7, predict: str = "smith",
-                 g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf)):
+                 g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf),
+                 vel_bias_bw_rad_s: float = 0.0, acc_bias_tau_s: float = 0.0,
+                 rate_max_rad_s=(math.inf, math.inf, math.inf), ref_smooth_rad_s: float = 0.0):
         self.inner = inner
         self.name = name
         self.k = np.asarray(gain, float)
@@ -106,7 +126,11 @@ class RateLoopController:
         self.zeta_d = float(zeta_target)
         self.predict = predict
         self.accel_max = np.asarray(accel_max_rad_s2, float)
+        self.rate_max = np.asarray(rate_max_rad_s, float)
+        self.ref_smooth = float(ref_smooth_rad_s)
         self.g = float(g_m_s2)
+        self.vel_bias_bw = float(vel_bias_bw_rad_s)
+        self.acc_bias_tau_s = float(acc_bias_tau_s)
         self.measurement_delay_s = 0.0
         self.reset()
 
@@ -118,7 +142,9 @@ class RateLoopController:
         inner = make_controller(s.law, profile)
         ctrl = cls(inner, s.gain, s.wn_rad_s, s.zeta, s.delay_s, s.zeta_target, s.predict,
                    g_m_s2=getattr(profile.physics, "gravity_m_s2", 9.81), name=name,
-                   accel_max_rad_s2=s.accel_max_rad_s2)
+                   accel_max_rad_s2=s.accel_max_rad_s2, vel_bias_bw_rad_s=s.vel_bias_bw_rad_s,
+                   acc_bias_tau_s=s.acc_bias_tau_s, rate_max_rad_s=s.rate_max_rad_s,
+                   ref_smooth_rad_s=s.ref_smooth_rad_s)
         k_att = _attitude_gains(profile, s.law)
         for i, ax in enumerate(("roll", "pitch")):
             if k_att is None:
@@ -143,6 +169,12 @@ class RateLoopController:
         self._thrust = -self.g
         self._started = False
         self._u_prev = np.zeros(3)
+        self._p_hat: np.ndarray | None = None  # complementary filter: position, velocity bias
+        self.vel_bias_ned_m_s = np.zeros(3)
+        self.acc_bias_ned_m_s2 = np.zeros(3)
+        self._v_prev: tuple[float, np.ndarray] | None = None
+        self._ref_x: np.ndarray | None = None  # smoothed reference: 4 derivatives x 4 axes (n, e, d, yaw)
+        self._ref_t: float | None = None
 
     def set_measurement_delay(self, delay_s: float) -> None:
         self.measurement_delay_s = float(delay_s)
@@ -177,6 +209,34 @@ class RateLoopController:
                 hi = mid - 1
         return h[lo][1]
 
+    def _acc_model_ned(self, euler_rad: np.ndarray) -> np.ndarray:
+        """Specific force of the last thrust command in NED plus gravity (the prediction's model)."""
+        return np.array([0.0, 0.0, self.g]) + rotation_body_to_ned(*euler_rad) @ np.array([0.0, 0.0, self._thrust])
+
+    def _debiased(self, est: StateEstimate) -> StateEstimate:
+        """Velocity without its low-frequency disagreement with the position (3. above); the
+        acceleration model's bias updated from the measured velocity's change."""
+        t, p, v = est.t_s, est.pos_ned_m, est.vel_ned_m_s
+        if self._v_prev is not None and self.acc_bias_tau_s > 0.0:
+            h = t - self._v_prev[0]
+            if 1e-4 <= h <= 0.1:
+                a_meas = (v - self._v_prev[1]) / h
+                w = h / (self.acc_bias_tau_s + h)
+                self.acc_bias_ned_m_s2 += w * (a_meas - self._acc_model_ned(est.euler_rad) - self.acc_bias_ned_m_s2)
+        self._v_prev = (t, v.copy())
+        if self.vel_bias_bw <= 0.0:
+            return est
+        if self._p_hat is None:
+            self._p_hat, self._t_bias = p.copy(), t
+            return est
+        h = min(max(t - self._t_bias, 0.0), 0.1)
+        self._t_bias = t
+        wb = self.vel_bias_bw
+        innov = p - self._p_hat
+        self._p_hat = self._p_hat + h * (v - self.vel_bias_ned_m_s + 2.0 * 0.7 * wb * innov)
+        self.vel_bias_ned_m_s = self.vel_bias_ned_m_s - h * wb * wb * innov
+        return replace(est, vel_ned_m_s=v - self.vel_bias_ned_m_s)
+
     def _predicted(self, est: StateEstimate) -> StateEstimate:
         t = est.t_s
         horizon = self.delay_s + self.measurement_delay_s
@@ -198,19 +258,72 @@ class RateLoopController:
         H = np.array([[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / math.cos(th_), cf / math.cos(th_)]])
         euler = est.euler_rad + H @ d_body
         T = float(np.mean(horizon[:2]))
-        from heliflight.frames import rotation_body_to_ned
-        acc_ned = np.array([0.0, 0.0, self.g]) + rotation_body_to_ned(*est.euler_rad) @ np.array([0.0, 0.0, self._thrust])
+        acc_ned = self._acc_model_ned(est.euler_rad) + self.acc_bias_ned_m_s2
         vel = est.vel_ned_m_s + acc_ned * T
         pos = est.pos_ned_m + est.vel_ned_m_s * T + 0.5 * acc_ned * T * T
         return replace(est, pos_ned_m=pos, vel_ned_m_s=vel, euler_rad=euler,
                        rates_frd_rad_s=est.rates_frd_rad_s + d_rates)
 
+    def _smoothed(self, est: StateEstimate, ref: Reference) -> Reference:
+        """The reference through x = r + sum_k c_k (r^(k) - x^(k)), c from (s + a)^4: the
+        error r - x decays without overshoot (a = ``ref_smooth_rad_s``), and a jump in a derivative
+        of r (the figure eight's lateral velocity step at 7 s, the climb's at 0 s) becomes a smooth
+        catch-up instead of a rate-command spike. Starts at the vehicle's position, velocity, yaw."""
+        r = np.vstack([ref.pos_ned_m.T, ref.yaw_rad[None, :]])  # (4 axes, 5 derivatives)
+        if self._ref_x is None:
+            self._ref_x = np.zeros((4, 4))
+            self._ref_x[:3, 0], self._ref_x[:3, 1] = est.pos_ned_m, est.vel_ned_m_s
+            self._ref_x[3, 0] = r[3, 0] - _wrap(r[3, 0] - est.euler_rad[2])
+            self._ref_t = ref.t_s
+        a = self.ref_smooth
+        c = np.array([a ** 4, 4 * a ** 3, 6 * a * a, 4 * a])
+        h_total = min(max(ref.t_s - self._ref_t, 0.0), 0.1)
+        self._ref_t = ref.t_s
+        n = max(1, int(math.ceil(h_total * a / 0.05)))
+        x = self._ref_x
+        for _ in range(n):  # semi-implicit Euler, a h <= 0.05
+            h = h_total / n
+            e = r[:, :4] - x
+            e[3, 0] = _wrap(e[3, 0])
+            x4 = r[:, 4] + e @ c
+            x[:, 3] += h * x4
+            x[:, 2] += h * x[:, 3]
+            x[:, 1] += h * x[:, 2]
+            x[:, 0] += h * x[:, 1]
+        e = r[:, :4] - x
+        e[3, 0] = _wrap(e[3, 0])
+        out = np.hstack([x, (r[:, 4] + e @ c)[:, None]])
+        return replace(ref, pos_ned_m=out[:3].T.copy(), yaw_rad=out[3].copy())
+
+    def _advanced(self, ref: Reference) -> Reference:
+        """The reference T ahead (Taylor series on its derivatives 0..4), to go with the state
+        predicted T ahead: otherwise the law steers the state at t + T to the reference at t, a
+        lag of T on every moving reference (measured: 5-8 cm on the figure eight's 1 m/s)."""
+        horizon = self.delay_s + self.measurement_delay_s
+        T, Ty = float(np.mean(horizon[:2])), float(horizon[2])
+        def shift(d, tau):
+            out = np.array(d, float, copy=True)
+            for k in range(len(d)):
+                acc, f = 0.0, 1.0
+                for j in range(k, len(d)):
+                    acc = acc + d[j] * f
+                    f *= tau / (j - k + 1)
+                out[k] = acc
+            return out
+        return replace(ref, pos_ned_m=shift(ref.pos_ned_m, T), yaw_rad=shift(ref.yaw_rad, Ty))
+
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
+        est = self._debiased(est)
+        if self.ref_smooth > 0.0:
+            ref = self._smoothed(est, ref)
+        if self.predict == "smith":
+            ref = self._advanced(ref)
         seen = self._predicted(est) if self.predict == "smith" and self._hist else est
         cmd = self.inner.update(seen, ref, dt_s)
         u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)
         if not np.all(np.isfinite(u_star)):
             return cmd
+        u_star = np.clip(u_star, -self.rate_max, self.rate_max)  # what the model sees is what is sent
         h = min(max(float(dt_s), 1e-4), 0.1)
         if self._started:  # slope limit (what the firmware's ATC_ACCEL_*_MAX would do, seen by the model)
             step = self.accel_max * h
@@ -240,6 +353,10 @@ class RateLoopController:
         if math.isfinite(cmd.thrust_per_mass_m_s2):
             self._thrust = float(cmd.thrust_per_mass_m_s2)
         return replace(cmd, rates_sp_frd_rad_s=sent)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _attitude_gains(profile, law: str):

@@ -1,0 +1,190 @@
+"""The rateloop wrapper's view of the state (heliflight/control/rateloop.py, part 3), offline and fast.
+
+Pins what the firmware hover showed (docs/identify.md, "Where the hover error came from"): the
+telemetry's steady velocity bias and the tail rotor's side force must not reach the wrapped law.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from heliflight.cli import main
+from heliflight.control.rateloop import RateLoopController
+from heliflight.profile import ProfileError, load_profile
+from heliflight.types import ControlCommand, Reference, StateEstimate
+
+G = 9.81
+ROLL_TRIM_RAD = 0.057  # the firmware's hover roll (tail rotor side force), measured
+REF = Reference(0.0, np.zeros((5, 3)), np.zeros(5))
+
+
+class Seen:
+    """A law that holds the hover thrust and remembers what it was handed."""
+
+    def __init__(self, thrust_m_s2: float):
+        self.thrust = thrust_m_s2
+        self.seen: list[StateEstimate] = []
+
+    def reset(self):
+        self.seen.clear()
+
+    def update(self, est, ref, dt):
+        self.seen.append(est)
+        return ControlCommand(np.zeros(4), np.zeros(4), np.zeros(3), self.thrust)
+
+
+def _fly(rl: RateLoopController, vel_ned_m_s, roll_rad: float, duration_s: float, dt_s: float = 0.01):
+    """Hover standing still (position constant) with the given telemetry velocity and roll."""
+    for k in range(int(duration_s / dt_s)):
+        est = StateEstimate(k * dt_s, np.array([1.0, -2.0, -5.0]), np.asarray(vel_ned_m_s, float),
+                            np.array([roll_rad, 0.0, 0.3]), np.zeros(3))
+        rl.update(est, REF, dt_s)
+
+
+def _wrapper(inner, **kw) -> RateLoopController:
+    return RateLoopController(inner, [1.02, 1.07, 1.0], [30.0, 22.4, 30.0], [0.25, 0.23, 0.7],
+                              [0.071, 0.095, 0.05], **kw)
+
+
+def test_velocity_bias_of_the_telemetry_is_removed():
+    """The firmware's LOCAL_POSITION_NED velocity reads (-0.013, +0.013) m/s while the position
+    stands still: the law is handed (0, 0) within 1 mm/s after 30 s (w_b 0.3 rad/s)."""
+    inner = Seen(-G)
+    rl = _wrapper(inner, predict="none", vel_bias_bw_rad_s=0.3)
+    _fly(rl, [-0.013, 0.013, 0.0], 0.0, 40.0)
+    assert np.abs(inner.seen[-1].vel_ned_m_s).max() < 1e-3
+    assert rl.vel_bias_ned_m_s[:2] == pytest.approx([-0.013, 0.013], abs=1e-3)
+    off = Seen(-G)
+    _fly(_wrapper(off, predict="none"), [-0.013, 0.013, 0.0], 0.0, 5.0)
+    assert off.seen[-1].vel_ned_m_s[1] == pytest.approx(0.013)  # off by default
+
+
+def test_prediction_does_not_read_the_trim_roll_as_lateral_acceleration():
+    """Hover at 3.3 deg roll, standing still: without the acceleration-bias term the Smith
+    prediction hands the law T * g * sin(roll) ~ 0.046 m/s of lateral velocity (a 4-5 cm
+    position offset through the BBS steady state); with it, < 3 mm/s after 5 s."""
+    thrust = -G / math.cos(ROLL_TRIM_RAD)
+    plain = Seen(thrust)
+    _fly(_wrapper(plain), [0.0, 0.0, 0.0], ROLL_TRIM_RAD, 5.0)
+    assert abs(plain.seen[-1].vel_ned_m_s[1]) > 0.04
+    inner = Seen(thrust)
+    rl = _wrapper(inner, acc_bias_tau_s=1.0)
+    _fly(rl, [0.0, 0.0, 0.0], ROLL_TRIM_RAD, 5.0)
+    assert np.abs(inner.seen[-1].vel_ned_m_s).max() < 3e-3
+    assert math.hypot(*rl.acc_bias_ned_m_s2[:2]) == pytest.approx(G * math.tan(ROLL_TRIM_RAD), abs=0.01)
+
+
+def test_shipped_firmware_profile_flies_the_rateloop_law_by_default():
+    p = load_profile("ardupilot_sitl_heli")
+    assert p.default_controller == "rateloop"
+    s = p.gains("rateloop")
+    assert s.vel_bias_bw_rad_s > 0 and s.acc_bias_tau_s > 0
+    assert load_profile("xcell60_wang2019").default_controller == "bbs-gpio"
+
+
+def test_default_controller_without_gains_is_one_line(tmp_path, capsys):
+    text = load_profile("xcell60_wang2019").source_path
+    src = open(text).read().replace("model: wang2019", "model: wang2019\ndefault_controller: rateloop", 1)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(src)
+    with pytest.raises(ProfileError, match="default_controller"):
+        load_profile(bad)
+    rc = main(["fly", "--profile", str(bad), "--connect", "tcp:127.0.0.1:9", "--mission", "hover"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "default_controller" in err[0]
+
+
+def test_reference_smoother_turns_the_velocity_step_into_a_catch_up():
+    """The figure eight's lateral velocity jumps by 1.05 m/s at 7 s: the law is handed a reference
+    whose position, velocity and acceleration are continuous, that needs at most ~3.5 m/s^2, and
+    that is back on the mission's within 1 cm 2.5 s later (a = 5 rad/s). On a smooth reference
+    started at the vehicle's state it is the reference itself."""
+    from heliflight.bridge.missions import make_mission
+
+    mission = make_mission("figure8", (0.0, 0.0, -5.0), 0.0)
+    inner = Seen(-G)
+    rl = _wrapper(inner, predict="none", ref_smooth_rad_s=5.0)
+    seen_refs = []
+
+    class Keep(Seen):
+        def update(self, est, ref, dt):
+            seen_refs.append(ref)
+            return super().update(est, ref, dt)
+
+    rl.inner = Keep(-G)
+    dt = 0.01
+    for k in range(int(12.0 / dt)):
+        t = 5.0 + k * dt
+        ref = mission.trajectory(t)
+        if k == 0:  # the vehicle is on the reference, moving with it
+            est = StateEstimate(t, ref.pos_ned_m[0].copy(), ref.pos_ned_m[1].copy(), np.zeros(3), np.zeros(3))
+        rl.update(replace_t(est, t), replace_t(ref, t), dt)
+    ts = 5.0 + dt * np.arange(len(seen_refs))
+    pos = np.array([r.pos_ned_m[0] for r in seen_refs])
+    vel = np.array([r.pos_ned_m[1] for r in seen_refs])
+    acc = np.array([r.pos_ned_m[2] for r in seen_refs])
+    raw = np.array([mission.trajectory(t).pos_ned_m[0] for t in ts])
+    before = ts < 7.0
+    # the smooth climb passes through (the smoother starts with the vehicle's zero acceleration: 4 mm)
+    assert np.abs(pos[before] - raw[before]).max() < 5e-3
+    assert np.abs(np.diff(vel, axis=0)).max() < 0.05 and np.abs(np.diff(acc, axis=0)).max() < 0.5  # no jumps
+    assert np.abs(acc[:, :2]).max() < 3.5
+    late = ts > 9.5
+    assert np.abs(pos[late] - raw[late]).max() < 0.01
+
+
+def replace_t(obj, t):
+    from dataclasses import replace
+    return replace(obj, t_s=t)
+
+
+def test_rate_command_limit_is_what_the_model_sees():
+    """A law asking 5 rad/s: the wrapper sends the limit (1.5 rad/s through 1/K), and its
+    prediction integrates 1.5 rad/s, not 5 (no wind-up of the predicted attitude)."""
+
+    class Ask(Seen):
+        def update(self, est, ref, dt):
+            self.seen.append(est)
+            return ControlCommand(np.zeros(4), np.zeros(4), np.array([5.0, -5.0, 0.0]), -G)
+
+    inner = Ask(-G)
+    rl = _wrapper(inner, rate_max_rad_s=(1.5, 1.5, 1.5))
+    sent = None
+    for k in range(300):
+        est = StateEstimate(k * 0.01, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+        sent = rl.update(est, REF, 0.01).rates_sp_frd_rad_s
+    assert sent[0] == pytest.approx(1.5 / 1.02, rel=1e-3) and sent[1] == pytest.approx(-1.5 / 1.07, rel=1e-3)
+    # predicted roll = int over the delay of the model's 1.5 rad/s
+    assert inner.seen[-1].euler_rad[0] == pytest.approx(1.5 * 0.071, rel=0.05)
+
+
+def _f8_on_our_sitl(profile_path, duration_s: float):
+    """Our SITL (lockstep, the firmware-like GUIDED rate loop, no noise) flying the figure eight in
+    rates output with the profile's default law; returns (FlightResult, 3-D RMS of est - ref)."""
+    from heliflight.commands.demo import fly_against_sitl
+
+    prof = load_profile(profile_path)
+    res, _ = fly_against_sitl(prof, output="rates", controller=prof.default_controller, lockstep=True,
+                              duration_s=duration_s, scenario="hover", mission="figure8",
+                              sim_kwargs={"rate_loop": "firmware"}, log=lambda s: None)
+    err = res.x[:, :3] - res.ref_pos_ned_m
+    return res, float(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
+
+
+def test_figure_eight_step_on_the_firmware_like_rate_loop(tmp_path):
+    """The failure of the firmware's figure eight, on our SITL: the climb's and the 7 s lateral
+    velocity step. The shipped wrapper (rate limit 1.5 rad/s + reference smoother) flies them with
+    roll rates <= 1.5 rad/s and roll <= 0.41 rad (measured 0.086 m 3-D RMS over 20 s); without both
+    the step drives the roll rate to 2.8 rad/s and the roll to 0.51 rad, at the envelope's edge
+    (3 rad/s, 0.6 rad), where the firmware's flights tripped."""
+    res, rms = _f8_on_our_sitl("ardupilot_sitl_heli", 20.0)
+    assert res.completed, res.failsafe
+    assert rms < 0.12
+    assert np.abs(res.x[:, 9]).max() < 1.7 and np.abs(res.x[:, 6]).max() < 0.45
+    src = open(load_profile("ardupilot_sitl_heli").source_path).read()
+    bare = tmp_path / "bare.yaml"
+    bare.write_text(src.replace("    rate_max_rad_s: [1.5, 1.5, 1.5]", "").replace("    ref_smooth_rad_s: 5.0", ""))
+    res, _ = _f8_on_our_sitl(bare, 20.0)
+    assert not res.completed or np.abs(res.x[:, 9]).max() > 2.4
