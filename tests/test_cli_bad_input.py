@@ -83,6 +83,8 @@ def test_sitl_numbers(capsys, argv, says):
     (["--rate", "nan"], "--rate"),
     (["--takeoff-alt", "nan"], "--takeoff-alt"),
     (["--realtime-priority", "0"], "--realtime-priority must be in [1, 99]"),
+    (["--loop-poll-us", "20000"], "--loop-poll-us must be in [0, one period"),
+    (["--loop-poll-us", "nan"], "--loop-poll-us must be in"),
     (["--realtime-priority", "100"], "--realtime-priority must be in [1, 99]"),
 ])
 def test_fly_flags(capsys, argv, says):

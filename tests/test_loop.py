@@ -164,3 +164,38 @@ def test_telemetry_driven_counts_overruns():
     assert s.stats.overruns == 1 and t == pytest.approx(0.026)  # at once, with the newest queued sample
     assert s._used == pytest.approx(0.021)
 
+
+
+def test_poll_window_sleeps_until_poll_s_before_the_sample_due_then_polls_to_the_tick():
+    """With ``poll_s`` the wait sleeps until poll_s before the sample due one period after the last
+    tick and polls (timeout 0) from then on; the ticks are the arrivals, as without it."""
+    from heliflight.bridge.loop import TelemetryDrivenScheduler
+
+    T, poll = 0.0025, 0.0008
+    arrivals = [0.0007 + k * T + (0.0003 if k % 3 == 0 else -0.0002) for k in range(20)]
+    clk = FakeClock(0.0)
+    tel = FakeTelemetry(clk, arrivals)
+    calls = []  # (now, timeout, last tick)
+    s = TelemetryDrivenScheduler(400.0, tel.sample_time, clk, poll_s=poll)
+
+    def service(timeout):
+        calls.append((clk.t, timeout, s._last_tick))
+        tel.service(timeout)
+        if timeout == 0.0:
+            clk.t += 1e-5  # a poll takes time
+
+    s.start()
+    ticks = []
+    while clk.t < arrivals[-1]:
+        ticks.append(s.wait_next(service))
+        clk.t += 0.0002
+    assert ticks == pytest.approx(arrivals[:len(ticks)], abs=3e-5)  # within the polls' own time
+    after_first = [c for c in calls if c[2] is not None]
+    assert sum(1 for c in after_first if c[1] == 0.0) >= len(ticks)  # every cycle polled for its sample
+    for now, timeout, last in after_first:
+        if timeout > 0.0:  # a sleep never reaches into the poll window
+            assert now + timeout <= last + T - poll + 1e-12
+        else:
+            assert now >= last + T - poll - 1e-12
+    with pytest.raises(ValueError):
+        TelemetryDrivenScheduler(400.0, tel.sample_time, clk, poll_s=-1.0)

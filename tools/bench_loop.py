@@ -70,11 +70,11 @@ def sitl_process(fifo_priority: int = 0):
             proc.wait(timeout=5)
 
 
-def _fly_external(profile, port: int, output: str, rate_hz: float, duration_s: float):
+def _fly_external(profile, port: int, output: str, rate_hz: float, duration_s: float, poll_s: float = 0.0):
     from heliflight.bridge import Bridge, BridgeConfig
 
     cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{port}", mission="hover", output=output, rate_hz=rate_hz,
-                       controller="bbs-gpio", arm=True, duration_s=duration_s, source="sitl")
+                       controller="bbs-gpio", arm=True, duration_s=duration_s, source="sitl", loop_poll_s=poll_s)
     return Bridge(profile, cfg, log=lambda s: None).run()
 
 
@@ -86,7 +86,7 @@ def _fixed_scheduler(rate_hz, sample_time, clock):
 
 
 def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry",
-          separate_sitl: bool = True, fifo_priority: int = 0) -> dict:
+          separate_sitl: bool = True, fifo_priority: int = 0, poll_s: float = 0.0) -> dict:
     from heliflight.commands.demo import fly_against_sitl
     from heliflight.profile import load_profile
 
@@ -96,7 +96,7 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
     with patch:
         if separate_sitl:
             with sitl_process(fifo_priority) as port:
-                res = _fly_external(profile, port, output, rate_hz, duration_s)
+                res = _fly_external(profile, port, output, rate_hz, duration_s, poll_s)
         else:
             res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s,
                                       mission="hover", scenario="hover", noise="none", latency_s=0.0,
@@ -106,6 +106,7 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
     out["scheduler"] = scheduler
     out["sitl"] = "process" if separate_sitl else "thread"
     out["realtime_priority"] = fifo_priority or None
+    out["poll_us"] = poll_s * 1e6 if separate_sitl else 0.0
     return out
 
 
@@ -119,13 +120,16 @@ def main(argv=None) -> int:
                    help="run the SITL in the bridge's process (as heliflight demo does), not its own")
     p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                    help="SCHED_FIFO priority N (1-99) for the bridge and the SITL process (default: none)")
+    p.add_argument("--poll-us", type=float, default=0.0, metavar="US",
+                   help="the bridge's --loop-poll-us (SITL in its own process; default 0: sleep)")
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE")
     a = p.parse_args(argv)
     if a.realtime_priority:
         from heliflight.realtime import set_fifo_priority
 
         set_fifo_priority(a.realtime_priority)
-    rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, a.realtime_priority) for r in a.rates]
+    rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, a.realtime_priority, a.poll_us * 1e-6)
+            for r in a.rates]
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
            f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
     out = sys.stderr if a.json == "-" else sys.stdout

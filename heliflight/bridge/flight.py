@@ -75,6 +75,7 @@ class BridgeConfig:
     source: str = "hardware"
     slew_full_travel_s: float = 0.2  # actuator slew limit: full travel in this time (servo speed class)
     input_delay_s: float = 0.0  # telemetry latency + actuator delay: observers pair inputs with measurements
+    loop_poll_s: float = 0.0  # real time: poll, not sleep, from this long before the sample due next
     signing_key: bytes | None = None  # MAVLink 2 signing (32-byte secret): sign all, accept only signed
 
 
@@ -312,7 +313,8 @@ class Bridge:
                                       cfg.lockstep_timeout_s, self.clock)
             f.last_tick_t = f.last_t
         else:
-            sched = TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock)
+            sched = TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock,
+                                             poll_s=cfg.loop_poll_s)
         self._t_commanding = True
         self.log(f"streaming {cfg.output} setpoints at {cfg.rate_hz:g} Hz{' (lockstep)' if cfg.lockstep else ''}; "
                  + ("switching to GUIDED" if f.target_mode == "GUIDED" else f"OFFBOARD after {cfg.px4_prestream_s:.1f} s"))

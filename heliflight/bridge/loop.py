@@ -108,23 +108,29 @@ class TelemetryDrivenScheduler:
       t the last tick (the caller then holds); without telemetry the deadlines continue on a
       grid of period T (the rate is kept, no drift, no catch-up burst).
     Before a tick the queue is drained (``service(0)`` while that brings newer samples), so the
-    law acts on the newest sample even after an overrun. A cycle whose wait starts more than a
+    law acts on the newest sample even after an overrun. ``poll_s`` > 0: from poll_s before the
+    sample due one period after the last tick until the tick, the wait polls (``service(0)``)
+    instead of sleeping: a core (a virtual CPU above all) woken from idle starts the cycle late
+    and cold. It costs that much CPU per period; the in-process SITL needs 0 (it shares the GIL). A cycle whose wait starts more than a
     period after the previous tick is an overrun. The telemetry-to-setpoint latency is the
     caller's (it appends to ``stats.latencies_s``).
     """
 
     def __init__(self, rate_hz: float, sample_time: Callable[[], float],
                  clock: Callable[[], float] = time.monotonic, min_spacing_fraction: float = 0.75,
-                 late_fraction: float = 0.5):
+                 late_fraction: float = 0.5, poll_s: float = 0.0):
         if not 0 < rate_hz <= 1000:
             raise ValueError(f"loop rate must be in (0, 1000] Hz, got {rate_hz}")
         if not (0.0 <= min_spacing_fraction <= 1.0 and 0.0 < late_fraction <= 1.0):
             raise ValueError("need 0 <= min_spacing_fraction <= 1 and 0 < late_fraction <= 1")
+        if not poll_s >= 0.0:
+            raise ValueError(f"poll_s must be >= 0 s, got {poll_s!r}")
         self.period_s = 1.0 / rate_hz
         self.sample_time = sample_time
         self.clock = clock
         self.min_spacing_s = min_spacing_fraction * self.period_s
         self.late_s = late_fraction * self.period_s
+        self.poll_s = float(poll_s)
         self.stats = LoopStats(rate_hz)
         self.late_ticks = 0
         """Ticks at the deadline, without a new sample."""
@@ -156,6 +162,14 @@ class TelemetryDrivenScheduler:
             newest = t
         return newest
 
+    def _wait_s(self, now: float) -> float:
+        """How long the next ``service`` may sleep: to the deadline, or, with ``poll_s``, to poll_s
+        before the sample due next, and not at all from then on."""
+        wait = max(self._deadline - now, 0.0)
+        if self.poll_s > 0.0 and self._last_tick is not None:
+            return max(0.0, min(wait, self._last_tick + self.period_s - self.poll_s - now))
+        return wait
+
     def wait_next(self, service: Callable[[float], object]) -> float:
         """Service I/O until the tick (see the class docstring); returns the tick time (clock)."""
         if not math.isfinite(self._deadline):
@@ -177,7 +191,7 @@ class TelemetryDrivenScheduler:
                 # the grid continues from the missed deadline; one late tick now, no catch-up burst
                 self._deadline += self.period_s * max(1.0, math.floor((now - self._deadline) / self.period_s) + 1.0)
                 break
-            service(max(self._deadline - now, 0.0))
+            service(self._wait_s(now))
             polled = True
             now = self.clock()
         if last is not None:

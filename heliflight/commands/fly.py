@@ -43,6 +43,9 @@ def register(sub) -> None:
     p.add_argument("--input-delay-ms", type=float, default=0.0,
                    help="known delay from a command to its effect in the telemetry (telemetry latency + servo "
                         "delay and lag, ms): the observers pair each measurement with the input acting then")
+    p.add_argument("--loop-poll-us", type=float, default=0.0, metavar="US",
+                   help="poll instead of sleeping from this long before the sample due next (us; default 0): "
+                        "a CPU woken from idle starts the cycle late; costs that much CPU per period")
     p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
                    help="run the bridge under SCHED_FIFO at priority N (1-99; Linux, needs root or "
                         "CAP_SYS_NICE / an rtprio limit), so other processes cannot delay a cycle")
@@ -101,6 +104,8 @@ def run(args) -> int:
         raise UserError(f"--rate must be in (0, 400] Hz, got {args.rate:g}")
     if args.controller is not None and args.controller not in FACTORIES:
         raise UserError(f"unknown controller '{args.controller}'; available: {sorted(FACTORIES)}")
+    if not 0.0 <= args.loop_poll_us <= 1e6 / args.rate:
+        raise UserError(f"--loop-poll-us must be in [0, one period = {1e6 / args.rate:g}] us, got {args.loop_poll_us:g}")
     if args.realtime_priority is not None and not 1 <= args.realtime_priority <= 99:
         raise UserError(f"--realtime-priority must be in [1, 99], got {args.realtime_priority}")
     if not 0.0 <= args.input_delay_ms < 500.0:
@@ -132,7 +137,7 @@ def run(args) -> int:
         baud=args.baud, record_path=args.record, arm=args.arm, takeoff_alt_m=args.takeoff_alt, lockstep=args.lockstep,
         duration_s=args.duration, yaw=args.yaw, fallback_mode=args.fallback,
         telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
-        input_delay_s=args.input_delay_ms * 1e-3, virtual_rc=args.virtual_rc, confirm_virtual_rc=args.confirm_virtual_rc,
+        input_delay_s=args.input_delay_ms * 1e-3, loop_poll_s=args.loop_poll_us * 1e-6, virtual_rc=args.virtual_rc, confirm_virtual_rc=args.confirm_virtual_rc,
         estimate_timeout_s=args.estimate_timeout, pilot_timeout_s=args.pilot_timeout, signing_key=key,
     )
     if args.realtime_priority is not None:  # before the link opens: refused here, nothing has been touched
