@@ -22,15 +22,20 @@ def set_fifo_priority(priority: int) -> None:
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
 
 
-@contextlib.contextmanager
-def collector_in_slack():
-    """Python's cyclic garbage collector off its allocation trigger for the block: start-up objects
-    are frozen out of it (``gc.freeze``), and the loop runs it itself with ``collect_if_due()``
-    after a cycle's setpoint has gone, so a collection never lands between a sample and its
-    setpoint. Re-enabled on exit (start-up's objects stay frozen: they live as long as the process)."""
-    was_enabled = gc.isenabled()
+def freeze_startup_objects() -> None:
+    """Collect once and move every object alive now out of the collector's reach (``gc.freeze``):
+    later collections scan only what the flight makes. Call it before the stream starts, while a
+    pause (tens of ms with compiled laws loaded) still costs nothing."""
     gc.collect()
     gc.freeze()
+
+
+@contextlib.contextmanager
+def collector_in_slack():
+    """Python's cyclic garbage collector off its allocation trigger for the block: the loop runs
+    it itself with ``collect_if_due()`` after a cycle's setpoint has gone, so a collection never
+    lands between a sample and its setpoint. Re-enabled on exit if it was enabled."""
+    was_enabled = gc.isenabled()
     gc.disable()
     try:
         yield

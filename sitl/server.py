@@ -21,7 +21,7 @@ from concurrent.futures import Future
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from heliflight.realtime import collect_if_due, collector_in_slack
+from heliflight.realtime import collect_if_due, collector_in_slack, freeze_startup_objects
 from sitl import params as sitl_params
 from sitl.autopilot import ACCEPTED, DENIED, FAILED, FORCE_DISARM_MAGIC, UNSUPPORTED
 from sitl.ftp import FtpServer
@@ -114,6 +114,7 @@ class Server:
     def run(self) -> None:
         self.running = True
         try:
+            freeze_startup_objects()
             with collector_in_slack():  # no collector pause between a step and its telemetry
                 while self.running:
                     self._iterate()

@@ -23,11 +23,11 @@ def test_no_automatic_collection_in_the_block_and_collect_if_due_catches_up():
             starts.append(info["generation"])
 
     t0 = gc.get_threshold()[0]
+    gc.collect()  # counts from zero
     gc.callbacks.append(cb)
     try:
         with collector_in_slack():
             assert not gc.isenabled()
-            starts.clear()  # (the block's own collect at entry)
             junk = [Node() for _ in range(3 * t0)]
             del junk
             assert starts == []  # far past the threshold, and no collection ran
@@ -49,10 +49,10 @@ def test_older_generations_are_collected_when_their_counts_are_due():
         if phase == "start":
             gens.append(info["generation"])
 
+    gc.collect()
     gc.callbacks.append(cb)
     try:
         with collector_in_slack():
-            gens.clear()
             for _ in range((t1 + 2) * (t2 + 2)):  # a gen-1 collection every t1 + 2 rounds
                 keep = [Node() for _ in range(t0 + 1)]
                 del keep

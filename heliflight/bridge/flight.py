@@ -26,7 +26,7 @@ from heliflight.bridge.missions import MissionError, check_envelope, make_missio
 from heliflight.bridge.output import Output
 from heliflight.bridge.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor, State
 from heliflight.bridge.session import BridgeError, LinkLost, Session
-from heliflight.realtime import collect_if_due, collector_in_slack
+from heliflight.realtime import collect_if_due, collector_in_slack, freeze_startup_objects
 from heliflight.types import DISTURBANCE_NAMES, INPUT_NAMES
 
 RECORD_FIELDS = (
@@ -289,6 +289,7 @@ class Bridge:
         """Stream setpoints, take over, fly the mission; returns (Decision, LoopStats) after hand-back."""
         cfg = self.cfg
         s = self.s
+        freeze_startup_objects()  # its pause lands before the stream, not in the first cycle
         mission = self._mission = self._make_mission()
         self.log(f"mission {mission.name}: {mission.duration_s:.1f} s from NED "
                  f"{[round(float(v), 2) for v in self.estimator.estimate().pos_ned_m]} m, within the envelope")
