@@ -53,6 +53,20 @@ def param(m, name: str, timeout_s: float = 2.0) -> float:
     return msg.param_value
 
 
+def param_list(m, timeout_s: float = 3.0) -> set[str]:
+    """PARAM_REQUEST_LIST, then the names of the PARAM_VALUEs until param_count of them (or a 0.5 s gap)."""
+    m.mav.param_request_list_send(1, 1)
+    names, t0 = set(), time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        pv = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if pv is None:
+            break
+        names.add(pv.param_id)
+        if len(names) == pv.param_count:
+            break
+    return names
+
+
 def set_param(m, name: str, value: float, timeout_s: float = 2.0) -> float:
     m.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
     msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=timeout_s,

@@ -3,7 +3,7 @@ import socket
 import threading
 import time
 
-from sitl_client import M, command, connect
+from sitl_client import M, command, connect, param_list
 
 from sitl.simulator import Simulator
 
@@ -59,16 +59,7 @@ def test_param_flood_starves_nothing():
         assert ratio > 0.95
         assert 45 < rate < 55 and max(gaps) < 0.2
         # the flooding link still gets complete parameter lists, paced
-        m.mav.param_request_list_send(1, 1)
-        names, t0 = set(), time.monotonic()
-        while time.monotonic() - t0 < 3:
-            pv = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-            if pv is None:
-                break
-            names.add(pv.param_id)
-            if len(names) == pv.param_count:
-                break
-        assert len(names) == len(sim.autopilot.params)
+        assert len(param_list(m, timeout_s=3.0)) == len(sim.autopilot.params)
         m.close()
 
 

@@ -3,7 +3,7 @@ import socket
 import time
 
 import pytest
-from sitl_client import (M, Lockstep, _stamp_ms, command, connect, drain, gcs_heartbeat, param, rates_setpoint, rc_override,
+from sitl_client import (M, Lockstep, _stamp_ms, command, connect, drain, gcs_heartbeat, param, param_list, rates_setpoint, rc_override,
                          set_param, wait_position)
 
 from sitl.ardupilot import HELIFLIGHT_SETUP
@@ -118,16 +118,7 @@ def test_request_data_stream_and_params_timesync():
                 n += 1
         assert 16 <= n / (sim.time_s - t0) <= 24
         # parameters: list, read, set (the offboard timeouts of the contract)
-        m.mav.param_request_list_send(1, 1)
-        names = set()
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 2:
-            pv = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-            if pv is None:
-                break
-            names.add(pv.param_id)
-            if len(names) == pv.param_count:
-                break
+        names = param_list(m, timeout_s=2.0)
         assert {"GUID_TIMEOUT", "GUID_OPTIONS", "FS_GCS_ENABLE", "SYSID_MYGCS"} <= names
         # as set up by heliflight (0.5 s, thrust is thrust); reads right behind a list, over the
         # per-link budget, are queued and answered in order (as the firmware does), not dropped
