@@ -188,3 +188,22 @@ def test_figure_eight_step_on_the_firmware_like_rate_loop(tmp_path):
     bare.write_text(src.replace("    rate_max_rad_s: [1.5, 1.5, 1.5]", "").replace("    ref_smooth_rad_s: 5.0", ""))
     res, _ = _f8_on_our_sitl(bare, 20.0)
     assert not res.completed or np.abs(res.x[:, 9]).max() > 2.4
+
+
+def test_wrapped_law_is_told_the_shaped_rate_loop():
+    """AFLC/AADRC lead their rate setpoint for a first-order loop (``rate_loop_tau_s``, the profile's
+    identified raw loop: delay + 2 zeta / wn). Inside the wrapper they drive the shaped, delay-free
+    loop wn^2 / (s^2 + 2 zeta_d wn s + wn^2): tau = 2 zeta_d / wn (plus the delay with no predictor),
+    so the delay is not compensated twice."""
+    from heliflight.control.registry import make_controller
+
+    p = load_profile("ardupilot_sitl_heli")
+    wn = np.array([30.0, 22.4, 30.0])
+    for law in ("aflc", "aadrc"):
+        inner = make_controller(law, p)
+        assert inner.rate_tau == pytest.approx([0.0877, 0.1152, 0.08])
+        _wrapper(inner)
+        assert inner.rate_tau == pytest.approx(2 * 0.7 / wn)
+        inner = make_controller(law, p)
+        _wrapper(inner, predict="none")
+        assert inner.rate_tau == pytest.approx(2 * 0.7 / wn + [0.071, 0.095, 0.05])

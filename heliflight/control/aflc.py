@@ -194,6 +194,12 @@ class AFLCController:
     def observer_status(self) -> ObserverStatus:
         return ObserverStatus(names=(), d_hat=np.zeros(0), d_hat_dot=np.zeros(0))
 
+    def set_rate_loop_tau(self, tau_s) -> None:
+        """The first-order time constant (s, per axis) of the rate loop this law's setpoints drive:
+        a wrapper that reshapes the loop (heliflight/control/rateloop.py) states the loop it leaves."""
+        self.rate_tau = np.asarray(tau_s, dtype=float)
+        self._rate_tau = self.rate_tau.tolist()
+
     # -- internals -----------------------------------------------------------------------
 
     def _rates_setpoint(self, rates_frd, omega_dot, h: float) -> np.ndarray:

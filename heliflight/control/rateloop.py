@@ -37,7 +37,13 @@ the law sends and sees of the rate loop, 3-6 on the state and reference it is ha
    smoother (``ref_smooth_rad_s``): a 4th-order filter with full feed-forward whose error decays
    as (s + a)^4, so the figure eight's velocity steps become a smooth catch-up instead of a
    saturating rate-command spike (the roll limit cycle and tilt trip measured on the firmware).
-The wrapped law is unchanged (composition). Bandwidth separation is checked at construction,
+7. The wrapped law's own rate-loop model: a law that leads its rate setpoint for a first-order
+   loop (AFLC and AADRC, ``rate_loop_tau_s``: the identified raw loop's delay + 2 zeta / wn) is
+   told the loop it drives inside the wrapper, the shaped one of 1. with its delay removed by 2.:
+   tau = 2 zeta_d / wn (the first-order equivalent of wn^2 / (s^2 + 2 zeta_d wn s + wn^2)), plus
+   the delay without the predictor. Otherwise the delay is compensated twice (measured on our
+   SITL's firmware-like loop: AADRC's x error 0.019 m against 0.0003 m, a lead of 1.8x on pitch).
+The wrapped law's control law is unchanged (composition). Bandwidth separation is checked at construction,
 conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
 law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
 margin of at least ``MIN_PHASE_MARGIN_DEG`` (``angle_loop_phase_margin_deg``). The firmware's loop
@@ -132,6 +138,8 @@ class RateLoopController:
         self.vel_bias_bw = float(vel_bias_bw_rad_s)
         self.acc_bias_tau_s = float(acc_bias_tau_s)
         self.measurement_delay_s = 0.0
+        if hasattr(inner, "set_rate_loop_tau"):  # 7. above: the law's lead is for the loop it now drives
+            inner.set_rate_loop_tau(2.0 * self.zeta_d / self.wn + (0.0 if predict == "smith" else self.delay_s))
         self.reset()
 
     @classmethod
@@ -318,7 +326,9 @@ class RateLoopController:
             ref = self._smoothed(est, ref)
         if self.predict == "smith":
             ref = self._advanced(ref)
-        seen = self._predicted(est) if self.predict == "smith" and self._hist else est
+        # predicted from the first step on (empty history: no rotation in flight yet), so the law's
+        # measurement does not jump by v T at its second step (a step an ESO differentiates)
+        seen = self._predicted(est) if self.predict == "smith" else est
         cmd = self.inner.update(seen, ref, dt_s)
         u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)
         if not np.all(np.isfinite(u_star)):
