@@ -25,6 +25,7 @@
 #   controllers.bbs-do.k_z, k_w, do_lambda[0] = 4.0, 5.0, 5.0: tuned after identify (base 2.6, 3.1, 2.1: the heave loop lost to ArduPilot in SIM_WIND turbulence; docs/identify.md)
 #   controllers.zouhuo.c_r = 2.0: tuned after identify (base 4.0: 1-2 Hz limit cycle on the firmware; docs/identify.md)
 #   controllers.ppc.k_zeta_1_s = [3.0, 3.0]: tuned after identify (base 6.0: rate commands chatter at the limit on the firmware; docs/identify.md)
+#   controllers.aadrc.eso_bandwidth_pos_rad_s, eso_bandwidth_yaw_rad_s = 10.0, 10.0: tuned after identify (base 50, 25: above 0.5 x the rate loop's wn, tilt failsafe at 0.9 s on the firmware; 10/10 hovers; docs/identify.md)
 #   physics.gravity_m_s2: from base xcell60_wang2019 (not identified)
 #   physics.inertia_kg_m2: from base xcell60_wang2019 (not identified)
 #   physics.a_matrix_1_s: from base xcell60_wang2019 (not identified)
@@ -99,8 +100,8 @@ controllers:
   aadrc:
     translation_poles_1_s: [-4.0, -4.0, -4.0, -4.0]
     yaw_poles_1_s: [-5.0, -5.0]
-    eso_bandwidth_pos_rad_s: 50.0
-    eso_bandwidth_yaw_rad_s: 25.0
+    eso_bandwidth_pos_rad_s: 10.0
+    eso_bandwidth_yaw_rad_s: 10.0
     eso_alpha: 0.5
     eso_delta_pos_m: 0.1
     eso_delta_yaw_rad: 0.02

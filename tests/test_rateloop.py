@@ -207,3 +207,54 @@ def test_wrapped_law_is_told_the_shaped_rate_loop():
         inner = make_controller(law, p)
         _wrapper(inner, predict="none")
         assert inner.rate_tau == pytest.approx(2 * 0.7 / wn + [0.071, 0.095, 0.05])
+
+
+def _aadrc_profile(tmp_path, eso_pos: float, eso_yaw: float):
+    """The shipped firmware profile with AADRC inside the wrapper and the given ESO bandwidths."""
+    src = open(load_profile("ardupilot_sitl_heli").source_path).read()
+    src = src.replace("    law: bbs-do", "    law: aadrc", 1)
+    src = src.replace("    eso_bandwidth_pos_rad_s: 10.0", f"    eso_bandwidth_pos_rad_s: {eso_pos}", 1)
+    src = src.replace("    eso_bandwidth_yaw_rad_s: 10.0", f"    eso_bandwidth_yaw_rad_s: {eso_yaw}", 1)
+    path = tmp_path / f"aadrc_{eso_pos:g}.yaml"
+    path.write_text(src)
+    return path
+
+
+def test_eso_bandwidth_separation_is_checked(tmp_path, capsys):
+    """AADRC's paper bandwidths (50 / 25 rad/s) sit above 0.5 x the identified loop's wn (pitch
+    22.4 rad/s: limit 11.2; yaw 30: 15): the wrapper refuses them in one line, exit 2."""
+    from heliflight.control.rateloop import max_eso_bandwidth
+    from heliflight.control.registry import make_controller
+
+    assert max_eso_bandwidth([29.98, 22.4, 30.0]) == pytest.approx((11.2, 15.0))
+    make_controller("rateloop", load_profile(_aadrc_profile(tmp_path, 10.0, 10.0)))  # the shipped values pass
+    bad = _aadrc_profile(tmp_path, 50.0, 25.0)
+    with pytest.raises(ProfileError, match="eso_bandwidth_pos_rad_s 50 .* lower it to <= 11.2"):
+        make_controller("rateloop", load_profile(bad))
+    rc = main(["fly", "--profile", str(bad), "--connect", "tcp:127.0.0.1:9", "--mission", "hover", "--output", "rates"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "eso_bandwidth_pos_rad_s" in err[0]
+
+
+def test_aadrc_hovers_the_firmware_like_loop_inside_the_wrapper(tmp_path, monkeypatch):
+    """Our SITL with the firmware-like GUIDED rate loop (lockstep, no noise), AADRC inside the
+    wrapper, 10 s hover: with the shipped ESO bandwidths (10 / 10 rad/s) it holds within 5 mm 3-D
+    RMS; at the paper's 50 / 25 rad/s (the check bypassed) it trips the tilt failsafe, as on the
+    firmware (docs/identify.md)."""
+    from heliflight.commands.demo import fly_against_sitl
+    from heliflight.control import rateloop
+
+    def hover(path):
+        prof = load_profile(path)
+        res, _ = fly_against_sitl(prof, output="rates", controller="rateloop", lockstep=True, duration_s=10.0,
+                                  scenario="hover", mission="hover", sim_kwargs={"rate_loop": "firmware"},
+                                  log=lambda s: None)
+        err = res.x[:, :3] - res.ref_pos_ned_m
+        return res, float(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
+
+    res, rms = hover(_aadrc_profile(tmp_path, 10.0, 10.0))
+    assert res.completed, res.failsafe
+    assert rms < 0.005
+    monkeypatch.setattr(rateloop, "ESO_SEPARATION", 10.0)
+    res, _ = hover(_aadrc_profile(tmp_path, 50.0, 25.0))
+    assert not res.completed and "tilt" in str(res.failsafe)

@@ -43,6 +43,14 @@ the law sends and sees of the rate loop, 3-6 on the state and reference it is ha
    tau = 2 zeta_d / wn (the first-order equivalent of wn^2 / (s^2 + 2 zeta_d wn s + wn^2)), plus
    the delay without the predictor. Otherwise the delay is compensated twice (measured on our
    SITL's firmware-like loop: AADRC's x error 0.019 m against 0.0003 m, a lead of 1.8x on pitch).
+8. Bandwidth separation of an extended state observer (AADRC's ``eso_bandwidth_pos_rad_s`` and
+   ``eso_bandwidth_yaw_rad_s``): the ESO reads whatever its law's model lacks as disturbance, and
+   the law models the shaped loop as the first-order lag of 7., which is wrong near wn. So the
+   ESO must stay below it: bandwidth <= ``ESO_SEPARATION`` wn (the slower of roll and pitch for
+   the position chains), checked at construction. Measured: on our SITL's firmware-like loop
+   (pitch wn 22.4 rad/s, no noise) 10-15 rad/s hover within 1.5 mm, 20-30 rad/s oscillate, 40 and
+   the paper's 50 diverge; on the firmware 50 trips the tilt failsafe at 0.9 s and 10 hovers
+   (docs/identify.md).
 The wrapped law's control law is unchanged (composition). Bandwidth separation is checked at construction,
 conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
 law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
@@ -67,6 +75,7 @@ from heliflight.types import ControlCommand, Reference, StateEstimate
 
 MIN_PHASE_MARGIN_DEG = 45.0
 PROFILE_PHASE_MARGIN_DEG = 60.0  # what `heliflight identify` designs k_r1 for
+ESO_SEPARATION = 0.5  # an ESO's bandwidth / the natural frequency of the loop its law takes as first order
 
 
 def zoh_second_order(gain: float, wn: float, zeta: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +103,13 @@ def angle_loop_phase_margin_deg(k_1_s: float, wn: float, zeta: float, delay_s: f
     if mag[i] >= 1.0:
         return -180.0
     return float(180.0 + np.degrees(np.unwrap(np.angle(L))[i]))
+
+
+def max_eso_bandwidth(wn_rad_s) -> tuple[float, float]:
+    """Largest (position, yaw) ESO bandwidth (rad/s) for a law flying the shaped loop of natural
+    frequencies ``wn_rad_s`` (roll, pitch, yaw): ``ESO_SEPARATION`` times the slowest axis each chain
+    goes through (8. above)."""
+    return ESO_SEPARATION * min(float(wn_rad_s[0]), float(wn_rad_s[1])), ESO_SEPARATION * float(wn_rad_s[2])
 
 
 def max_attitude_gain(wn: float, zeta: float, delay_s: float, pm_deg: float = PROFILE_PHASE_MARGIN_DEG) -> float:
@@ -153,6 +169,7 @@ class RateLoopController:
                    accel_max_rad_s2=s.accel_max_rad_s2, vel_bias_bw_rad_s=s.vel_bias_bw_rad_s,
                    acc_bias_tau_s=s.acc_bias_tau_s, rate_max_rad_s=s.rate_max_rad_s,
                    ref_smooth_rad_s=s.ref_smooth_rad_s)
+        _check_eso_bandwidth(profile, s.law, ctrl.wn)
         k_att = _attitude_gains(profile, s.law)
         for i, ax in enumerate(("roll", "pitch")):
             if k_att is None:
@@ -367,6 +384,22 @@ class RateLoopController:
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _check_eso_bandwidth(profile, law: str, wn_rad_s) -> None:
+    """8. above: the wrapped law's ESO bandwidths against ``max_eso_bandwidth`` (ProfileError)."""
+    try:
+        s = profile.gains(law)
+    except Exception:  # noqa: BLE001 - a law without gains of its own: nothing to check
+        return
+    limits = max_eso_bandwidth(wn_rad_s)
+    for key, lim in zip(("eso_bandwidth_pos_rad_s", "eso_bandwidth_yaw_rad_s"), limits):
+        bw = s.get(key) if hasattr(s, "get") else None
+        if bw is not None and float(bw) > lim:
+            from heliflight.profile import ProfileError
+            raise ProfileError(
+                f"{profile.source_path}: controllers.{law}.{key} {float(bw):g} rad/s is above {ESO_SEPARATION:g} x the "
+                f"identified rate loop's natural frequency (controllers.rateloop.wn_rad_s); lower it to <= {lim:.1f}")
 
 
 def _attitude_gains(profile, law: str):

@@ -120,7 +120,7 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
                     f.window_s, f.vaf_pct, round(float(err), 4),
                     _conf(_rel(err, getattr(f, key)) if key != "delay_s" else 0.0, f.vaf_pct))
             prov[-1]["validation_vaf_pct"] = None if vval is None else round(vval, 2)
-        from heliflight.control.rateloop import PROFILE_PHASE_MARGIN_DEG, max_attitude_gain
+        from heliflight.control.rateloop import ESO_SEPARATION, PROFILE_PHASE_MARGIN_DEG, max_attitude_gain, max_eso_bandwidth
 
         for law in ("bbs-do", "bbs-gpio"):  # bandwidth separation against the identified loop
             if law in ctrl and "k_r1" in ctrl[law]:
@@ -143,6 +143,12 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
                 ctrl[law]["rate_loop_tau_s"] = taus
                 prov.append({"key": f"controllers.{law}.rate_loop_tau_s", "value": taus, "status": "identified",
                              "derived_from": "controllers.rateloop: delay_s + 2 zeta / wn per axis"})
+        if "aadrc" in ctrl:  # the ESOs below the shaped loop (rateloop part 8)
+            for key, lim in zip(("eso_bandwidth_pos_rad_s", "eso_bandwidth_yaw_rad_s"), max_eso_bandwidth(rl["wn_rad_s"])):
+                if key in ctrl["aadrc"] and float(ctrl["aadrc"][key]) > lim:
+                    ctrl["aadrc"][key] = math.floor(lim)
+                    prov.append({"key": f"controllers.aadrc.{key}", "value": ctrl["aadrc"][key], "status": "derived",
+                                 "derived_from": f"<= {ESO_SEPARATION:g} x the identified rate loop's natural frequency"})
     touched = {p["key"].split("[")[0] for p in prov}
     for sect in (phys_key,):
         for k in (new.get(sect) or {}):
