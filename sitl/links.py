@@ -6,6 +6,7 @@ stream rates. Endpoints bind to loopback unless an address says otherwise.
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import os
@@ -113,6 +114,7 @@ class Link:
         self.closed = False
         self.bytes_dropped = 0
         self._pending = bytearray()
+        self._batch: bytearray | None = None
         self.signing: SigningState | None = None
         self.param_queue: list[str] = []  # PARAM_REQUEST_LIST in progress (a new request restarts it)
         self.param_reads: list[str] = []  # PARAM_REQUEST_READs over budget, answered first as it refills
@@ -175,7 +177,23 @@ class Link:
             return
         self.write(self.pack(msg))
 
+    @contextlib.contextmanager
+    def batched(self):
+        """What is sent inside goes out in one write at the end: one step's telemetry as one
+        segment, so the reader wakes once for it, not once per message (datagram links send each
+        message as its own datagram regardless)."""
+        self._batch = bytearray()
+        try:
+            yield self
+        finally:
+            data, self._batch = self._batch, None
+            if data:
+                self.write(bytes(data))
+
     def write(self, data: bytes) -> None:
+        if self._batch is not None:
+            self._batch += data
+            return
         if self._pending:
             if len(self._pending) + len(data) > MAX_PENDING_BYTES:
                 self.bytes_dropped += len(data)

@@ -4,6 +4,11 @@ One thread runs ``Server.run``: a select loop over every endpoint that decodes M
 pymavlink, drives the autopilot state machine and steps the engine.
 Pacing (SITL <-> bridge contract, item 3):
 - free run: simulation time follows the wall clock times ``speedup``;
+- free run, ``pacing="spin"`` (an autopilot on its own computer, for loop benchmarks): the server
+  never sleeps (it polls its endpoints, a core's worth of CPU), computes each step ``SPIN_LEAD_S``
+  ahead of its wall-clock instant and sends that step's telemetry at the instant, so the stream
+  is as regular as the clock, not as the step's Python cost, and a send to it wakes no sleeping
+  process on this computer. A setpoint arriving within the lead acts from the step after;
 - lockstep: each received setpoint message (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED,
   RC_CHANNELS_OVERRIDE, SET_ACTUATOR_CONTROL_TARGET, COMMAND_LONG DO_SET_ACTUATOR) is applied, then
   the simulation advances exactly ``lockstep_dt_s`` and sends ATTITUDE then LOCAL_POSITION_NED (the
@@ -34,13 +39,20 @@ LOCKSTEP_IDLE_S = 0.25
 SETPOINT_TYPES = {"SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED", "RC_CHANNELS_OVERRIDE",
                   "SET_ACTUATOR_CONTROL_TARGET"}
 MARKERS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+PACINGS = ("sleep", "spin")
+SPIN_LEAD_S = 0.0008
 
 
 class Server:
     def __init__(self, engine, listen=(), out=(), serial_pty: bool = False, lockstep: bool = False,
-                 lockstep_dt_s: float = 0.01, speedup: float = 1.0, signing_key: bytes | None = None):
+                 lockstep_dt_s: float = 0.01, speedup: float = 1.0, signing_key: bytes | None = None,
+                 pacing: str = "sleep"):
         if not speedup > 0 or not math.isfinite(speedup):
             raise ValueError(f"speedup must be a positive number, got {speedup}")
+        if pacing not in PACINGS:
+            raise ValueError(f"pacing must be one of {', '.join(PACINGS)}, got {pacing!r}")
+        if pacing == "spin" and lockstep:
+            raise ValueError("pacing 'spin' paces the wall clock: it does not go with lockstep")
         n_sub = lockstep_dt_s / engine.dt_s
         if lockstep and (n_sub < 1 or abs(n_sub - round(n_sub)) > 1e-6):
             raise ValueError(f"lockstep_dt_s ({lockstep_dt_s}) must be a multiple of the {engine.dt_s} s sim step")
@@ -51,6 +63,8 @@ class Server:
         self.lockstep = lockstep
         self.lockstep_steps = int(round(n_sub))
         self.speedup = float(speedup)
+        self.spin = pacing == "spin"
+        self._held = False  # spin: a step computed ahead whose telemetry waits for its instant
         self.listeners: list[TcpListener] = []
         self.links: list[Link] = []
         self.pty: PtyLink | None = None
@@ -137,7 +151,7 @@ class Server:
             if self._anchor is None:
                 self._anchor = (now, self.engine.t_us)
             due_us = self._anchor[1] + (now - self._anchor[0]) * self.speedup * 1e6
-            timeout = max(0.0, (self.engine.t_us + self.engine.dt_us - due_us) / (self.speedup * 1e6))
+            timeout = 0.0 if self.spin else max(0.0, (self.engine.t_us + self.engine.dt_us - due_us) / (self.speedup * 1e6))
         if any(link.param_queue or link.param_reads for link in self.links):
             timeout = min(timeout, 0.002)  # paced parameter lists keep flowing in lockstep idle too
         rlist = [self._wake_r, *self.listeners, *self.links]
@@ -181,19 +195,38 @@ class Server:
         if self._anchor is None:
             self._anchor = (now, self.engine.t_us)
         due_us = self._anchor[1] + (now - self._anchor[0]) * self.speedup * 1e6
+        if self.spin:
+            if self._held and self.engine.t_us <= due_us:
+                self._held = False
+                self._emit(send_markers=False)
+            lead_us = SPIN_LEAD_S * self.speedup * 1e6
+            if not self._held and self.engine.t_us + self.engine.dt_us <= due_us + lead_us:
+                self._compute()
+                self._held = True
+            if self.engine.t_us + self.engine.dt_us > due_us:
+                return  # on time (or one step ahead): no catch-up
         n = 0
         while self.engine.t_us + self.engine.dt_us <= due_us and n < 400:
+            if self._held:
+                self._held = False
+                self._emit(send_markers=False)
             self._step(send_markers=False)
             n += 1
         if n == 400:  # cannot keep up: re-anchor instead of bursting forever
             self._anchor = (time.monotonic(), self.engine.t_us)
 
-    def _step(self, send_markers: bool) -> None:
+    def _compute(self) -> None:
         self.engine.step()
         self.steps += 1
+
+    def _emit(self, send_markers: bool) -> None:
         self._emit_events()
         self._emit_mission_progress()
         self._emit_telemetry(skip_markers=send_markers)
+
+    def _step(self, send_markers: bool) -> None:
+        self._compute()
+        self._emit(send_markers)
 
     def _lockstep_advance(self) -> None:
         self._last_sp_wall = time.monotonic()
@@ -201,12 +234,14 @@ class Server:
             self._step(send_markers=True)
         self.lockstep_steps_done += 1
         if not self.drop_telemetry:
-            for mid in MARKERS:
-                msg = None
-                for link in self.links:
-                    msg = msg or self.tel.build(mid, link.mav)
-                    if msg is not None:
-                        link.send(msg)
+            markers: dict[int, object] = {}
+            for link in self.links:
+                with link.batched():  # ATTITUDE then the step-complete marker, in one write
+                    for mid in MARKERS:
+                        if markers.get(mid) is None:
+                            markers[mid] = self.tel.build(mid, link.mav)
+                        if markers[mid] is not None:
+                            link.send(markers[mid])
 
     # -- outgoing -----------------------------------------------------------------------------
 
@@ -214,17 +249,18 @@ class Server:
         t = self.engine.t_us
         built: dict[int, object] = {}
         for link in self.links:
-            for mid in link.streams.due(t):
-                if skip_markers and mid in MARKERS:
-                    continue
-                if mid == M.MAVLINK_MSG_ID_HEARTBEAT and not self.heartbeats:
-                    continue
-                if self.drop_telemetry and mid != M.MAVLINK_MSG_ID_HEARTBEAT:
-                    continue
-                if mid not in built:
-                    built[mid] = self.tel.build(mid, link.mav)
-                if built[mid] is not None:
-                    link.send(built[mid])
+            with link.batched():
+                for mid in link.streams.due(t):
+                    if skip_markers and mid in MARKERS:
+                        continue
+                    if mid == M.MAVLINK_MSG_ID_HEARTBEAT and not self.heartbeats:
+                        continue
+                    if self.drop_telemetry and mid != M.MAVLINK_MSG_ID_HEARTBEAT:
+                        continue
+                    if mid not in built:
+                        built[mid] = self.tel.build(mid, link.mav)
+                    if built[mid] is not None:
+                        link.send(built[mid])
 
     def _emit_mission_progress(self) -> None:
         """MISSION_ITEM_REACHED then MISSION_CURRENT to every link as AUTO passes items."""

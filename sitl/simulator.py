@@ -44,6 +44,7 @@ class Simulator:
         fs_dir: str | Path | None = None,
         rate_loop: str = "firmware",
         signing_key: bytes | None = None,
+        pacing: str = "sleep",
     ):
         if not isinstance(profile, AirframeProfile):
             profile = load_profile(profile)
@@ -54,7 +55,7 @@ class Simulator:
                            fs_dir=None if fs_dir is None else str(fs_dir), rate_loop=rate_loop)
         self.engine = Engine(profile, cfg)
         self.server = Server(self.engine, listen=tuple(listen), out=tuple(out), serial_pty=serial_pty,
-                             lockstep=lockstep, lockstep_dt_s=lockstep_dt_s, speedup=speedup,
+                             lockstep=lockstep, lockstep_dt_s=lockstep_dt_s, speedup=speedup, pacing=pacing,
                              signing_key=signing_key)
         self._thread: threading.Thread | None = None
 

@@ -65,6 +65,7 @@ def test_duplicate_servo_channels(capsys, files):
     (["--gusts", "-1"], "--gusts"),
     (["--lockstep-dt", "0"], "--lockstep-dt"),
     (["--speedup", "nan"], "--speedup"),
+    (["--pacing", "spin", "--lockstep"], "--pacing spin"),
     (["--listen", "tcp:127.0.0.1:99999"], "port 99999"),
 ])
 def test_sitl_numbers(capsys, argv, says):

@@ -3,6 +3,8 @@ import socket
 import threading
 import time
 
+import pytest
+
 from sitl_client import M, command, connect, param_list
 
 from sitl.simulator import Simulator
@@ -81,3 +83,35 @@ def test_data_stream_rates_capped():
         print(f"ATTITUDE at 65535 Hz requested: {rate:.0f} Hz")
         assert 300 < rate <= 401
         m.close()
+
+
+def test_spin_pacing_keeps_real_time_on_the_step_grid():
+    """pacing 'spin' (loop benchmarks): simulation time follows the wall clock, each step's telemetry
+    goes out once, stamped on the 2.5 ms step grid, and commands are still answered."""
+    with Simulator(flavour="ardupilot", noise="none", start="air", pacing="spin") as sim:
+        m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
+        m.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 2500, 0, 0, 0, 0, 0)
+        time.sleep(0.3)
+        while m.recv_match(blocking=False) is not None:
+            pass
+        stamps, walls = [], []
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 1.5:
+            msg = m.recv_match(type="ATTITUDE", blocking=True, timeout=0.2)
+            if msg is not None:
+                stamps.append(msg.time_boot_ms)
+                walls.append(time.monotonic())
+        sim_s, wall_s = (stamps[-1] - stamps[0]) * 1e-3, walls[-1] - walls[0]
+        steps = {b - a for a, b in zip(stamps, stamps[1:])}
+        print(f"spin pacing: {len(stamps)} ATTITUDE in {wall_s:.3f} s wall, {sim_s:.3f} s sim, spacings {sorted(steps)} ms")
+        assert abs(sim_s - wall_s) < 0.1 * wall_s
+        assert steps <= {2, 3}  # each step once, none skipped (2.5 ms in whole ms)
+        assert command(m, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
+        m.close()
+
+
+def test_spin_pacing_refuses_lockstep():
+    with pytest.raises(ValueError, match="lockstep"):
+        Simulator(flavour="ardupilot", lockstep=True, pacing="spin")
+    with pytest.raises(ValueError, match="pacing"):
+        Simulator(flavour="ardupilot", pacing="busy")

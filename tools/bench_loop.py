@@ -37,12 +37,15 @@ from unittest import mock
 ROOT = Path(__file__).resolve().parent.parent
 _SITL_MAIN = """
 import os, sys, time
+if os.environ.get("HELIFLIGHT_BENCH_CPU"):
+    os.sched_setaffinity(0, {int(os.environ["HELIFLIGHT_BENCH_CPU"])})
 if int(os.environ.get("HELIFLIGHT_BENCH_FIFO", "0")):
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(os.environ["HELIFLIGHT_BENCH_FIFO"])))
 from heliflight.profile import load_profile
 from sitl.simulator import Simulator
 with Simulator(load_profile("xcell60_wang2019"), flavour="ardupilot", listen=("tcp:127.0.0.1:0",), lockstep=False,
-               scenario="hover", seed=0, start="air", noise="none", latency_s=0.0, rate_loop="fast") as sim:
+               scenario="hover", seed=0, start="air", noise="none", latency_s=0.0, rate_loop="fast",
+               pacing=os.environ["HELIFLIGHT_BENCH_PACING"]) as sim:
     sim.set_param("GUID_OPTIONS", 8)
     print(sim.tcp_port, flush=True)
     sys.stdin.read()  # until the benchmark closes our stdin
@@ -50,10 +53,12 @@ with Simulator(load_profile("xcell60_wang2019"), flavour="ardupilot", listen=("t
 
 
 @contextlib.contextmanager
-def sitl_process(fifo_priority: int = 0):
-    """The built-in SITL in a child process on 127.0.0.1 (SCHED_FIFO if ``fifo_priority``); yields its TCP port."""
+def sitl_process(fifo_priority: int = 0, pacing: str = "spin", cpu: int | None = None):
+    """The built-in SITL in a child process on 127.0.0.1 (SCHED_FIFO if ``fifo_priority``; ``pacing``
+    of its free run, sitl/server.py; only on CPU ``cpu`` if given); yields its TCP port."""
     env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-               HELIFLIGHT_BENCH_FIFO=str(int(fifo_priority)))
+               HELIFLIGHT_BENCH_FIFO=str(int(fifo_priority)), HELIFLIGHT_BENCH_PACING=pacing,
+               HELIFLIGHT_BENCH_CPU="" if cpu is None else str(int(cpu)))
     proc = subprocess.Popen([sys.executable, "-c", _SITL_MAIN], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                             text=True, env=env, cwd=ROOT)
     try:
@@ -86,7 +91,8 @@ def _fixed_scheduler(rate_hz, sample_time, clock):
 
 
 def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "telemetry",
-          separate_sitl: bool = True, fifo_priority: int = 0, poll_s: float = 0.0) -> dict:
+          separate_sitl: bool = True, fifo_priority: int = 0, poll_s: float = 0.0, pacing: str = "spin",
+          sitl_cpu: int | None = None) -> dict:
     from heliflight.commands.demo import fly_against_sitl
     from heliflight.profile import load_profile
 
@@ -95,7 +101,7 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
              if scheduler == "fixed" else contextlib.nullcontext())
     with patch:
         if separate_sitl:
-            with sitl_process(fifo_priority) as port:
+            with sitl_process(fifo_priority, pacing, sitl_cpu) as port:
                 res = _fly_external(profile, port, output, rate_hz, duration_s, poll_s)
         else:
             res, _ = fly_against_sitl(profile, output=output, rate_hz=rate_hz, duration_s=duration_s,
@@ -107,6 +113,8 @@ def bench(rate_hz: float, duration_s: float, output: str, scheduler: str = "tele
     out["sitl"] = "process" if separate_sitl else "thread"
     out["realtime_priority"] = fifo_priority or None
     out["poll_us"] = poll_s * 1e6 if separate_sitl else 0.0
+    out["sitl_pacing"] = pacing if separate_sitl else "sleep"
+    out["sitl_cpu"] = sitl_cpu if separate_sitl else None
     return out
 
 
@@ -122,14 +130,29 @@ def main(argv=None) -> int:
                    help="SCHED_FIFO priority N (1-99) for the bridge and the SITL process (default: none)")
     p.add_argument("--poll-us", type=float, default=0.0, metavar="US",
                    help="the bridge's --loop-poll-us (SITL in its own process; default 0: sleep)")
+    p.add_argument("--sitl-pacing", choices=("spin", "sleep"), default="spin",
+                   help="the SITL process's free-run pacing: spin (default: polls, sends each step's telemetry on "
+                        "time, as an autopilot on its own computer) or sleep (as heliflight sitl by default)")
+    p.add_argument("--sitl-cpu", type=int, default=None, metavar="N",
+                   help="the SITL process only on CPU N and the bridge on the others (default with spin pacing on "
+                        "2+ CPUs: the last CPU; -1: no pinning). A spinning process a waking peer is placed "
+                        "behind (the scheduler wakes a socket's reader on its writer's CPU) stalls both")
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE")
     a = p.parse_args(argv)
     if a.realtime_priority:
         from heliflight.realtime import set_fifo_priority
 
         set_fifo_priority(a.realtime_priority)
-    rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, a.realtime_priority, a.poll_us * 1e-6)
-            for r in a.rates]
+    cpus = sorted(os.sched_getaffinity(0))
+    sitl_cpu = a.sitl_cpu
+    if sitl_cpu is None:
+        sitl_cpu = cpus[-1] if a.sitl_pacing == "spin" and len(cpus) >= 2 and not a.sitl_thread else -1
+    if sitl_cpu >= 0:
+        if sitl_cpu not in cpus or len(cpus) < 2:
+            p.error(f"--sitl-cpu {sitl_cpu}: need one of the CPUs {cpus} and at least one more for the bridge")
+        os.sched_setaffinity(0, set(cpus) - {sitl_cpu})
+    rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, a.realtime_priority, a.poll_us * 1e-6,
+                  a.sitl_pacing, None if sitl_cpu < 0 else sitl_cpu) for r in a.rates]
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
            f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
     out = sys.stderr if a.json == "-" else sys.stdout

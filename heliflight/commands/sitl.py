@@ -25,6 +25,10 @@ def register(sub) -> None:
     p.add_argument("--lockstep", action="store_true", help="advance time one step per received setpoint")
     p.add_argument("--lockstep-dt", type=float, default=0.01, metavar="S", help="lockstep step (s), default 0.01")
     p.add_argument("--speedup", type=float, default=1.0, help="wall-clock pacing factor (1 = real time)")
+    p.add_argument("--pacing", choices=("sleep", "spin"), default="sleep",
+                   help="free run: sleep between steps (default), or spin: poll, compute each step ahead and send "
+                        "its telemetry on time (a core of CPU; stands in for an autopilot on its own computer "
+                        "in loop benchmarks)")
     p.add_argument("--scenario", default="hover", help="disturbance/uncertainty scenario (heliflight.scenarios)")
     p.add_argument("--noise", choices=("default", "none", "gnss"), default="default",
                    help="estimator noise: default RTK-class 0.02 m, gnss 0.5 m, none")
@@ -72,13 +76,15 @@ def build(args):
 
         if os.path.exists(args.fs_dir) and not os.path.isdir(args.fs_dir):
             raise UserError(f"--fs-dir {args.fs_dir}: not a directory")
+    if args.pacing == "spin" and args.lockstep:
+        raise UserError("--pacing spin paces the wall clock: it does not go with --lockstep")
     check_inputs(args)
     key = signing_key_flag(args.signing_key)
     try:
         return Simulator(
             args.airframe, flavour=args.flavour, listen=args.listen or ["tcp:127.0.0.1:5760"], out=args.out,
             serial_pty=args.serial_pty, lockstep=args.lockstep, lockstep_dt_s=args.lockstep_dt,
-            speedup=args.speedup, scenario=args.scenario, noise=args.noise,
+            speedup=args.speedup, pacing=args.pacing, scenario=args.scenario, noise=args.noise,
             latency_s=None if args.latency_ms is None else args.latency_ms / 1000.0, seed=args.seed,
             home=tuple(args.home) if args.home else DEFAULT_HOME, start=args.start,
             wind_ned_m_s=(args.wind[0], args.wind[1], 0.0) if args.wind else None, gust_std_m_s=args.gusts,
