@@ -90,16 +90,9 @@ class Engine:
                 gust_std_m_s=cfg.gust_std_m_s if cfg.gust_std_m_s is not None else wp.gust_std_m_s,
                 gust_tau_s=wp.gust_tau_s, drag_area_m2=wp.drag_area_m2)
         self.wind = Wind(wp, cfg.dt_s, self.rng_wind)
-        self._wind_frd = [0.0, 0.0, 0.0]
-        base = self.scenario.disturbance
-        self._base_dist = base
-
-        def disturbance(t: float):
-            d = base(t)
-            f = self._wind_frd
-            return (d[0] + f[0], d[1] + f[1], d[2] + f[2], d[3], d[4], d[5])
-
-        self.plant = make_plant(profile, rng_plant, self.scenario.perturb_fraction, disturbance)
+        # the scenario's disturbance goes to the plant as it is (the VARIO's gust acts through its
+        # induced velocity, seed 002 eq. 7); the wind's drag is the plant's external force
+        self.plant = make_plant(profile, rng_plant, self.scenario.perturb_fraction, self.scenario.disturbance)
         self.amap = ActuatorMap.from_profile(profile)
         alloc = LinearAllocation.from_profile(profile)
         self.gains = ApGains.from_sitl(s, profile.envelope)
@@ -181,7 +174,7 @@ class Engine:
         rigid = self.rigid()
         if self.wind.p.active:
             self.wind.step()
-            self._wind_frd = self.wind.force_frd_n(rigid)
+            self.plant.external_force_frd_n = tuple(self.wind.force_frd_n(rigid))
         t = t_us * 1e-6
         x = rk4_step(self.plant, t, self.x, u_rotor, self.dt_s)
         self.x = self._ground_contact(x)

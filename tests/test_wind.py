@@ -48,10 +48,10 @@ def test_offline_force_is_the_sitl_force():
 @pytest.mark.parametrize("profile, scenario, t", [
     ("xcell60_wang2019", "wang2019", 29.0), ("xcell60_wang2019", "wang2019-nominal", 29.0),
     ("raptor90_zouhuo2016", "zouhuo-compare", 29.0), ("trex250_ppc", "trex-figure8", 29.0),
-    ("vario_martini2010", "martini-gust-0.5", 10.0)])  # before the gust (an inflow there, a force in the SITL)
+    ("vario_martini2010", "martini-gust-0.5", 10.0)])  # before the gust (an inflow, not a force)
 def test_external_force_enters_like_the_sitl_disturbance(profile, scenario, t):
-    """Every plant: external_force_frd_n = F moves the state as the SITL's Fd + F does (the engine
-    adds F to the scenario's disturbance), and F = 0 leaves it bit-identical."""
+    """Every plant: external_force_frd_n = F moves the state as adding F to the disturbance's
+    force Fd does, and F = 0 leaves it bit-identical."""
     prof = load_profile(profile)
     sc = make_scenario(scenario)
     f = (1.2, -0.7, 0.4)
@@ -73,6 +73,20 @@ def test_external_force_enters_like_the_sitl_disturbance(profile, scenario, t):
                                integrate_zoh(as_sitl, t, x0, u, 0.02, 0.002), rtol=0, atol=1e-12)
     np.testing.assert_allclose(forced(t, x0, u), as_sitl(t, x0, u), rtol=0, atol=1e-12)
     assert not np.allclose(forced(t, x0, u), plain(t, x0, u))
+
+
+def test_sitl_plant_gets_the_scenario_disturbance_as_offline():
+    """The SITL engine hands the scenario's disturbance to its plant unchanged (wind goes in as the
+    external force): inside seed 002's gust the VARIO's dynamics are the offline plant's, the gust
+    acting through the induced velocity (eq. 7), not as a force."""
+    prof = load_profile("vario_martini2010")
+    eng = Engine(prof, EngineConfig(scenario="martini-gust-0.5", start="air", noise="none"))
+    offline = make_plant(prof, None, 0.0, make_scenario("martini-gust-0.5").disturbance)
+    x0 = offline.initial_state(STATE)
+    u = [0.01, -0.005, 0.003, 0.002]
+    np.testing.assert_array_equal(eng.plant(29.0, x0, u), offline(29.0, x0, u))
+    no_gust = make_plant(prof, None, 0.0, None)
+    assert not np.allclose(eng.plant(29.0, x0, u), no_gust(29.0, x0, u))
 
 
 def test_zero_wind_is_no_wind_and_gusts_follow_the_seed():
