@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 from heliflight.frames import ned_from_zup
-from heliflight.trajectory import AccelerateThenCircle, Circle, ClimbingFigureEight, Hover, Trajectory
-from heliflight.trajectory_martini import MartiniTrajectory
+from heliflight.trajectory import (AccelerateThenCircle, Circle, ClimbingFigureEight, Hover, MartiniTrajectory,
+                                   Trajectory)
 from sitl.disturbance_scaling import ScaledDisturbance
 from sitl.disturbances import NoDisturbance, Wang2019Disturbance
 from sitl.gusts import InducedVelocityGust
