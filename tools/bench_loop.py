@@ -8,7 +8,13 @@ asserts: run it on an idle machine.
 
 The SITL runs in its own process (as the real autopilot is another computer), so the bridge has
 the interpreter to itself, with its fast rate loop (as ``heliflight demo`` flies rates output): this
-measures the loop, not a law against the firmware-like rate loop (docs/identify.md). ``--sitl-thread`` runs it in the bridge's process instead, as
+measures the loop, not a law against the firmware-like rate loop (docs/identify.md). By default
+that process stands in for an autopilot on its own computer: it spins (``--pacing spin``,
+sitl/server.py: its telemetry goes out on the clock, not after a Python step of varying cost) on a
+CPU of its own, the bridge on the others (``--sitl-cpu``). On one computer a sleeping SITL costs the
+bridge's setpoint write the wake-up of its process (measured here: 0.12 ms median on the write);
+a serial port or a network card does not. ``--sitl-pacing sleep --sitl-cpu -1`` measures the loop
+against the SITL as ``heliflight sitl`` runs by default. ``--sitl-thread`` runs it in the bridge's process instead, as
 ``heliflight demo`` does: the two then share the GIL (switch interval 0.5 ms), which alone can
 delay a cycle by that. ``--scheduler fixed`` swaps the bridge's ``TelemetryDrivenScheduler`` for
 the clock-grid ``FixedRateScheduler`` (the loop before the telemetry-driven one), for side-by-side
@@ -17,11 +23,13 @@ numbers. ``--realtime-priority N``: the bridge as ``heliflight fly --realtime-pr
 telemetry no other process on this computer delays.
 
     PYTHONPATH=. python tools/bench_loop.py [--rates 100 200 400] [--duration 10] [--output rates]
-        [--scheduler telemetry|fixed] [--sitl-thread] [--realtime-priority N] [--json [FILE]]
+        [--scheduler telemetry|fixed] [--sitl-thread] [--realtime-priority N] [--poll-us US]
+        [--sitl-pacing spin|sleep] [--sitl-cpu N] [--json [FILE]]
 
 ``--json`` (no FILE or ``-``: stdout, the table then goes to stderr) writes one object per rate
 with rate_hz, achieved_rate_hz, period_p50_ms, period_p99_ms, jitter_p50_ms, jitter_p99_ms,
-overruns, cycles, latency_p50_ms, latency_p99_ms, failsafe, scheduler, sitl, realtime_priority.
+overruns, cycles, latency_p50_ms, latency_p99_ms, failsafe, scheduler, sitl, realtime_priority,
+poll_us, sitl_pacing, sitl_cpu.
 """
 from __future__ import annotations
 
@@ -135,8 +143,8 @@ def main(argv=None) -> int:
                         "time, as an autopilot on its own computer) or sleep (as heliflight sitl by default)")
     p.add_argument("--sitl-cpu", type=int, default=None, metavar="N",
                    help="the SITL process only on CPU N and the bridge on the others (default with spin pacing on "
-                        "2+ CPUs: the last CPU; -1: no pinning). A spinning process a waking peer is placed "
-                        "behind (the scheduler wakes a socket's reader on its writer's CPU) stalls both")
+                        "2+ CPUs: the last CPU; -1: no pinning). Unpinned, the scheduler can wake the bridge on "
+                        "the spinning SITL's CPU (a socket's reader on its writer's), behind it")
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE")
     a = p.parse_args(argv)
     if a.realtime_priority:
