@@ -49,12 +49,18 @@ DATA_STREAMS = {
 
 
 class StreamTable:
-    """Per-link message intervals and due times, in simulation microseconds."""
+    """Per-link message intervals and due times, in simulation microseconds.
+
+    ArduPilot flavour: a new interval for a message that is streaming takes effect after the send
+    already scheduled, as the firmware's deferred-message buckets do (GCS_Common.cpp: the bucket
+    being waited for is sent before the next is chosen; measured on the 4.5.7 firmware: 4 Hz ->
+    200 Hz gives the next sample 210-230 ms later). PX4 flavour: at once."""
 
     def __init__(self, flavour: str):
         self.flavour = flavour
         self.interval_us: dict[int, int] = {}
         self.next_us: dict[int, int] = {}
+        self._after_scheduled = flavour == "ardupilot"
         for mid, hz in DEFAULT_RATES_HZ[flavour].items():
             self.set_rate(mid, hz, 0)
 
@@ -65,7 +71,9 @@ class StreamTable:
             return
         iv = max(int(round(1e6 / min(hz, MAX_RATE_HZ))), int(1e6 / MAX_RATE_HZ))
         self.interval_us[msg_id] = iv
-        self.next_us[msg_id] = now_us
+        scheduled = self.next_us.get(msg_id)
+        self.next_us[msg_id] = scheduled if self._after_scheduled and scheduled is not None and scheduled > now_us \
+            else now_us
 
     def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, else the interval."""

@@ -79,4 +79,4 @@ def test_no_servo_telemetry():
     srv = FakeServos()
     srv.next_sample = 1e9
     r = verify_actuator_path(srv.ops())
-    assert not r.ok and r.reason.startswith("no SERVO_OUTPUT_RAW within 1 s")
+    assert not r.ok and r.reason.startswith("no SERVO_OUTPUT_RAW within 1.5 s")

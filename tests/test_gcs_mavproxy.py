@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+import socket
 import shutil
 import subprocess
 import sys
@@ -21,6 +22,9 @@ from pathlib import Path
 import pytest
 
 from heliflight.analysis.metrics import compute_metrics
+from heliflight.bridge import Bridge, BridgeConfig
+from heliflight.profile import load_profile
+from heliflight.recorder import read_record
 from heliflight.analysis.readers import load_log
 from sitl.mission import ned_from_global
 from sitl.simulator import Simulator
@@ -36,9 +40,10 @@ HOME = (47.397742, 8.545594, 488.0)
 class MavProxy:
     """mavproxy.py as a child process: commands on stdin, output collected by a thread."""
 
-    def __init__(self, port: int, cwd: Path):
+    def __init__(self, port: int, cwd: Path, streamrate: int = 10, out: str | None = None):
         self.p = subprocess.Popen([sys.executable, MAVPROXY, f"--master=tcp:127.0.0.1:{port}",
-                                   f"--default-modules={MODULES}", "--streamrate=10"],
+                                   f"--default-modules={MODULES}", f"--streamrate={streamrate}"]
+                                  + ([f"--out={out}"] if out else []),
                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                   text=True, cwd=cwd)
         self.out = ""
@@ -173,3 +178,61 @@ def test_mavproxy_signing(tmp_path: Path):
             assert sim.server.signing.rejected["unsigned"] >= 1
         finally:
             mp.close()
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sk:
+        sk.bind(("127.0.0.1", 0))
+        return sk.getsockname()[1]
+
+
+def _fly_through(mp_out_port: int, record: Path, duration_s: float, on_takeover=None):
+    """The bridge on MAVProxy's --out (udpin), rates output, hover; ``on_takeover()`` once flying."""
+    lines: list[str] = []
+
+    def log(line: str) -> None:
+        lines.append(line)
+        if on_takeover is not None and "confirmed: flying" in line:
+            threading.Timer(1.0, on_takeover).start()
+
+    cfg = BridgeConfig(connect=f"udpin:127.0.0.1:{mp_out_port}", mission="hover", output="rates", rate_hz=50.0,
+                       duration_s=duration_s, source="sitl", record_path=str(record))
+    return Bridge(load_profile("xcell60_wang2019"), cfg, log=log).run(), lines
+
+
+def test_bridge_through_mavproxy(tmp_path: Path):
+    """A companion-computer set-up: MAVProxy on the autopilot, the bridge on its UDP output. With
+    ``--streamrate -1`` (MAVProxy leaves the stream rates alone) the bridge's 100 Hz telemetry holds (50 Hz loop)
+    and the flight completes."""
+    port = _free_udp_port()
+    with Simulator(flavour="ardupilot", noise="none", start="air", rate_loop="fast") as sim:
+        mp = MavProxy(sim.tcp_port, tmp_path, streamrate=-1, out=f"udp:127.0.0.1:{port}")
+        try:
+            mp.expect(r"Detected vehicle 1:1", 20)
+            res, lines = _fly_through(port, tmp_path / "r.hfr", 4.0)
+        finally:
+            mp.close()
+    assert res.completed, "\n".join(lines[-20:])
+    assert not any("fell behind" in ln for ln in lines)
+    assert res.loop["achieved_rate_hz"] > 45.0
+
+
+def test_mavproxy_stream_reset_in_flight_fails_safe_and_says_why(tmp_path: Path):
+    """MAVProxy's ``set streamrate 4`` (what it sends every 15 s by default) resets every stream on the
+    channel with REQUEST_DATA_STREAM. ArduPilot applies our asked-again rate only after the 4 Hz send
+    it has scheduled, so the telemetry gap outlasts the staleness limit: the bridge hands back in
+    LAND, and the record and log say which streams fell behind and what to do."""
+    port = _free_udp_port()
+    with Simulator(flavour="ardupilot", noise="none", start="air", rate_loop="fast") as sim:
+        mp = MavProxy(sim.tcp_port, tmp_path, streamrate=-1, out=f"udp:127.0.0.1:{port}")
+        try:
+            mp.expect(r"Detected vehicle 1:1", 20)
+            res, lines = _fly_through(port, tmp_path / "r.hfr", 6.0, on_takeover=lambda: mp.send("set streamrate 4"))
+        finally:
+            mp.close()
+    assert not res.completed and "telemetry stale" in (res.failsafe or ""), "\n".join(lines[-20:])
+    assert any("LAND confirmed" in ln for ln in lines)
+    said = [ln for ln in lines if "telemetry fell behind" in ln]
+    assert said and "ATTITUDE" in said[0] and "--streamrate -1" in said[0]
+    events = [e["message"] for e in read_record(str(tmp_path / "r.hfr")).events]
+    assert any(m.startswith("telemetry fell behind") for m in events)

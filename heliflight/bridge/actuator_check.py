@@ -65,9 +65,12 @@ def verify_actuator_path(ops: ActuatorOps, channel: int = 4, offset_us: int = 30
         return CheckResult(False, f"script not running: no '{READY_TEXT}' since boot (is SCR_ENABLE 1 and "
                                   "heliflight_act.lua in the scripts folder? run heliflight setup ... --apply)", channel)
     t0 = ops.clock()
-    first = _wait_sample(ops, -float("inf"), t0 + 1.0)
+    # a sample sent after the request: a stream that ran slower before reaches its new rate after
+    # the send it had scheduled (ArduPilot's deferred-message buckets, GCS_Common.cpp)
+    held_before = ops.latest_servo()
+    first = _wait_sample(ops, held_before[0] if held_before is not None else -float("inf"), t0 + 1.5)
     if first is None:
-        return CheckResult(False, "no SERVO_OUTPUT_RAW within 1 s: request it at the setpoint rate", channel)
+        return CheckResult(False, "no SERVO_OUTPUT_RAW within 1.5 s: request it at the setpoint rate", channel)
     base = int(first[1][channel - 1])
     target = base + offset_us if base + offset_us <= PWM_MAX_US - 100 else base - offset_us
     target = max(PWM_MIN_US, min(PWM_MAX_US, target))

@@ -20,6 +20,8 @@ from heliflight.bridge.virtual_rc import VirtualRC
 MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
                     5: "IN_PROGRESS", 6: "CANCELLED"}
 REASON_WAIT_S = 0.5  # STATUSTEXT reasons follow a refusal's COMMAND_ACK within this time
+STREAM_ASK_AGAIN_S = 0.25  # a kept stream that fell behind is asked again at most this often
+_TELEMETRY_NAMES = {Attitude: "ATTITUDE", AttitudeQuaternion: "ATTITUDE_QUATERNION", LocalPosition: "LOCAL_POSITION_NED"}
 
 
 class BridgeError(RuntimeError):
@@ -51,6 +53,12 @@ class Session:
         self.virtual_rc: VirtualRC | None = None
         self.disarmed_in_flight = False
         self._rejections_logged = 0
+        self.kept_streams_hz: dict[str, float] = {}
+        self.streams_asked_again = 0
+        self._tel_rx_s: dict[str, float] = {}
+        self._at_rate: set[str] = set()
+        self._streams_asked_s = -math.inf
+        self._streams_checked_s = -math.inf
 
     # -- log and events ------------------------------------------------------------------------
 
@@ -82,8 +90,16 @@ class Session:
                 self.virtual_rc.sent(now)
         except LinkError as exc:
             raise LinkLost(f"link lost: {exc}") from None
-        if msg is None:
-            return
+        if msg is not None:
+            self._dispatch(msg, now)
+        elif self.kept_streams_hz and now - self._streams_checked_s >= 0.005:  # all read: a gap is the link's
+            self._streams_checked_s = now
+            try:
+                self._keep_streams(now)
+            except LinkError as exc:
+                raise LinkLost(f"link lost: {exc}") from None
+
+    def _dispatch(self, msg, now: float) -> None:
         if isinstance(msg, (Attitude, AttitudeQuaternion, LocalPosition)):
             self._on_telemetry(msg, now)
         elif isinstance(msg, Heartbeat):
@@ -96,7 +112,40 @@ class Session:
             self.log(f"autopilot says: {msg.text}")
             self.event("statustext", msg.text, severity=msg.severity)
 
+    def keep_streams(self, rates_hz: dict[str, float]) -> None:
+        """Keep these telemetry streams at their rates (free run only): one that falls behind (no
+        sample for 3 intervals, 20 ms at least, once it has reached its rate) is asked again, at most every
+        STREAM_ASK_AGAIN_S. Another ground station on the link resets them: ArduPilot's
+        REQUEST_DATA_STREAM re-initialises every message interval of the stream
+        (GCS_Param.cpp handle_request_data_stream), which MAVProxy sends every 15 s at --streamrate
+        (default 4 Hz)."""
+        if not self.lockstep:
+            self.kept_streams_hz.update(rates_hz)
+
+    def _keep_streams(self, now: float) -> None:
+        if now - self._streams_asked_s < STREAM_ASK_AGAIN_S:
+            return
+        late = [(n, hz, now - self._tel_rx_s[n]) for n, hz in self.kept_streams_hz.items()
+                if n in self._at_rate and now - self._tel_rx_s[n] > max(3.0 / hz, 0.02)]
+        if not late:
+            return
+        self._streams_asked_s = now
+        for name, hz, _ in late:
+            self.link.request_message_interval(name, hz)  # its COMMAND_ACK is taken by pump as any other
+        self.streams_asked_again += 1
+        what = ", ".join(f"{n} (no sample for {gap * 1e3:.0f} ms, asked {hz:g} Hz)" for n, hz, gap in late)
+        msg = f"telemetry fell behind: {what}; asked again"
+        self.event("warning", msg, streams=[n for n, _, _ in late])
+        if self.streams_asked_again <= 3 or self.streams_asked_again % 20 == 0:
+            self.log(f"{msg} (another ground station on this link may reset stream rates with REQUEST_DATA_STREAM, "
+                     f"e.g. MAVProxy every 15 s: start it with --streamrate -1)")
+
     def _on_telemetry(self, msg, now: float) -> None:
+        name = _TELEMETRY_NAMES[type(msg)]
+        hz = self.kept_streams_hz.get(name)
+        if hz is not None and name not in self._at_rate and now - self._tel_rx_s.get(name, -math.inf) < 2.0 / hz:
+            self._at_rate.add(name)  # kept from its first samples at the asked rate on
+        self._tel_rx_s[name] = now
         est = self.estimator
         why = {Attitude: est.on_attitude, AttitudeQuaternion: est.on_attitude_quaternion,
                LocalPosition: est.on_local_position}[type(msg)](msg, now)

@@ -57,7 +57,9 @@ def connect(s: Session, cfg) -> ModuleType:
 
 
 def wait_estimate(s: Session, cfg, ap: ModuleType, rate_hz: float) -> None:
-    s.request_streams({"ATTITUDE": rate_hz, "LOCAL_POSITION_NED": rate_hz}, cfg.step_timeout_s)
+    streams = {"ATTITUDE": rate_hz, "LOCAL_POSITION_NED": rate_hz}
+    s.request_streams(streams, cfg.step_timeout_s)
+    s.keep_streams(streams)
     s.request_streams(ap.STATUS_STREAMS_HZ, cfg.step_timeout_s, optional=True)
     t_req = s.clock()
 
@@ -83,7 +85,9 @@ def verify_rates(s: Session, cfg, rate_hz: float) -> None:
         achieved = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 and ts[-1] > ts[0] else 0.0
         if achieved < 0.8 * rate_hz:
             raise BridgeError(f"{label} arrives at {achieved:.1f} Hz, requested {rate_hz:g} Hz (need >= 80 %): "
-                              f"link too slow or autopilot ignores SET_MESSAGE_INTERVAL; lower --rate")
+                              f"link too slow, the autopilot ignores SET_MESSAGE_INTERVAL, or another ground station "
+                              f"keeps resetting the stream rates (REQUEST_DATA_STREAM; MAVProxy: --streamrate -1); "
+                              f"lower --rate")
         s.log(f"{label}: {achieved:.1f} Hz (requested {rate_hz:g} Hz)")
 
 
