@@ -84,6 +84,10 @@ def test_ardupilot_lua_actuator_path(sitl_factory):
     assert command(m, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 10000) == 0
     lock = Lockstep(m, collect={"SERVO_OUTPUT_RAW"})
     hold = lambda: position_setpoint(m, 0.0, 0.0, -5.0)  # noqa: E731
+    for _ in range(60):  # the 2 Hz stream takes the new rate after the send it had scheduled
+        lock.step(hold)
+        if lock.seen:
+            break
     for _ in range(3):
         lock.step(hold)
     # RC override on 1-4 is stick input (ignored in GUIDED), never servo output
