@@ -234,6 +234,7 @@ def test_mavproxy_stream_reset_in_flight_fails_safe_and_says_why(tmp_path: Path)
         finally:
             mp.close()
     assert not res.completed and "telemetry stale" in (res.failsafe or ""), "\n".join(lines[-20:])
+    assert "fell behind and were asked again" in res.failsafe and "--streamrate -1" in res.failsafe
     assert any("LAND confirmed" in ln for ln in lines)
     said = [ln for ln in lines if "telemetry fell behind" in ln]
     assert said and "ATTITUDE" in said[0] and "--streamrate -1" in said[0]

@@ -375,7 +375,7 @@ class Bridge:
             self._handshake(f, t_tel, now)
         violation = self.envelope.violation(est) if f.active and new else None
         d = self.monitor.evaluate(CycleInputs(now, self.estimator.age_s(now), hb_age, s.mode_is(f.target_mode),
-                                              s.ap_mode, new, violation, t_tel, s.ap_armed))
+                                              s.ap_mode, new, violation, t_tel, s.ap_armed, s.stream_note(now)))
         if d.action in (Action.STOP, Action.FAILSAFE):
             return d
         period = now - f.prev_tick if f.prev_tick is not None else math.nan

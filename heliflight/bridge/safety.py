@@ -138,6 +138,7 @@ class CycleInputs:
     envelope_violation: str | None = None
     telemetry_time_s: float = 0.0  # the sample's own time: envelope persistence is measured in it
     armed: bool = True  # HEARTBEAT's armed flag
+    telemetry_note: str | None = None  # what the session saw of the streams (why telemetry may be stale)
 
 
 @dataclass
@@ -177,7 +178,8 @@ class FailsafeMonitor:
                                               f"(limit {self.heartbeat_timeout_s:.2f} s)")
         if c.telemetry_age_s > self.telemetry_timeout_s:
             return self.trip(Action.FAILSAFE, f"telemetry stale for {c.telemetry_age_s * 1e3:.0f} ms "
-                                              f"(limit {self.telemetry_timeout_s * 1e3:.0f} ms)")
+                                              f"(limit {self.telemetry_timeout_s * 1e3:.0f} ms)"
+                                              + (f"; {c.telemetry_note}" if c.telemetry_note else ""))
         if c.envelope_violation:
             if self._outside_since_s is None:
                 self._outside_since_s = c.telemetry_time_s

@@ -57,6 +57,7 @@ class Session:
         self.streams_asked_again = 0
         self._tel_rx_s: dict[str, float] = {}
         self._at_rate: set[str] = set()
+        self._fell_behind: tuple[float, list[str]] | None = None
         self._streams_asked_s = -math.inf
         self._streams_checked_s = -math.inf
 
@@ -133,12 +134,20 @@ class Session:
         for name, hz, _ in late:
             self.link.request_message_interval(name, hz)  # its COMMAND_ACK is taken by pump as any other
         self.streams_asked_again += 1
+        self._fell_behind = (now, [n for n, _, _ in late])
         what = ", ".join(f"{n} (no sample for {gap * 1e3:.0f} ms, asked {hz:g} Hz)" for n, hz, gap in late)
         msg = f"telemetry fell behind: {what}; asked again"
         self.event("warning", msg, streams=[n for n, _, _ in late])
         if self.streams_asked_again <= 3 or self.streams_asked_again % 20 == 0:
             self.log(f"{msg} (another ground station on this link may reset stream rates with REQUEST_DATA_STREAM, "
                      f"e.g. MAVProxy every 15 s: start it with --streamrate -1)")
+
+    def stream_note(self, now: float, within_s: float = 1.0) -> str | None:
+        """Why telemetry may be stale: kept streams fell behind within ``within_s`` (None if not)."""
+        if self._fell_behind is None or now - self._fell_behind[0] > within_s:
+            return None
+        return (f"{' and '.join(self._fell_behind[1])} fell behind and were asked again: another ground station "
+                f"on this link may reset the stream rates (REQUEST_DATA_STREAM; MAVProxy: --streamrate -1)")
 
     def _on_telemetry(self, msg, now: float) -> None:
         name = _TELEMETRY_NAMES[type(msg)]
