@@ -60,12 +60,13 @@ def run(args) -> int:
             raise UserError(str(exc)) from None
         if log.problem:
             print(f"identify: {log.recovered_message()}", file=sys.stderr)
-        data.append(extract(log, amap))
+        data.append(extract(log, amap, args.output))
     ident = identify_logs(data, output=args.output, axes=axes, order=args.order)
     found = [a for a, r in ident.axes.items() if r.fit is not None]
     if not found and not (ident.heave and ident.heave.fit) and not (ident.angular and ident.angular.fit):
         why = "; ".join(filter(None, [r.problem for r in ident.axes.values()]
-                               + [ident.heave.problem if ident.heave else None]))
+                               + [ident.heave.problem if ident.heave else None]
+                               + [ident.angular.problem if ident.angular else None]))
         raise UserError(f"nothing could be identified from {', '.join(args.logs)}: {why}")
     new, prov = build_profile(ident, base_raw, base.name, name=args.name or out.stem, mass_kg=args.mass_kg)
     cmdline = "heliflight identify " + " ".join(shlex.quote(a) for a in _argv(args))
@@ -92,8 +93,23 @@ def run(args) -> int:
                            if h else f"not identified ({ident.heave.problem})"))
     if ident.angular is not None:
         a = ident.angular.fit
-        print("A, B: " + (f"VAF {', '.join(f'{v:.1f}' for v in a.vaf_pct)} %" if a else
-                          f"not identified ({ident.angular.problem})"))
+        if a is None:
+            print(f"A, B: not identified ({ident.angular.problem})")
+        for axis, r in ident.angular.axes.items() if a is not None else ():
+            f = r.fit
+            if f is None:
+                print(f"{axis:5s} servo -> rate: not identified ({r.problem})")
+                continue
+            vv = r.validation_vaf_pct
+            print(f"{axis:5s} servo -> rate: K {f.gain:.2f} rad/s per rad  wn {f.wn_rad_s:.1f} rad/s  zeta {f.zeta:.3f}  "
+                  f"delay {1000 * f.delay_s:.0f} ms  VAF {f.vaf_pct:.1f} %"
+                  + (f"  validation VAF {vv:.1f} % ({len(r.validations)} manoeuvres)" if vv is not None else
+                     "  (no other manoeuvre to validate on)"))
+        if a is not None:
+            fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
+            print(f"A, B (eq. 6, first-order equivalent): A diag [{', '.join(map(fmt, a.a_diag_1_s()))}] 1/s, "
+                  f"B [{', '.join(map(fmt, a.b_1_s2()))}] 1/s^2 (p<-dlat, q<-dlon, r<-dped); "
+                  f"servo delay {1000 * a.delay_s():.0f} ms")
     print(f"wrote {out} and {side}")
     if args.report:
         from heliflight.identify.report import write_report

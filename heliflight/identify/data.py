@@ -6,6 +6,9 @@ Sources per format (the readers of ``heliflight.analysis`` are used unchanged):
   servo level ``cmd.u_rad.*``.
 - ArduPilot DataFlash: GUIA RollRt/PitchRt/YawRt (deg/s, the GUIDED body-rate target as received)
   vs IMU[0] GyrX/Y/Z (rad/s); collective GUIA Thrust (GUID_OPTIONS bit 3: collective 0..1); XKF1 VD.
+  Servo level: RCOU C<n> (PWM of the profile's four channels, 10 Hz: Copter.cpp
+  ten_hz_logging_loop) through the profile's mixing inverse (``ActuatorMap.unmix_pwm``) to U,
+  against IMU[0] gyro on its own time base; the collective of U is then the collective.
 - MAVLink tlog: SET_ATTITUDE_TARGET (as sent) vs ATTITUDE roll/pitch/yawspeed; LOCAL_POSITION_NED vz.
 - PX4 ULog: vehicle_rates_setpoint vs vehicle_angular_velocity; vehicle_local_position vz.
 """
@@ -50,7 +53,7 @@ class IdentData:
     collective01: Channel | None = None  # commanded collective 0..1
     vel_d_m_s: Channel | None = None  # NED vertical velocity
     servo_u_rad: Channel | None = None  # N x 4 applied [dcol, dlon, dlat, dped] (servo level)
-    servo_rates_rad_s: Channel | None = None  # N x 3 body rates on the servo-level time base
+    servo_rates_rad_s: Channel | None = None  # N x 3 body rates (a record: the servo time base)
     schedule: dict | None = None  # axis -> [Manoeuvre] of an identify mission's known excitation
 
 
@@ -62,8 +65,10 @@ def _has(series, names) -> bool:
     return series is not None and len(series) > 1 and all(n in series.cols for n in names)
 
 
-def extract(log: LogData, amap=None) -> IdentData:
-    """Identification signals of ``log``; ``amap`` (ActuatorMap) maps a record's dcol to 0..1."""
+def extract(log: LogData, amap=None, output: str = "rates") -> IdentData:
+    """Identification signals of ``log``; ``amap`` (ActuatorMap) maps a record's dcol to 0..1 and a
+    DataFlash log's servo PWM to U. ``output`` actuators: a DataFlash log's collective is its
+    servos' (the profile's collective 0..1), not GUIA Thrust (the firmware's own normalisation)."""
     S = log.series.get
     if log.format == "record":
         c = S("cycle")
@@ -94,7 +99,19 @@ def extract(log: LogData, amap=None) -> IdentData:
         if _has(xkf, ["VD"]):
             first = xkf.cols["C"] == np.nanmin(xkf.cols["C"]) if "C" in xkf.cols else np.ones(len(xkf), bool)
             vz = Channel.of(xkf.t_s[first], xkf.cols["VD"][first])
-        return IdentData(log.label, cmd, meas, col, vz)
+        servo = None
+        rc = S("RCOU")
+        if amap is not None and _has(rc, [f"C{ch}" for ch in amap.channels]):
+            pwm = _cols(rc, [f"C{ch}" for ch in amap.channels])
+            live = np.all(pwm > 0, axis=1)  # 0: the channel had no output yet
+            u = np.array([amap.unmix_pwm(dict(zip(amap.channels, row))) for row in pwm[live]])
+            servo = _upsampled(Channel.of(rc.t_s[live], u)) if len(u) > 1 else None
+        if servo is not None and output == "actuators":
+            keep = np.ones(len(servo.t_s), bool)
+            if cmd is not None:  # the collective excitation of a rates flight, not take-off and landing
+                keep = (servo.t_s >= cmd.t_s[0]) & (servo.t_s <= cmd.t_s[-1])
+            col = Channel.of(servo.t_s[keep], [amap.thrust01_from_dcol(v) for v in servo.values[keep, 0]])
+        return IdentData(log.label, cmd, meas, col, vz, servo, meas)
     if log.format == "tlog":
         sp, att, lp = S("SET_ATTITUDE_TARGET"), S("ATTITUDE"), S("LOCAL_POSITION_NED")
         names = ["body_roll_rate", "body_pitch_rate", "body_yaw_rate"]
@@ -113,6 +130,15 @@ def extract(log: LogData, amap=None) -> IdentData:
         vz = Channel.of(lp.t_s, lp.cols["vz"]) if _has(lp, ["vz"]) else None
         return IdentData(log.label, cmd, meas, col, vz)
     return IdentData(log.label)
+
+
+def _upsampled(ch: Channel | None, dt_s: float = 0.0025) -> Channel | None:
+    """A sampled continuous signal (RCOU: every 100 ms of a 400 Hz output) on a ``dt_s`` grid by
+    linear interpolation: held, a 10 Hz sample would read as 50 ms more delay on average."""
+    if ch is None:
+        return None
+    t = np.arange(ch.t_s[0], ch.t_s[-1], dt_s)
+    return Channel(t, np.column_stack([np.interp(t, ch.t_s, ch.values[:, k]) for k in range(ch.values.shape[1])]))
 
 
 def _schedule(mission: str, pre_s: float = 0.5, post_s: float = 1.5) -> dict | None:

@@ -137,7 +137,8 @@ def _profile_stderr(d: np.ndarray, sse: np.ndarray, dof: int) -> float:
 
 def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 2,
                   window_s: tuple[float, float] | None = None, max_delay_s: float = 0.3,
-                  grid_dt_s: float = GRID_DT_S) -> RateLoopFit:
+                  grid_dt_s: float = GRID_DT_S, gain_bounds: tuple[float, float] = (0.05, 20.0),
+                  gain0: float = 1.0, bias_bound: float = 10.0) -> RateLoopFit:
     """Fit the closed rate loop of one axis from commanded vs measured body rate (rad/s).
 
     The delay is searched on a grid (10 ms, then 1 ms around the best) because the cost is not
@@ -158,9 +159,10 @@ def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 
         raise ValueError(f"axis {axis or '?'}: not enough excitation to fit a rate loop "
                          f"({len(t_meas_s)} samples, command range {np.ptp(cmd) if len(cmd) else 0:.3g})")
     names = ["gain", "tau_s", "bias"] if order == 1 else ["gain", "wn_rad_s", "zeta", "bias"]
-    x0 = [1.0, 0.1, 0.0] if order == 1 else [1.0, 15.0, 0.5, 0.0]
-    lo = [0.05, 0.002, -10.0] if order == 1 else [0.05, 1.0, 0.05, -10.0]
-    hi = [20.0, 5.0, 10.0] if order == 1 else [20.0, 200.0, 3.0, 10.0]
+    x0 = [gain0, 0.1, 0.0] if order == 1 else [gain0, 15.0, 0.5, 0.0]
+    bb = bias_bound
+    lo = [gain_bounds[0], 0.002, -bb] if order == 1 else [gain_bounds[0], 1.0, 0.05, -bb]
+    hi = [gain_bounds[1], 5.0, bb] if order == 1 else [gain_bounds[1], 200.0, 3.0, bb]
 
     def model(x, delay):
         if order == 1:
@@ -174,7 +176,7 @@ def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 
                              x_scale="jac", max_nfev=200)
 
     # two starts (well damped; ringing near 5 Hz, as ArduPilot's heli loops) against local optima
-    starts = [x0] if order == 1 else [x0, [1.0, 30.0, 0.25, 0.0]]
+    starts = [x0] if order == 1 else [x0, [gain0, 30.0, 0.25, 0.0]]
     best = None
     for start in starts:
         prev = None
@@ -333,3 +335,68 @@ def fit_angular(t_s, rates_rad_s, u_rad, *, delay_s: float = 0.0,
         c[i] = theta[k]
         vafs.append(vaf_pct(y, X @ theta))
     return AngularFit(a, b, c, tuple(vafs), ea, eb, (float(t[0]), float(t[-1])), int(ok.sum()))
+
+
+# the servo input that drives each body axis in eq. (6) (U = [dcol, dlon, dlat, dped]): p <- dlat,
+# q <- dlon, r <- dped
+SERVO_OF_AXIS = (2, 1, 3)
+
+
+@dataclass(frozen=True)
+class ServoAngularFit:
+    """Seed-000 A, B (diagonal of eq. 6) and the servo delay from per-axis output-error fits.
+
+    Each axis ``i`` is fitted as servo ``U[SERVO_OF_AXIS[i]]`` (rad) -> body rate (rad/s) with
+    ``fit_rate_loop`` (second order + delay, or first order). The seed-000 first-order row
+    ``Omega_i' = A_ii Omega_i + B_ij U_j + c_i`` is its low-frequency equivalent: time constant
+    ``tau = 2 zeta / wn`` (order 2) or ``tau`` (order 1), ``A_ii = -1 / tau``, ``B_ij = K / tau``,
+    ``c_i = bias / tau`` (the rate bias is the hover trim's). ArduPilot's SIM_Helicopter.cpp
+    (conventional frame) has exactly this at low frequency: flapping ``b1s' = -p - b1s / tf + Lflt
+    ctrl / tf`` and ``p' = Lb1s b1s`` give ``tau = 1 / (tf Lb1s)`` and ``K = Lflt / tf`` per unit
+    of its cyclic, behind its 50 ms servo buffer.
+    """
+
+    axes: tuple[RateLoopFit | None, RateLoopFit | None, RateLoopFit | None]
+
+    def _row(self, i: int) -> tuple[float, float, float] | None:
+        f = self.axes[i]
+        if f is None:
+            return None
+        return -1.0 / f.tau_s, f.gain / f.tau_s, f.bias_rad_s / f.tau_s
+
+    def a_diag_1_s(self) -> list[float | None]:
+        return [None if r is None else r[0] for r in map(self._row, range(3))]
+
+    def b_1_s2(self) -> list[float | None]:
+        """B[i, SERVO_OF_AXIS[i]] per axis."""
+        return [None if r is None else r[1] for r in map(self._row, range(3))]
+
+    def c_rad_s2(self) -> list[float | None]:
+        return [None if r is None else r[2] for r in map(self._row, range(3))]
+
+    def delay_s(self) -> float | None:
+        """The servo delay: the largest of the identified axes' (one buffer in front of every servo)."""
+        d = [f.delay_s for f in self.axes if f is not None]
+        return max(d) if d else None
+
+
+def fit_servo_axis(t_u_s, u_rad, t_meas_s, meas_rad_s, *, axis: str, order: int = 2,
+                   window_s: tuple[float, float] | None = None, max_delay_s: float = 0.2,
+                   grid_dt_s: float = GRID_DT_S) -> RateLoopFit:
+    """One axis' servo (rad, held between its samples) -> body rate (rad/s), output error.
+
+    The same model and search as ``fit_rate_loop``; the input is the applied servo deviation
+    instead of a rate command, so the gain is rad/s per rad of blade pitch.
+    """
+    t_u_s, u_rad = np.asarray(t_u_s, float), np.asarray(u_rad, float)
+    t_meas_s, meas_rad_s = np.asarray(t_meas_s, float), np.asarray(meas_rad_s, float)
+    # start from the static gain (regression of rate on servo), either sign (servo direction)
+    m = np.isfinite(meas_rad_s) if window_s is None else \
+        np.isfinite(meas_rad_s) & (t_meas_s >= window_s[0]) & (t_meas_s <= window_s[1])
+    u_at = np.interp(t_meas_s[m], t_u_s, u_rad)
+    var = float(np.var(u_at))
+    k0 = float(np.cov(u_at, meas_rad_s[m])[0, 1] / var) if var > 0 and m.sum() > 2 else 1.0
+    k0 = k0 if abs(k0) > 0.5 else math.copysign(0.5, k0 or 1.0)
+    return fit_rate_loop(t_u_s, u_rad, t_meas_s, meas_rad_s, axis=axis, order=order, window_s=window_s,
+                         max_delay_s=max_delay_s, grid_dt_s=grid_dt_s, gain_bounds=(-2000.0, 2000.0), gain0=k0,
+                         bias_bound=100.0)

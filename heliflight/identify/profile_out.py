@@ -77,11 +77,7 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
             _conf(_rel(h.stderr.get("hover_collective", math.nan), h.hover_collective), h.vaf_pct))
     a = ident.angular.fit if ident.angular else None
     if a is not None and phys is not None:
-        vaf = min(a.vaf_pct)
-        put(f"{phys_key}.a_matrix_1_s", [[round(float(v), 4) for v in row] for row in a.a_1_s], ident.angular.source,
-            a.window_s, vaf, [[round(float(v), 4) for v in row] for row in a.stderr_a], "medium" if vaf >= 75 else "low")
-        put(f"{phys_key}.b_matrix_1_s2", [[round(float(v), 3) for v in row] for row in a.b_1_s2], ident.angular.source,
-            a.window_s, vaf, [[round(float(v), 3) for v in row] for row in a.stderr_b], "medium" if vaf >= 75 else "low")
+        _servo_level(ident, a, phys_key, new, prov, note)
     fits = {ax: ident.axes[ax].fit for ax in AXES if ax in ident.axes and ident.axes[ax].fit is not None}
     if fits:
         ctrl = new.setdefault("controllers", {})
@@ -151,6 +147,53 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
     return new, prov
 
 
+def _servo_level(ident: Identification, a, phys_key: str, new: dict, prov: list[dict], note) -> None:
+    """The diagonal of A and the driving entry of B per identified axis (eq. 6 structure); the
+    rest of A and B stays the base's. The servo delay and each axis' second-order fit go to the
+    provenance (the seed-000 model has no delay)."""
+    from heliflight.identify.fit import SERVO_OF_AXIS
+
+    phys = new[phys_key]
+    am = [list(map(float, row)) for row in phys["a_matrix_1_s"]]
+    bm = [list(map(float, row)) for row in phys["b_matrix_1_s2"]]
+    for i, ax in enumerate(AXES):
+        r = ident.angular.axes.get(ax)
+        f = r.fit if r is not None else None
+        if f is None:
+            prov.append({"key": f"{phys_key}.a_matrix_1_s[{i}][{i}]", "status": "from base (not identified)",
+                         "why": r.problem if r is not None else "axis not requested"})
+            continue
+        j = SERVO_OF_AXIS[i]
+        am[i][i] = round(-1.0 / f.tau_s, 3)
+        bm[i][j] = round(f.gain / f.tau_s, 2)
+        vv = r.validation_vaf_pct
+        se = f.stderr
+        rel_tau = (_rel(se.get("tau_s", math.nan), f.tau_s) if f.order == 1 else
+                   math.hypot(_rel(se.get("zeta", math.nan), f.zeta), _rel(se.get("wn_rad_s", math.nan), f.wn_rad_s)))
+        rel_b = math.hypot(_rel(se.get("gain", math.nan), f.gain), rel_tau)
+        conf = _conf(max(rel_tau, rel_b), f.vaf_pct)
+        common = {"servo_to_rate": {"gain_rad_s_per_rad": round(f.gain, 3), "wn_rad_s": round(f.wn_rad_s, 2),
+                                    "zeta": round(f.zeta, 3), "tau_s": round(f.tau_s, 4),
+                                    "delay_s": round(f.delay_s, 3), "bias_rad_s": round(f.bias_rad_s, 4),
+                                    "order": f.order},
+                  "validation_vaf_pct": None if vv is None else round(vv, 2)}
+        note(f"{phys_key}.a_matrix_1_s[{i}][{i}]", am[i][i], r.source, f.window_s, f.vaf_pct,
+             round(abs(am[i][i]) * rel_tau, 3), conf)
+        prov[-1].update(common)
+        note(f"{phys_key}.b_matrix_1_s2[{i}][{j}]", bm[i][j], r.source, f.window_s, f.vaf_pct,
+             round(abs(bm[i][j]) * rel_b, 2), conf)
+        prov[-1].update(common)
+        if ax == "yaw" and "actuators" in new:  # the hover's tail pitch: zero yaw rate at dped = 0
+            tail = new["actuators"]["tail_deg"]
+            tail["trim"] = round(float(tail["trim"]) - math.degrees(f.bias_rad_s / f.gain), 3)
+            note("actuators.tail_deg.trim", tail["trim"], r.source, f.window_s, f.vaf_pct,
+                 round(math.degrees(se.get("bias", math.nan) / abs(f.gain)), 3), conf)
+    phys["a_matrix_1_s"], phys["b_matrix_1_s2"] = am, bm
+    d = a.delay_s()
+    prov.append({"key": "servo_delay_s", "value": round(d, 3), "status": "identified (not a profile key)",
+                 "derived_from": "the largest per-axis delay of the servo -> rate fits"})
+
+
 def write_profile(new: dict, prov: list[dict], out: Path, command_line: str) -> Path:
     """Write the profile (provenance comment block on top) and ``<out stem>.provenance.yaml``."""
     lines = [f"# Identified profile, written by: {command_line}",
@@ -163,7 +206,8 @@ def write_profile(new: dict, prov: list[dict], out: Path, command_line: str) -> 
                             else ""))
         else:
             extra = p.get("why") or p.get("derived_from") or ""
-            lines.append(f"#   {p['key']}: {p['status']}" + (f" ({extra})" if extra else ""))
+            val = f" = {p['value']}" if "value" in p and p.get("status", "").startswith("identified") else ""
+            lines.append(f"#   {p['key']}{val}: {p['status']}" + (f" ({extra})" if extra else ""))
     body = yaml.safe_dump(new, sort_keys=False, default_flow_style=None, width=110)
     out = Path(out)
     out.write_text("\n".join(lines) + "\n" + body)

@@ -62,10 +62,20 @@ def write_report(ident: Identification, out_dir: Path, profile_path: Path | None
         a = ident.angular.fit
         if a is None:
             rows.append(f"<tr><td>A, B</td><td colspan=7>not identified: {html.escape(ident.angular.problem or '')}</td></tr>")
-        else:
-            rows.append(f"<tr><td>A, B</td><td colspan=4>A diag {[round(float(a.a_1_s[i, i]), 3) for i in range(3)]}, "
-                        f"B {a.b_1_s2.round(2).tolist()}</td><td>{min(a.vaf_pct):.1f}</td><td>-</td>"
-                        f"<td>{html.escape(ident.angular.source)}</td></tr>")
+        for axis, ar in ident.angular.axes.items() if a is not None else ():
+            f = ar.fit
+            if f is None:
+                rows.append(f"<tr><td>{axis} servo</td><td colspan=7>not identified: {html.escape(ar.problem or '')}</td></tr>")
+                continue
+            vv = ar.validation_vaf_pct
+            rows.append(f"<tr><td>{axis} servo -> rate (A {-1 / f.tau_s:.1f} 1/s, B {f.gain / f.tau_s:.0f} 1/s<sup>2</sup>)"
+                        f"</td><td>{f.gain:.2f}</td><td>{f.wn_rad_s:.1f}</td><td>{f.zeta:.3f}</td>"
+                        f"<td>{1000 * f.delay_s:.0f}</td><td>{f.vaf_pct:.1f}</td>"
+                        f"<td>{'-' if vv is None else f'{vv:.1f}'}</td><td>{html.escape(ar.source)}</td></tr>")
+            for k, tr in enumerate(ar.traces):
+                name = f"servo_{axis}_{k}.png"
+                _plot(tr, out_dir / name, f"{axis} rate [rad/s] (servo input [rad])")
+                figs.append(name)
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>heliflight identify</title>
 <style>body{{font-family:sans-serif;max-width:60em}}td,th{{border:1px solid #ccc;padding:2px 6px}}table{{border-collapse:collapse}}</style>
 </head><body><h1>Identification</h1>

@@ -11,11 +11,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from heliflight.identify.data import AXES, Channel, IdentData, Manoeuvre, find_manoeuvres
-from heliflight.identify.fit import (AngularFit, HeaveFit, RateLoopFit, fit_angular, fit_heave, fit_rate_loop,
-                                     predict_rate_loop, simulate_heave, vaf_pct)
+from heliflight.identify.fit import (SERVO_OF_AXIS, HeaveFit, RateLoopFit, ServoAngularFit, fit_heave,
+                                     fit_rate_loop, fit_servo_axis, predict_rate_loop, simulate_heave, vaf_pct)
 
 RATE_THRESHOLD_RAD_S = 0.05  # a rate command this far from its hold is a manoeuvre
 COLLECTIVE_THRESHOLD = 0.02  # collective 0..1 excursion that is a heave manoeuvre
+SERVO_THRESHOLD_RAD = 0.005  # a servo this far (blade pitch) from its hold is a manoeuvre (no rate command)
 RELATIVE_THRESHOLD = 0.5  # ... and at least this fraction of the log's largest excursion on that input
 
 
@@ -57,9 +58,15 @@ class HeaveResult:
 
 @dataclass
 class AngularResult:
-    fit: AngularFit | None = None
-    source: str = ""
+    """Servo level: one output-error fit per axis (servo -> rate), their seed-000 A, B and delay."""
+
+    axes: dict[str, AxisResult] = field(default_factory=dict)
     problem: str | None = None
+
+    @property
+    def fit(self) -> ServoAngularFit | None:
+        fits = tuple(self.axes[a].fit if a in self.axes else None for a in AXES)
+        return ServoAngularFit(fits) if any(f is not None for f in fits) else None
 
 
 @dataclass
@@ -107,10 +114,10 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
     for i, axis in enumerate(AXES):
         if axis not in axes:
             continue
-        ar = AxisResult(axis)
-        res.axes[axis] = ar
         if output != "rates":
             continue
+        ar = AxisResult(axis)
+        res.axes[axis] = ar
         wins = _windows(data, lambda d: d.rate_cmd_rad_s.col(i) if d.rate_cmd_rad_s is not None
                         and d.rate_meas_rad_s is not None else None, RATE_THRESHOLD_RAD_S, axis)
         if not wins:
@@ -137,7 +144,7 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
     if "heave" in axes:
         res.heave = _heave(data)
     if output == "actuators":
-        res.angular = _angular(data)
+        res.angular = _angular(data, tuple(a for a in AXES if a in axes), order)
     return res
 
 
@@ -170,19 +177,58 @@ def _heave(data: list[IdentData]) -> HeaveResult:
     return hr
 
 
-def _angular(data: list[IdentData]) -> AngularResult:
+def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> AngularResult:
+    """Per axis: servo U[SERVO_OF_AXIS] -> body rate, fitted on the largest manoeuvre, validated on
+    the others. Manoeuvres: an identify mission's schedule, else where the rate command (a rates
+    flight's excitation: the firmware's own servos then move) or, without one, the servo leaves
+    its hold."""
     ar = AngularResult()
-    for d in data:
-        if d.servo_u_rad is None or d.servo_rates_rad_s is None:
+    logs = [d for d in data if d.servo_u_rad is not None and d.servo_rates_rad_s is not None]
+    if not logs:
+        ar.problem = "no servo outputs in the logs (a heliflight actuators record, or DataFlash RCOU with --base's channels)"
+        return ar
+    for i, axis in enumerate(AXES):
+        if axis not in axes:
             continue
-        u = d.servo_u_rad
-        if not np.isfinite(u.values).all(axis=1).any() or np.ptp(np.nan_to_num(u.values[:, 1:3])) <= 0:
+        j = SERVO_OF_AXIS[i]
+        res = AxisResult(axis)
+        ar.axes[axis] = res
+
+        def pick(d: IdentData, i=i, j=j) -> Channel:
+            return d.rate_cmd_rad_s.col(i) if d.rate_cmd_rad_s is not None else d.servo_u_rad.col(j)
+
+        wins = []
+        for d in logs:
+            thr = RATE_THRESHOLD_RAD_S if d.rate_cmd_rad_s is not None else SERVO_THRESHOLD_RAD
+            wins += _windows([d], pick, thr, axis)
+        # the window's own servo excursion ranks it (a rate command's size says little of the servo's)
+        ranked = []
+        for d, m, _ in wins:
+            u = d.servo_u_rad.col(j)
+            inside = (u.t_s >= m.start_s) & (u.t_s <= m.end_s)
+            if inside.sum() >= 5:
+                ranked.append((d, m, float(np.ptp(u.values[inside]))))
+        if not ranked:
+            res.problem = f"no {axis} manoeuvre with servo outputs in the logs"
             continue
+        best = max(range(len(ranked)), key=lambda k: ranked[k][2])
+        d, m, _ = ranked[best]
+        u, meas = d.servo_u_rad.col(j), d.servo_rates_rad_s.col(i)
         try:
-            ar.fit = fit_angular(u.t_s, d.servo_rates_rad_s.values, u.values)
-            ar.source = d.label
-            return ar
+            res.fit = fit_servo_axis(u.t_s, u.values, meas.t_s, meas.values, axis=axis, order=order,
+                                     window_s=(m.start_s, m.end_s))
         except ValueError as exc:
-            ar.problem = str(exc)
-    ar.problem = ar.problem or "no servo-level (actuators output) record with cyclic excitation"
+            res.problem = str(exc)
+            continue
+        res.source = d.label
+        res.traces.append(_rate_trace(res.fit, u, meas, m, f"{d.label} {m.start_s:.1f}-{m.end_s:.1f} s (servo)", "fit"))
+        for k, (dv, mv, _) in enumerate(ranked):
+            if k == best:
+                continue
+            tr = _rate_trace(res.fit, dv.servo_u_rad.col(j), dv.servo_rates_rad_s.col(i), mv,
+                             f"{dv.label} {mv.start_s:.1f}-{mv.end_s:.1f} s (servo)", "validation")
+            res.validations.append(tr)
+            res.traces.append(tr)
+    if ar.fit is None:
+        ar.problem = "; ".join(filter(None, (r.problem for r in ar.axes.values()))) or "no axis requested"
     return ar
