@@ -188,3 +188,33 @@ def test_figure_eight_step_on_the_firmware_like_rate_loop(tmp_path):
     bare.write_text(src.replace("    rate_max_rad_s: [1.5, 1.5, 1.5]", "").replace("    ref_smooth_rad_s: 5.0", ""))
     res, _ = _f8_on_our_sitl(bare, 20.0)
     assert not res.completed or np.abs(res.x[:, 9]).max() > 2.4
+
+
+def test_servo_level_turns_the_sent_rate_into_servo_and_keeps_the_laws_own_feedback():
+    """Part 7: with the identified servo -> rate gain K and bias, the sent rate r becomes the servo
+    (r - bias) / K (p <- dlat, q <- dlon, r <- dped); the collective stays the law's, and the law's
+    observers are told its own cyclic and pedal (as in rates output), with the applied collective."""
+
+    class Law(Seen):
+        told = None
+
+        def update(self, est, ref, dt):
+            return ControlCommand(np.array([0.01, 0.02, 0.03, 0.04]), np.zeros(4), np.array([0.5, -0.4, 0.3]), -G)
+
+        def feedback_applied(self, u):
+            self.told = np.array(u)
+
+    inner = Law(-G)
+    k, bias = (27.2, 28.1, 67.5), (0.002, 0.005, 0.0)
+    rl = RateLoopController(inner, [1.0, 1.0, 1.0], [71.6, 29.8, 18.5], [0.31, 0.22, 3.0], [0.071, 0.087, 0.049],
+                            servo_gain_rad_s_per_rad=k, servo_bias_rad_s=bias)
+    for n in range(200):
+        cmd = rl.update(StateEstimate(n * 0.01, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)), REF, 0.01)
+    sent = cmd.rates_sp_frd_rad_s
+    assert cmd.u_rad[0] == 0.01  # the law's collective
+    assert cmd.u_rad[2] == pytest.approx((sent[0] - bias[0]) / k[0])
+    assert cmd.u_rad[1] == pytest.approx((sent[1] - bias[1]) / k[1])
+    assert cmd.u_rad[3] == pytest.approx(sent[2] / k[2])
+    assert sent[0] == pytest.approx(0.5, rel=1e-3)  # held command: the prefilter passes it at DC (gain 1)
+    rl.feedback_applied(np.array([0.011, 9.0, 9.0, 9.0]))
+    assert inner.told.tolist() == pytest.approx([0.011, 0.02, 0.03, 0.04])

@@ -37,6 +37,15 @@ the law sends and sees of the rate loop, 3-6 on the state and reference it is ha
    smoother (``ref_smooth_rad_s``): a 4th-order filter with full feed-forward whose error decays
    as (s + a)^4, so the figure eight's velocity steps become a smooth catch-up instead of a
    saturating rate-command spike (the roll limit cycle and tilt trip measured on the firmware).
+7. Servo level (``servo_gain_rad_s_per_rad`` set; ``--output actuators``): the helicopter's own
+   servo -> rate response is the loop. ArduPilot's SIM_Helicopter.cpp rotor (flapping b1s' = -p
+   - b1s / tf + Lflt ctrl / tf, p' = Lb1s b1s) is a rate command by itself: p -> (Lflt / tf) ctrl
+   through a 2nd order (wn = sqrt(Lb1s) 60 rad/s roll, 25 pitch), the tail rotor a first order
+   (2.96 1/s), all behind its 50 ms servo buffer. ``heliflight identify --output actuators`` fits
+   exactly that per axis (K rad/s per rad of blade pitch, wn, zeta, delay, bias; ``gain`` 1 then).
+   The sent rate becomes the servo U_j = (sent_i - bias_i) / K_i (p <- dlat, q <- dlon, r <-
+   dped); the collective stays the law's. No rate feedback at servo level: the rotor's own
+   damping is not cancelled, so the delay only costs what 1.-2. already handle.
 The wrapped law is unchanged (composition). Bandwidth separation is checked at construction,
 conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
 law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
@@ -60,6 +69,7 @@ from heliflight.frames import rotation_body_to_ned
 from heliflight.types import ControlCommand, Reference, StateEstimate
 
 MIN_PHASE_MARGIN_DEG = 45.0
+SERVO_OF_AXIS = (2, 1, 3)  # servo level: p <- dlat, q <- dlon, r <- dped (seed 000 eq. 6)
 PROFILE_PHASE_MARGIN_DEG = 60.0  # what `heliflight identify` designs k_r1 for
 
 
@@ -116,7 +126,8 @@ class RateLoopController:
     def __init__(self, inner, gain, wn_rad_s, zeta, delay_s, zeta_target: float = 0.7, predict: str = "smith",
                  g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf),
                  vel_bias_bw_rad_s: float = 0.0, acc_bias_tau_s: float = 0.0,
-                 rate_max_rad_s=(math.inf, math.inf, math.inf), ref_smooth_rad_s: float = 0.0):
+                 rate_max_rad_s=(math.inf, math.inf, math.inf), ref_smooth_rad_s: float = 0.0,
+                 servo_gain_rad_s_per_rad=None, servo_bias_rad_s=(0.0, 0.0, 0.0)):
         self.inner = inner
         self.name = name
         self.k = np.asarray(gain, float)
@@ -132,6 +143,8 @@ class RateLoopController:
         self.vel_bias_bw = float(vel_bias_bw_rad_s)
         self.acc_bias_tau_s = float(acc_bias_tau_s)
         self.measurement_delay_s = 0.0
+        self.servo_k = None if servo_gain_rad_s_per_rad is None else np.asarray(servo_gain_rad_s_per_rad, float)
+        self.servo_bias = np.asarray(servo_bias_rad_s, float)
         self.reset()
 
     @classmethod
@@ -144,7 +157,9 @@ class RateLoopController:
                    g_m_s2=getattr(profile.physics, "gravity_m_s2", 9.81), name=name,
                    accel_max_rad_s2=s.accel_max_rad_s2, vel_bias_bw_rad_s=s.vel_bias_bw_rad_s,
                    acc_bias_tau_s=s.acc_bias_tau_s, rate_max_rad_s=s.rate_max_rad_s,
-                   ref_smooth_rad_s=s.ref_smooth_rad_s)
+                   ref_smooth_rad_s=s.ref_smooth_rad_s,
+                   servo_gain_rad_s_per_rad=s.servo_gain_rad_s_per_rad,
+                   servo_bias_rad_s=(0.0, 0.0, 0.0) if s.servo_bias_rad_s is None else s.servo_bias_rad_s)
         k_att = _attitude_gains(profile, s.law)
         for i, ax in enumerate(("roll", "pitch")):
             if k_att is None:
@@ -175,6 +190,7 @@ class RateLoopController:
         self._v_prev: tuple[float, np.ndarray] | None = None
         self._ref_x: np.ndarray | None = None  # smoothed reference: 4 derivatives x 4 axes (n, e, d, yaw)
         self._ref_t: float | None = None
+        self._inner_u: np.ndarray | None = None
 
     def set_measurement_delay(self, delay_s: float) -> None:
         self.measurement_delay_s = float(delay_s)
@@ -182,8 +198,15 @@ class RateLoopController:
             self.inner.set_measurement_delay(delay_s)
 
     def feedback_applied(self, u_applied_rad) -> None:
-        if hasattr(self.inner, "feedback_applied"):
-            self.inner.feedback_applied(u_applied_rad)
+        if not hasattr(self.inner, "feedback_applied"):
+            return
+        if self.servo_k is not None and self._inner_u is not None:
+            # servo level: the law applied its collective; its cyclic and pedal are its own (as in
+            # rates output), not the servos that realise its rate command
+            u = np.array(self._inner_u, float)
+            u[0] = float(u_applied_rad[0])
+            u_applied_rad = u
+        self.inner.feedback_applied(u_applied_rad)
 
     def observer_status(self):
         return self.inner.observer_status()
@@ -352,7 +375,12 @@ class RateLoopController:
             self._hist.pop(0)
         if math.isfinite(cmd.thrust_per_mass_m_s2):
             self._thrust = float(cmd.thrust_per_mass_m_s2)
-        return replace(cmd, rates_sp_frd_rad_s=sent)
+        if self.servo_k is None:
+            return replace(cmd, rates_sp_frd_rad_s=sent)
+        self._inner_u = np.array(cmd.u_rad, float)
+        u = self._inner_u.copy()
+        u[list(SERVO_OF_AXIS)] = (sent - self.servo_bias) / self.servo_k
+        return replace(cmd, rates_sp_frd_rad_s=sent, u_rad=u, u_unsat_rad=u.copy())
 
 
 def _wrap(a: float) -> float:

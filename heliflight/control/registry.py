@@ -135,6 +135,10 @@ LAWS: dict[str, Law] = {
             # the reference smoother's bandwidth (0: the mission's reference as it is)
             "rate_max_rad_s": Arr((3,), 0.1, 20.0, required=False, default=[20.0, 20.0, 20.0]),
             "ref_smooth_rad_s": Num(0.0, 50.0, required=False, default=0.0),
+            # servo level (--output actuators): the identified servo -> rate static gain per axis
+            # (rad/s per rad of dlat, dlon, dped) and its rate bias at U = 0; rateloop.py part 7
+            "servo_gain_rad_s_per_rad": Arr((3,), -1e4, 1e4, required=False, default=None),
+            "servo_bias_rad_s": Arr((3,), -50.0, 50.0, required=False, default=None),
         }
     )),
 }

@@ -189,9 +189,48 @@ def _servo_level(ident: Identification, a, phys_key: str, new: dict, prov: list[
             note("actuators.tail_deg.trim", tail["trim"], r.source, f.window_s, f.vaf_pct,
                  round(math.degrees(se.get("bias", math.nan) / abs(f.gain)), 3), conf)
     phys["a_matrix_1_s"], phys["b_matrix_1_s2"] = am, bm
+    _servo_rateloop(ident, new, prov)
     d = a.delay_s()
     prov.append({"key": "servo_delay_s", "value": round(d, 3), "status": "identified (not a profile key)",
                  "derived_from": "the largest per-axis delay of the servo -> rate fits"})
+
+
+def _servo_rateloop(ident: Identification, new: dict, prov: list[dict]) -> None:
+    """The servo -> rate fits as the rateloop wrapper's loop at servo level (rateloop.py part 7):
+    gain 1, the fits' wn, zeta, delay, and the static gain and bias that turn a rate into a servo.
+    Where an axis was not fitted: the base's rateloop values, or the fit is not usable (no law)."""
+    fits = {ax: r.fit for ax, r in ident.angular.axes.items() if r.fit is not None}
+    if set(fits) != set(AXES):
+        prov.append({"key": "controllers.rateloop.servo_gain_rad_s_per_rad", "status": "not written",
+                     "why": "servo level needs all of roll, pitch and yaw identified"})
+        return
+    ctrl = new.setdefault("controllers", {})
+    rl = ctrl.setdefault("rateloop", {"law": "bbs-do"})
+    rl["gain"] = [1.0, 1.0, 1.0]
+    for key in ("wn_rad_s", "zeta", "delay_s"):
+        rl[key] = [round(float(getattr(fits[ax], key)), 4) for ax in AXES]
+    rl["servo_gain_rad_s_per_rad"] = [round(fits[ax].gain, 3) for ax in AXES]
+    # yaw's bias went into actuators.tail_deg.trim
+    rl["servo_bias_rad_s"] = [round(fits["roll"].bias_rad_s, 4), round(fits["pitch"].bias_rad_s, 4), 0.0]
+    for key in ("vel_bias_bw_rad_s", "acc_bias_tau_s", "ref_smooth_rad_s"):
+        rl.setdefault(key, {"vel_bias_bw_rad_s": 0.3, "acc_bias_tau_s": 1.0, "ref_smooth_rad_s": 5.0}[key])
+    rl.setdefault("rate_max_rad_s", [1.5, 1.5, 1.5])
+    new["default_controller"] = "rateloop"
+    for key in ("wn_rad_s", "zeta", "delay_s", "servo_gain_rad_s_per_rad", "servo_bias_rad_s"):
+        prov.append({"key": f"controllers.rateloop.{key}", "value": rl[key], "status": "identified",
+                     "derived_from": "the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate)"})
+    from heliflight.control.rateloop import PROFILE_PHASE_MARGIN_DEG, max_attitude_gain
+
+    for law in ("bbs-do", "bbs-gpio"):
+        if law in ctrl and "k_r1" in ctrl[law]:
+            k = [float(v) for v in ctrl[law]["k_r1"]]
+            for i, ax in enumerate(AXES[:2]):
+                f = fits[ax]
+                k[i] = min(k[i], math.floor(10 * max_attitude_gain(f.wn_rad_s, f.zeta, f.delay_s)) / 10)
+            ctrl[law]["k_r1"] = k
+            prov.append({"key": f"controllers.{law}.k_r1", "value": k, "status": "derived",
+                         "derived_from": f"<= the largest attitude gain with {PROFILE_PHASE_MARGIN_DEG:g} deg "
+                                         "phase margin around the identified servo -> rate loop"})
 
 
 def write_profile(new: dict, prov: list[dict], out: Path, command_line: str) -> Path:
