@@ -42,7 +42,11 @@ def _port_free(port: int) -> bool:
 
 
 def free_instance(first: int = 40, last: int = 99) -> int:
-    """An instance number whose three TCP ports are free (and not handed out in this process)."""
+    """An instance number whose three TCP ports are free (and not handed out in this process).
+    ``HELIFLIGHT_FW_INSTANCES=FIRST-LAST`` sets the range instead (a machine shared by several users)."""
+    if os.environ.get("HELIFLIGHT_FW_INSTANCES"):
+        lo, _, hi = os.environ["HELIFLIGHT_FW_INSTANCES"].partition("-")
+        first, last = int(lo), int(hi or lo)
     with _lock:
         for i in range(first, last + 1):
             base = 5760 + 10 * i

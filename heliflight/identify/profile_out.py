@@ -207,8 +207,12 @@ def _servo_rateloop(ident: Identification, new: dict, prov: list[dict]) -> None:
     ctrl = new.setdefault("controllers", {})
     rl = ctrl.setdefault("rateloop", {"law": "bbs-do"})
     rl["gain"] = [1.0, 1.0, 1.0]
-    for key in ("wn_rad_s", "zeta", "delay_s"):
-        rl[key] = [round(float(getattr(fits[ax], key)), 4) for ax in AXES]
+    # a first-order fit K/(tau s + 1) as the wrapper's second order: zeta 3, wn 6/tau (its slow pole
+    # wn (zeta - sqrt(zeta^2 - 1)) ~ 1/tau), wn within the schema's 300 rad/s
+    loop = {ax: (f.wn_rad_s, f.zeta) if f.order == 2 else (min(300.0, 6.0 / f.tau_s), 3.0) for ax, f in fits.items()}
+    rl["wn_rad_s"] = [round(float(loop[ax][0]), 4) for ax in AXES]
+    rl["zeta"] = [round(float(loop[ax][1]), 4) for ax in AXES]
+    rl["delay_s"] = [round(float(fits[ax].delay_s), 4) for ax in AXES]
     rl["servo_gain_rad_s_per_rad"] = [round(fits[ax].gain, 3) for ax in AXES]
     # yaw's bias went into actuators.tail_deg.trim
     rl["servo_bias_rad_s"] = [round(fits["roll"].bias_rad_s, 4), round(fits["pitch"].bias_rad_s, 4), 0.0]
