@@ -106,3 +106,13 @@ def test_servo_level_without_rcou_says_so(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert "RCOU" in err and len(err.strip().splitlines()) == 1
+
+
+def test_servo_level_profile_refuses_rates_output(capsys):
+    """The actuators profile's rateloop is the servo loop (gain 1, the rotor's wn): in rates output it
+    would drive the autopilot's rate loop with the wrong model; one line, exit 2, before any link."""
+    rc = main(["fly", "--profile", "ardupilot_sitl_heli_act", "--connect", "tcp:127.0.0.1:9", "--mission", "hover",
+               "--output", "rates"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "servo-level" in err and "--output actuators" in err and len(err.strip().splitlines()) == 1

@@ -126,6 +126,11 @@ def run(args) -> int:
     profile = load_profile(args.profile)
     if args.controller is None:
         args.controller = profile.default_controller
+    if args.controller == "rateloop" and args.output == "rates" and "rateloop" in profile.controllers \
+            and profile.gains("rateloop").servo_gain_rad_s_per_rad is not None:
+        raise UserError(f"--output rates: {args.profile}'s controllers.rateloop is a servo-level loop "
+                        "(servo_gain_rad_s_per_rad, from `identify --output actuators`); fly it with "
+                        "--output actuators, or rates output with a rates-identified profile")
     from heliflight.bridge.missions import MissionError, make_mission
 
     try:  # validate the mission (file) before touching the vehicle; it is rebuilt at take-over
