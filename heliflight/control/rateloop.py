@@ -46,7 +46,21 @@ the law sends and sees of the rate loop, 3-6 on the state and reference it is ha
    The sent rate becomes the servo U_j = (sent_i - bias_i) / K_i (p <- dlat, q <- dlon, r <-
    dped); the collective stays the law's. No rate feedback at servo level: the rotor's own
    damping is not cancelled, so the delay only costs what 1.-2. already handle.
-The wrapped law is unchanged (composition). Bandwidth separation is checked at construction,
+8. The wrapped law's own rate-loop model: a law that leads its rate setpoint for a first-order
+   loop (AFLC and AADRC, ``rate_loop_tau_s``: the identified raw loop's delay + 2 zeta / wn) is
+   told the loop it drives inside the wrapper, the shaped one of 1. with its delay removed by 2.:
+   tau = 2 zeta_d / wn (the first-order equivalent of wn^2 / (s^2 + 2 zeta_d wn s + wn^2)), plus
+   the delay without the predictor. Otherwise the delay is compensated twice (measured on our
+   SITL's firmware-like loop: AADRC's x error 0.019 m against 0.0003 m, a lead of 1.8x on pitch).
+9. Bandwidth separation of an extended state observer (AADRC's ``eso_bandwidth_pos_rad_s`` and
+   ``eso_bandwidth_yaw_rad_s``): the ESO reads whatever its law's model lacks as disturbance, and
+   the law models the shaped loop as the first-order lag of 8., which is wrong near wn. So the
+   ESO must stay below it: bandwidth <= ``ESO_SEPARATION`` wn (the slower of roll and pitch for
+   the position chains), checked at construction. Measured: on our SITL's firmware-like loop
+   (pitch wn 22.4 rad/s, no noise) 10-15 rad/s hover within 1.5 mm, 20-30 rad/s oscillate, 40 and
+   the paper's 50 diverge; on the firmware 50 trips the tilt failsafe at 0.9 s and 10 hovers
+   (docs/identify.md).
+The wrapped law's control law is unchanged (composition). Bandwidth separation is checked at construction,
 conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
 law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
 margin of at least ``MIN_PHASE_MARGIN_DEG`` (``angle_loop_phase_margin_deg``). The firmware's loop
@@ -71,6 +85,7 @@ from heliflight.types import ControlCommand, Reference, StateEstimate
 MIN_PHASE_MARGIN_DEG = 45.0
 SERVO_OF_AXIS = (2, 1, 3)  # servo level: p <- dlat, q <- dlon, r <- dped (seed 000 eq. 6)
 PROFILE_PHASE_MARGIN_DEG = 60.0  # what `heliflight identify` designs k_r1 for
+ESO_SEPARATION = 0.5  # an ESO's bandwidth / the natural frequency of the loop its law takes as first order
 
 
 def zoh_second_order(gain: float, wn: float, zeta: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -98,6 +113,13 @@ def angle_loop_phase_margin_deg(k_1_s: float, wn: float, zeta: float, delay_s: f
     if mag[i] >= 1.0:
         return -180.0
     return float(180.0 + np.degrees(np.unwrap(np.angle(L))[i]))
+
+
+def max_eso_bandwidth(wn_rad_s) -> tuple[float, float]:
+    """Largest (position, yaw) ESO bandwidth (rad/s) for a law flying the shaped loop of natural
+    frequencies ``wn_rad_s`` (roll, pitch, yaw): ``ESO_SEPARATION`` times the slowest axis each chain
+    goes through (9. above)."""
+    return ESO_SEPARATION * min(float(wn_rad_s[0]), float(wn_rad_s[1])), ESO_SEPARATION * float(wn_rad_s[2])
 
 
 def max_attitude_gain(wn: float, zeta: float, delay_s: float, pm_deg: float = PROFILE_PHASE_MARGIN_DEG) -> float:
@@ -145,6 +167,8 @@ class RateLoopController:
         self.measurement_delay_s = 0.0
         self.servo_k = None if servo_gain_rad_s_per_rad is None else np.asarray(servo_gain_rad_s_per_rad, float)
         self.servo_bias = np.asarray(servo_bias_rad_s, float)
+        if hasattr(inner, "set_rate_loop_tau"):  # 8. above: the law's lead is for the loop it now drives
+            inner.set_rate_loop_tau(2.0 * self.zeta_d / self.wn + (0.0 if predict == "smith" else self.delay_s))
         self.reset()
 
     @classmethod
@@ -160,6 +184,7 @@ class RateLoopController:
                    ref_smooth_rad_s=s.ref_smooth_rad_s,
                    servo_gain_rad_s_per_rad=s.servo_gain_rad_s_per_rad,
                    servo_bias_rad_s=(0.0, 0.0, 0.0) if s.servo_bias_rad_s is None else s.servo_bias_rad_s)
+        _check_eso_bandwidth(profile, s.law, ctrl.wn)
         k_att = _attitude_gains(profile, s.law)
         for i, ax in enumerate(("roll", "pitch")):
             if k_att is None:
@@ -341,7 +366,9 @@ class RateLoopController:
             ref = self._smoothed(est, ref)
         if self.predict == "smith":
             ref = self._advanced(ref)
-        seen = self._predicted(est) if self.predict == "smith" and self._hist else est
+        # predicted from the first step on (empty history: no rotation in flight yet), so the law's
+        # measurement does not jump by v T at its second step (a step an ESO differentiates)
+        seen = self._predicted(est) if self.predict == "smith" else est
         cmd = self.inner.update(seen, ref, dt_s)
         u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)
         if not np.all(np.isfinite(u_star)):
@@ -385,6 +412,22 @@ class RateLoopController:
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _check_eso_bandwidth(profile, law: str, wn_rad_s) -> None:
+    """9. above: the wrapped law's ESO bandwidths against ``max_eso_bandwidth`` (ProfileError)."""
+    try:
+        s = profile.gains(law)
+    except Exception:  # noqa: BLE001 - a law without gains of its own: nothing to check
+        return
+    limits = max_eso_bandwidth(wn_rad_s)
+    for key, lim in zip(("eso_bandwidth_pos_rad_s", "eso_bandwidth_yaw_rad_s"), limits):
+        bw = s.get(key) if hasattr(s, "get") else None
+        if bw is not None and float(bw) > lim:
+            from heliflight.profile import ProfileError
+            raise ProfileError(
+                f"{profile.source_path}: controllers.{law}.{key} {float(bw):g} rad/s is above {ESO_SEPARATION:g} x the "
+                f"identified rate loop's natural frequency (controllers.rateloop.wn_rad_s); lower it to <= {lim:.1f}")
 
 
 def _attitude_gains(profile, law: str):
