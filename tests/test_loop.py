@@ -166,6 +166,49 @@ def test_telemetry_driven_counts_overruns():
 
 
 
+class FakeQueue:
+    """A socket: attitude and position messages queue up while the process does not read; ``service``
+    reads one (True) or waits up to ``timeout`` for the next (False if none came)."""
+
+    def __init__(self, clk, msgs):
+        self.clk, self.msgs, self.pos = clk, sorted(msgs), math.nan
+
+    def sample_time(self):
+        return self.pos
+
+    def service(self, timeout):
+        if self.msgs and self.msgs[0][0] <= self.clk.t + timeout:
+            t, kind, stamp = self.msgs.pop(0)
+            self.clk.t = max(self.clk.t, t)
+            if kind == "pos":
+                self.pos = stamp
+            return True
+        self.clk.t += timeout
+        return False
+
+
+def test_after_a_stall_the_queue_is_read_before_a_late_tick():
+    """The process stalls 105 ms (host load): at the deadline the first message read is an attitude;
+    the position samples queued behind it are read before deciding, so the tick uses the newest
+    of them (the staleness check then sees fresh telemetry), not a late tick on stale data."""
+    from heliflight.bridge.loop import TelemetryDrivenScheduler
+
+    T = 0.0025
+    msgs = [(k * T, "att", k * T) for k in range(80)] + [(k * T + 1e-4, "pos", k * T) for k in range(80)]
+    clk = FakeClock(0.0)
+    q = FakeQueue(clk, msgs)
+    s = TelemetryDrivenScheduler(400.0, q.sample_time, clk)
+    s.start()
+    s.wait_next(q.service)
+    s.wait_next(q.service)
+    used_before = s._used
+    clk.t += 0.105  # stalled: 42 attitude and position messages arrive meanwhile
+    s.wait_next(q.service)
+    assert s.late_ticks == 0 and s.stats.overruns == 1
+    assert s._used > used_before + 0.1  # the newest queued sample, read in the same tick
+    assert s._used >= clk.t - T
+
+
 def test_poll_window_sleeps_until_poll_s_before_the_sample_due_then_polls_to_the_tick():
     """With ``poll_s`` the wait sleeps until poll_s before the sample due one period after the last
     tick and polls (timeout 0) from then on; the ticks are the arrivals, as without it."""

@@ -94,6 +94,9 @@ class FixedRateScheduler:
         return now
 
 
+CATCH_UP_READS = 256  # at most this many queued messages read at once (a 100 ms backlog at 400 Hz: ~100)
+
+
 class TelemetryDrivenScheduler:
     """Ticks as soon as a new sample has arrived, with the clock as the deadline.
 
@@ -107,8 +110,10 @@ class TelemetryDrivenScheduler:
     - with no new sample at all the tick comes at the deadline t + T (1 + ``late_fraction``),
       t the last tick (the caller then holds); without telemetry the deadlines continue on a
       grid of period T (the rate is kept, no drift, no catch-up burst).
-    Before a tick the queue is drained (``service(0)`` while that brings newer samples), so the
-    law acts on the newest sample even after an overrun. ``poll_s`` > 0: from poll_s before the
+    Before a tick the queue is drained (``service(0)`` while it says a message came, or while that
+    brings newer samples), so the law acts on the newest sample even after an overrun; at the
+    deadline the queue is read first, so samples that arrived while this process stalled are not
+    taken for missing ones. ``poll_s`` > 0: from poll_s before the
     sample due one period after the last tick until the tick, the wait polls (``service(0)``)
     instead of sleeping: a core (a virtual CPU above all) woken from idle starts the cycle late
     and cold. It costs that much CPU per period; the in-process SITL needs 0 (it shares the GIL). A cycle whose wait starts more than a
@@ -150,16 +155,18 @@ class TelemetryDrivenScheduler:
         t = self.sample_time()
         return None if t != t or t == self._used else t
 
-    def _drain(self, service: Callable[[float], object], newest: float, max_reads: int = 8) -> float:
-        """Read what is already queued (service(0)) while that brings newer samples: a backlog is
-        skipped to its newest sample, and a message completing the sample (attitude right after
-        position) is read before the cycle."""
-        for _ in range(max_reads):
-            service(0.0)
+    def _drain(self, service: Callable[[float], object], newest: float, max_reads: int = 0) -> float:
+        """Read what is already queued (service(0)): a backlog is skipped to its newest sample, and a
+        message completing the sample (attitude right after position) is read before the cycle.
+        Reads on while ``service`` says a message came (other messages may sit between samples),
+        else while the reads bring newer samples; at most ``max_reads`` (CATCH_UP_READS)."""
+        for _ in range(max_reads or CATCH_UP_READS):
+            got = service(0.0)
             t = self._newest()
-            if t is None or t == newest:
+            if t is not None and t != newest:
+                newest = t
+            elif not got:
                 break
-            newest = t
         return newest
 
     def _wait_s(self, now: float) -> float:
@@ -179,6 +186,7 @@ class TelemetryDrivenScheduler:
         if last is not None and now - last > self.period_s:
             self.stats.overruns += 1
         polled = False  # decide on the deadline only after one look at what is queued
+        caught_up = False
         while True:
             newest = self._newest()
             spaced = newest is not None and not (newest - self._used < self.min_spacing_s)  # NaN used: spaced
@@ -186,6 +194,15 @@ class TelemetryDrivenScheduler:
                 self._used = self._drain(service, newest)
                 self._deadline = now + self.period_s + self.late_s
                 break
+            if polled and now >= self._deadline and not caught_up:
+                # before a late tick, read what is queued: after this process stalled, samples that
+                # arrived meanwhile wait in the socket (the staleness check must not count them)
+                caught_up = True
+                for _ in range(CATCH_UP_READS):
+                    if not service(0.0) or self._newest() is not None:
+                        break
+                now = self.clock()
+                continue
             if polled and now >= self._deadline:
                 self.late_ticks += 1
                 # the grid continues from the missed deadline; one late tick now, no catch-up burst

@@ -74,8 +74,9 @@ class Session:
 
     # -- receive and dispatch ------------------------------------------------------------------
 
-    def pump(self, timeout_s: float) -> None:
+    def pump(self, timeout_s: float) -> bool:
         """Receive and dispatch one message (waiting up to timeout_s); send what is due (heartbeat, RC).
+        True if a message came.
 
         Raises LinkLost when the link is gone.
         """
@@ -99,6 +100,7 @@ class Session:
                 self._keep_streams(now)
             except LinkError as exc:
                 raise LinkLost(f"link lost: {exc}") from None
+        return msg is not None
 
     def _dispatch(self, msg, now: float) -> None:
         if isinstance(msg, (Attitude, AttitudeQuaternion, LocalPosition)):
