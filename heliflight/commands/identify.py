@@ -77,15 +77,7 @@ def run(args) -> int:
     except Exception as exc:  # noqa: BLE001 - the written profile must load; say so in one line
         raise UserError(f"--out: the identified profile {out} does not load: {exc}") from None
     for axis, r in ident.axes.items():
-        f = r.fit
-        if f is None:
-            print(f"{axis:5s} rate loop: not identified ({r.problem})")
-            continue
-        vv = r.validation_vaf_pct
-        print(f"{axis:5s} rate loop: K {f.gain:.3f}  wn {f.wn_rad_s:.2f} rad/s  zeta {f.zeta:.3f}  "
-              f"delay {1000 * f.delay_s:.0f} ms  VAF {f.vaf_pct:.1f} %"
-              + (f"  validation VAF {vv:.1f} % ({len(r.validations)} manoeuvres)" if vv is not None else
-                 "  (no other manoeuvre to validate on)"))
+        print(_fit_line(f"{axis:5s} rate loop", r, "", 3))
     if ident.heave is not None:
         h = ident.heave.fit
         print("heave: " + (f"Zw {h.z_w_1_s:.3f} 1/s  Zc {h.z_c_m_s2:.2f} m/s^2/unit  hover collective "
@@ -96,15 +88,7 @@ def run(args) -> int:
         if a is None:
             print(f"A, B: not identified ({ident.angular.problem})")
         for axis, r in ident.angular.axes.items() if a is not None else ():
-            f = r.fit
-            if f is None:
-                print(f"{axis:5s} servo -> rate: not identified ({r.problem})")
-                continue
-            vv = r.validation_vaf_pct
-            print(f"{axis:5s} servo -> rate: K {f.gain:.2f} rad/s per rad  wn {f.wn_rad_s:.1f} rad/s  zeta {f.zeta:.3f}  "
-                  f"delay {1000 * f.delay_s:.0f} ms  VAF {f.vaf_pct:.1f} %"
-                  + (f"  validation VAF {vv:.1f} % ({len(r.validations)} manoeuvres)" if vv is not None else
-                     "  (no other manoeuvre to validate on)"))
+            print(_fit_line(f"{axis:5s} servo -> rate", r, " rad/s per rad", 2))
         if a is not None:
             fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
             print(f"A, B (eq. 6, first-order equivalent): A diag [{', '.join(map(fmt, a.a_diag_1_s()))}] 1/s, "
@@ -131,3 +115,15 @@ def _argv(args) -> list[str]:
     if args.mass_kg is not None:
         out += ["--mass-kg", f"{args.mass_kg:g}"]
     return out
+
+
+def _fit_line(label: str, r, gain_unit: str, digits: int) -> str:
+    """One fitted axis's line: gain, wn, zeta, delay, VAF and the validation VAF (or why not fitted)."""
+    f = r.fit
+    if f is None:
+        return f"{label}: not identified ({r.problem})"
+    vv = r.validation_vaf_pct
+    return (f"{label}: K {f.gain:.{digits}f}{gain_unit}  wn {f.wn_rad_s:.{digits - 1}f} rad/s  zeta {f.zeta:.3f}  "
+            f"delay {1000 * f.delay_s:.0f} ms  VAF {f.vaf_pct:.1f} %"
+            + (f"  validation VAF {vv:.1f} % ({len(r.validations)} manoeuvres)" if vv is not None else
+               "  (no other manoeuvre to validate on)"))

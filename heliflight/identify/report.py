@@ -28,24 +28,29 @@ def _plot(tr: Trace, path: Path, ylabel: str) -> None:
     plt.close(fig)
 
 
+def _axis_rows(ar, label: str, stem: str, ylabel: str, out_dir: Path, rows: list, figs: list) -> None:
+    """One fitted axis (rate loop or servo -> rate): its table row and a plot per manoeuvre."""
+    f = ar.fit
+    if f is None:
+        rows.append(f"<tr><td>{label}</td><td colspan=7>not identified: {html.escape(ar.problem or '')}</td></tr>")
+        return
+    vv = ar.validation_vaf_pct
+    rows.append(f"<tr><td>{label}</td><td>{f.gain:.3f}</td><td>{f.wn_rad_s:.2f}</td><td>{f.zeta:.3f}</td>"
+                f"<td>{1000 * f.delay_s:.0f}</td><td>{f.vaf_pct:.1f}</td>"
+                f"<td>{'-' if vv is None else f'{vv:.1f}'}</td><td>{html.escape(ar.source)}</td></tr>")
+    for k, tr in enumerate(ar.traces):
+        name = f"{stem}_{k}.png"
+        _plot(tr, out_dir / name, ylabel)
+        figs.append(name)
+
+
 def write_report(ident: Identification, out_dir: Path, profile_path: Path | None = None) -> Path:
     """``out_dir/index.html`` with one table of fits and one plot per manoeuvre."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows, figs = [], []
     for axis, ar in ident.axes.items():
-        f = ar.fit
-        if f is None:
-            rows.append(f"<tr><td>{axis} rate loop</td><td colspan=7>not identified: {html.escape(ar.problem or '')}</td></tr>")
-            continue
-        vv = ar.validation_vaf_pct
-        rows.append(f"<tr><td>{axis} rate loop</td><td>{f.gain:.3f}</td><td>{f.wn_rad_s:.2f}</td><td>{f.zeta:.3f}</td>"
-                    f"<td>{1000 * f.delay_s:.0f}</td><td>{f.vaf_pct:.1f}</td>"
-                    f"<td>{'-' if vv is None else f'{vv:.1f}'}</td><td>{html.escape(ar.source)}</td></tr>")
-        for k, tr in enumerate(ar.traces):
-            name = f"rate_{axis}_{k}.png"
-            _plot(tr, out_dir / name, f"{axis} rate [rad/s]")
-            figs.append(name)
+        _axis_rows(ar, f"{axis} rate loop", f"rate_{axis}", f"{axis} rate [rad/s]", out_dir, rows, figs)
     if ident.heave is not None:
         h = ident.heave.fit
         if h is None:
@@ -64,18 +69,9 @@ def write_report(ident: Identification, out_dir: Path, profile_path: Path | None
             rows.append(f"<tr><td>A, B</td><td colspan=7>not identified: {html.escape(ident.angular.problem or '')}</td></tr>")
         for axis, ar in ident.angular.axes.items() if a is not None else ():
             f = ar.fit
-            if f is None:
-                rows.append(f"<tr><td>{axis} servo</td><td colspan=7>not identified: {html.escape(ar.problem or '')}</td></tr>")
-                continue
-            vv = ar.validation_vaf_pct
-            rows.append(f"<tr><td>{axis} servo -> rate (A {-1 / f.tau_s:.1f} 1/s, B {f.gain / f.tau_s:.0f} 1/s<sup>2</sup>)"
-                        f"</td><td>{f.gain:.2f}</td><td>{f.wn_rad_s:.1f}</td><td>{f.zeta:.3f}</td>"
-                        f"<td>{1000 * f.delay_s:.0f}</td><td>{f.vaf_pct:.1f}</td>"
-                        f"<td>{'-' if vv is None else f'{vv:.1f}'}</td><td>{html.escape(ar.source)}</td></tr>")
-            for k, tr in enumerate(ar.traces):
-                name = f"servo_{axis}_{k}.png"
-                _plot(tr, out_dir / name, f"{axis} rate [rad/s] (servo input [rad])")
-                figs.append(name)
+            label = (f"{axis} servo -> rate (A {-1 / f.tau_s:.1f} 1/s, B {f.gain / f.tau_s:.0f} 1/s<sup>2</sup>)"
+                     if f is not None else f"{axis} servo")
+            _axis_rows(ar, label, f"servo_{axis}", f"{axis} rate [rad/s] (servo input [rad])", out_dir, rows, figs)
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>heliflight identify</title>
 <style>body{{font-family:sans-serif;max-width:60em}}td,th{{border:1px solid #ccc;padding:2px 6px}}table{{border-collapse:collapse}}</style>
 </head><body><h1>Identification</h1>

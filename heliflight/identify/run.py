@@ -133,14 +133,7 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
             ar.problem = str(exc)
             continue
         ar.source = d.label
-        ar.traces.append(_rate_trace(ar.fit, cmd, meas, m, f"{d.label} {m.start_s:.1f}-{m.end_s:.1f} s", "fit"))
-        for k, (dv, mv, _) in enumerate(wins):
-            if k == best:
-                continue
-            tr = _rate_trace(ar.fit, dv.rate_cmd_rad_s.col(i), dv.rate_meas_rad_s.col(i), mv,
-                             f"{dv.label} {mv.start_s:.1f}-{mv.end_s:.1f} s", "validation")
-            ar.validations.append(tr)
-            ar.traces.append(tr)
+        _add_traces(ar, wins, best, lambda dv, i=i: (dv.rate_cmd_rad_s.col(i), dv.rate_meas_rad_s.col(i)))
     if "heave" in axes:
         res.heave = _heave(data)
     if output == "actuators":
@@ -175,6 +168,19 @@ def _heave(data: list[IdentData]) -> HeaveResult:
     hr.traces.append(Trace(f"{d.label} {window[0]:.1f}-{window[1]:.1f} s", t, (col.t_s, col.values), y, y_hat,
                            vaf_pct(y, y_hat), "fit"))
     return hr
+
+
+def _add_traces(res, wins, best: int, channels, suffix: str = "") -> None:
+    """The fit's predicted-vs-measured trace on its own manoeuvre, then one per other manoeuvre
+    (validation). ``channels(log)`` gives the (input, measured rate) channels of a log."""
+    for k in [best] + [k for k in range(len(wins)) if k != best]:
+        dv, mv, _ = wins[k]
+        u, y = channels(dv)
+        kind = "fit" if k == best else "validation"
+        tr = _rate_trace(res.fit, u, y, mv, f"{dv.label} {mv.start_s:.1f}-{mv.end_s:.1f} s{suffix}", kind)
+        if kind == "validation":
+            res.validations.append(tr)
+        res.traces.append(tr)
 
 
 def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> AngularResult:
@@ -221,14 +227,8 @@ def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> Angula
             res.problem = str(exc)
             continue
         res.source = d.label
-        res.traces.append(_rate_trace(res.fit, u, meas, m, f"{d.label} {m.start_s:.1f}-{m.end_s:.1f} s (servo)", "fit"))
-        for k, (dv, mv, _) in enumerate(ranked):
-            if k == best:
-                continue
-            tr = _rate_trace(res.fit, dv.servo_u_rad.col(j), dv.servo_rates_rad_s.col(i), mv,
-                             f"{dv.label} {mv.start_s:.1f}-{mv.end_s:.1f} s (servo)", "validation")
-            res.validations.append(tr)
-            res.traces.append(tr)
+        _add_traces(res, ranked, best, lambda dv, i=i, j=j: (dv.servo_u_rad.col(j), dv.servo_rates_rad_s.col(i)),
+                    " (servo)")
     if ar.fit is None:
         ar.problem = "; ".join(filter(None, (r.problem for r in ar.axes.values()))) or "no axis requested"
     return ar
