@@ -25,6 +25,7 @@
 #   controllers.bbs-do.k_z, k_w, do_lambda[0] = 4.0, 5.0, 5.0: tuned after identify (base 2.6, 3.1, 2.1: the heave loop lost to ArduPilot in SIM_WIND turbulence; docs/identify.md)
 #   controllers.zouhuo.c_r = 2.0: tuned after identify (base 4.0: 1-2 Hz limit cycle on the firmware; docs/identify.md)
 #   controllers.ppc.k_zeta_1_s = [3.0, 3.0]: tuned after identify (base 6.0: rate commands chatter at the limit on the firmware; docs/identify.md)
+#   controllers.aadrc.translation_poles_1_s = [-3.0, -3.0, -3.0, -3.0]: tuned after identify (base -4: its attitude gain 4 a = 16 1/s oscillated at 2.8 Hz into the 1.0 rad/s rate limit, 0.069 m; -3: 0.019 m hover on the firmware; docs/identify.md)
 #   controllers.aadrc.eso_bandwidth_pos_rad_s, eso_bandwidth_yaw_rad_s = 10.0, 10.0: tuned after identify (base 50, 25: above 0.5 x the rate loop's wn, tilt failsafe at 0.9 s on the firmware; 10/10 hovers; docs/identify.md)
 #   physics.gravity_m_s2: from base xcell60_wang2019 (not identified)
 #   physics.inertia_kg_m2: from base xcell60_wang2019 (not identified)
@@ -98,7 +99,7 @@ controllers:
     yaw_poles_1_s: [-5.0, -5.0]
     rate_loop_tau_s: [0.0877, 0.1152, 0.08]
   aadrc:
-    translation_poles_1_s: [-4.0, -4.0, -4.0, -4.0]
+    translation_poles_1_s: [-3.0, -3.0, -3.0, -3.0]
     yaw_poles_1_s: [-5.0, -5.0]
     eso_bandwidth_pos_rad_s: 10.0
     eso_bandwidth_yaw_rad_s: 10.0
@@ -153,8 +154,8 @@ controllers:
     delay_s: [0.071, 0.095, 0.05]
     vel_bias_bw_rad_s: 0.3
     acc_bias_tau_s: 1.0
-    rate_max_rad_s: [1.5, 1.5, 1.5]
-    ref_smooth_rad_s: 5.0
+    rate_max_rad_s: [1.0, 1.0, 1.5]
+    ref_smooth_rad_s: 4.0
 sitl: {servo_delay_s: 0.005, servo_lag_s: 0.015, servo_rate_norm_s: 10.0, gyro_noise_rad_s: 0.015, att_noise_rad: 0.002,
   pos_noise_m: 0.02, pos_noise_gnss_m: 0.5, pos_noise_tau_s: 2.0, vel_noise_m_s: 0.02, vel_noise_gnss_m_s: 0.1,
   accel_noise_m_s2: 0.05, latency_s: 0.03, rate_kp_rp_1_s: 25.0, rate_ki_rp_1_s2: 100.0, rate_kp_yaw_1_s: 12.0,

@@ -2,6 +2,8 @@
 refusals and timeouts with clear messages, the ``heliflight fly`` command."""
 from __future__ import annotations
 
+import math
+
 import socket
 import sys
 
@@ -46,6 +48,7 @@ def test_arm_and_take_off_from_the_ground_then_fly():
         assert not sim.autopilot.armed
     assert res.completed and res.fallback_mode == "LAND" and res.fallback_confirmed, log
     assert abs(-res.x[0, 2] - 3.0) <= 0.3  # take-off done: within 0.3 m and not climbing
+    assert math.hypot(res.x[0, 3], res.x[0, 4]) <= 0.1  # ... and not drifting sideways
     text = "\n".join(log)
     for step in ("autopilot: ArduPilot", "waiting for a usable position estimate", "ATTITUDE:", "virtual RC active",
                  "arming", "rotor run-up complete", "taking off", "take-off done", "GUIDED confirmed",

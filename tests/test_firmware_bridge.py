@@ -7,6 +7,7 @@ warm-ups overlap; every wait is bounded. A second client (another GCS) uses the 
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import time
@@ -90,6 +91,9 @@ def test_cold_boot_setup_then_hover_and_hand_back(fleet, tmp_path):
     r = read_record(rec)
     z = r.column("est.pos_ned_m.z")
     assert abs(-z[0] - 5.0) <= 0.3  # take-off done means within 0.3 m of the height
+    # ... and a settled hover: the firmware's take-off sways sideways at 0.2-0.27 m/s for ~5 s after
+    # it reaches the height; the law takes over below 0.1 m/s (the first sample within noise of it)
+    assert math.hypot(r.column("est.vel_ned_m_s.x")[0], r.column("est.vel_ned_m_s.y")[0]) < 0.15
     err = np.stack([r.column(f"est.pos_ned_m.{a}") - r.column(f"ref.pos_ned_m.{a}") for a in "xyz"], axis=1)
     rms_3d = float(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
     assert rms_3d < 0.3, rms_3d  # the firmware's own position controller holding the hover

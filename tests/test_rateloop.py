@@ -12,6 +12,7 @@ import pytest
 
 from heliflight.cli import main
 from heliflight.control.rateloop import RateLoopController
+from heliflight.control.registry import make_controller
 from heliflight.profile import ProfileError, load_profile
 from heliflight.types import ControlCommand, Reference, StateEstimate
 
@@ -175,19 +176,42 @@ def _f8_on_our_sitl(profile_path, duration_s: float):
 
 def test_figure_eight_step_on_the_firmware_like_rate_loop(tmp_path):
     """The failure of the firmware's figure eight, on our SITL: the climb's and the 7 s lateral
-    velocity step. The shipped wrapper (rate limit 1.5 rad/s + reference smoother) flies them with
-    roll rates <= 1.5 rad/s and roll <= 0.41 rad (measured 0.086 m 3-D RMS over 20 s); without both
-    the step drives the roll rate to 2.8 rad/s and the roll to 0.51 rad, at the envelope's edge
-    (3 rad/s, 0.6 rad), where the firmware's flights tripped."""
+    velocity step. The shipped wrapper (rate limit 1.0 rad/s + reference smoother at 4 rad/s) flies
+    them with roll rates at most at the limit and roll <= 0.40 rad (measured 0.091 m 3-D RMS over
+    30 s); without both the step drives the roll rate to 2.8 rad/s and the roll to 0.51 rad, at the
+    envelope's edge (3 rad/s, 0.6 rad), where the firmware's flights tripped."""
     res, rms = _f8_on_our_sitl("ardupilot_sitl_heli", 20.0)
     assert res.completed, res.failsafe
     assert rms < 0.12
-    assert np.abs(res.x[:, 9]).max() < 1.7 and np.abs(res.x[:, 6]).max() < 0.45
+    assert np.abs(res.x[:, 9]).max() < 1.1 and np.abs(res.x[:, 6]).max() < 0.42
     src = open(load_profile("ardupilot_sitl_heli").source_path).read()
     bare = tmp_path / "bare.yaml"
-    bare.write_text(src.replace("    rate_max_rad_s: [1.5, 1.5, 1.5]", "").replace("    ref_smooth_rad_s: 5.0", ""))
+    bare.write_text(src.replace("    rate_max_rad_s: [1.0, 1.0, 1.5]", "").replace("    ref_smooth_rad_s: 4.0", ""))
     res, _ = _f8_on_our_sitl(bare, 20.0)
     assert not res.completed or np.abs(res.x[:, 9]).max() > 2.4
+
+
+def test_figure_eight_tolerates_more_delay_than_identified(tmp_path, monkeypatch):
+    """The rate limit's own hazard: a position loop held above it builds a rate-limited roll limit
+    cycle. With the firmware-like loop 25 ms slower than the profile's model, the shipped wrapper
+    still flies the figure eight's step (measured 0.097 m over 30 s, roll 0.40 rad); with the
+    smoother at 5 rad/s, whose feed-forward alone asks 1.9 rad/s there, the same loop trips the tilt
+    failsafe (measured at 12-13 s)."""
+    import dataclasses
+
+    import sitl.apcontrol as apc
+
+    base = apc.FIRMWARE_RATE_RESPONSE
+    monkeypatch.setattr(apc, "FIRMWARE_RATE_RESPONSE",
+                        dataclasses.replace(base, delay_s=tuple(d + 0.025 for d in base.delay_s)))
+    res, rms = _f8_on_our_sitl("ardupilot_sitl_heli", 30.0)
+    assert res.completed, res.failsafe
+    assert rms < 0.12 and np.abs(res.x[:, 6]).max() < 0.45
+    src = open(load_profile("ardupilot_sitl_heli").source_path).read()
+    fast = tmp_path / "fast.yaml"
+    fast.write_text(src.replace("    ref_smooth_rad_s: 4.0", "    ref_smooth_rad_s: 5.0"))
+    res, _ = _f8_on_our_sitl(fast, 30.0)
+    assert not res.completed and "tilt" in res.failsafe
 
 
 def test_servo_level_turns_the_sent_rate_into_servo_and_keeps_the_laws_own_feedback():
@@ -288,3 +312,29 @@ def test_aadrc_hovers_the_firmware_like_loop_inside_the_wrapper(tmp_path, monkey
     monkeypatch.setattr(rateloop, "ESO_SEPARATION", 10.0)
     res, _ = hover(_aadrc_profile(tmp_path, 50.0, 25.0))
     assert not res.completed and "tilt" in str(res.failsafe)
+
+
+@pytest.mark.parametrize("law", ["bbs-do", "bbs-gpio"])
+def test_take_over_starts_the_observers_at_the_trim(law):
+    """Bumpless take-over (part 10): the vehicle hovers at 0.09 rad of roll (a 3 m/s crosswind on the
+    firmware), standing still on its reference. With the observers started at zero the law reads the
+    trim as an attitude error and asks for a roll rate of the order of 0.7 rad/s; started at the
+    trim's disturbance, it asks for less than a third of that and its estimate is the trim's."""
+    from heliflight.control.rateloop import trim_disturbance
+
+    prof = load_profile("ardupilot_sitl_heli")
+    roll = 0.09
+    est = StateEstimate(0.0, np.array([0.0, 0.0, -5.0]), np.zeros(3), np.array([roll, 0.0, 0.0]), np.zeros(3))
+    ref = Reference(0.0, np.vstack([[0.0, 0.0, -5.0], np.zeros((4, 3))]), np.zeros(5))
+    first = {}
+    for warm in (False, True):
+        rl = RateLoopController.from_profile(prof)
+        rl.inner = make_controller(law, prof)
+        rl.warm_start = warm
+        rl.reset()
+        first[warm] = float(rl.update(est, ref, 0.01).rates_sp_frd_rad_s[0])
+    assert abs(first[False]) > 0.4
+    assert abs(first[True]) < abs(first[False]) / 3
+    d = trim_disturbance(est.euler_rad, 9.81)
+    assert d[3] == pytest.approx(-9.81 * math.tan(roll), rel=1e-9)  # d4 (NED y): the wind's push
+    assert np.count_nonzero(d) == 1

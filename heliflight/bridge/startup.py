@@ -29,6 +29,9 @@ from heliflight.bridge.session import BridgeError, Session
 from heliflight.bridge.virtual_rc import is_loopback
 
 TAKEOFF_TOL_M, TAKEOFF_CLIMB_TOL_M_S, TAKEOFF_SETTLE_S = 0.3, 0.3, 1.0
+# horizontal speed of a settled hover: ArduCopter-heli's own take-off leaves a 0.2-0.27 m/s sway for
+# ~5 s after reaching height (calm and in wind); its hover in SIM_WIND turbulence stays below 0.072 m/s
+TAKEOFF_SPEED_TOL_M_S = 0.1
 
 
 @dataclass
@@ -180,7 +183,8 @@ def takeoff(s: Session, cfg, ap: ModuleType, height_m: float) -> None:
     def done() -> bool:
         est = s.estimator.estimate()
         h = s.height_above_home_m()
-        ok = abs(h - height_m) <= TAKEOFF_TOL_M and abs(float(est.vel_ned_m_s[2])) <= TAKEOFF_CLIMB_TOL_M_S
+        ok = (abs(h - height_m) <= TAKEOFF_TOL_M and abs(float(est.vel_ned_m_s[2])) <= TAKEOFF_CLIMB_TOL_M_S
+              and math.hypot(float(est.vel_ned_m_s[0]), float(est.vel_ned_m_s[1])) <= TAKEOFF_SPEED_TOL_M_S)
         t = est.t_s
         if not ok:
             settled_since[0] = math.nan
@@ -191,9 +195,12 @@ def takeoff(s: Session, cfg, ap: ModuleType, height_m: float) -> None:
 
     def progress() -> str:
         est = s.estimator.estimate()
-        return f"height {s.height_above_home_m():.2f} m, climb {-float(est.vel_ned_m_s[2]):.2f} m/s, mode {s.ap_mode}"
+        v = est.vel_ned_m_s
+        return (f"height {s.height_above_home_m():.2f} m, climb {-float(v[2]):.2f} m/s, "
+                f"horizontal speed {math.hypot(float(v[0]), float(v[1])):.2f} m/s, mode {s.ap_mode}")
 
-    s.wait(f"take-off to {height_m:.1f} m (within {TAKEOFF_TOL_M} m, |climb| < {TAKEOFF_CLIMB_TOL_M_S} m/s for "
-           f"{TAKEOFF_SETTLE_S:g} s)", done, cfg.takeoff_timeout_s, progress)
+    s.wait(f"take-off to {height_m:.1f} m (within {TAKEOFF_TOL_M} m, |climb| < {TAKEOFF_CLIMB_TOL_M_S} m/s, "
+           f"horizontal speed < {TAKEOFF_SPEED_TOL_M_S} m/s for {TAKEOFF_SETTLE_S:g} s)", done, cfg.takeoff_timeout_s,
+           progress)
     s.log(f"take-off done: {progress()}")
     s.event("info", "take-off done", height_m=s.height_above_home_m())

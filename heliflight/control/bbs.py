@@ -130,6 +130,12 @@ class BBSController:
         """(R1*, R1*', Omega1*, Omega1*') of the last update (seed 000 eqs. 30, 33), for diagnostics."""
         self._x_prev: list[float] | None = None
         self._u_prev: list[float] = [0.0, 0.0, 0.0, 0.0]
+        self._d0: list[float] | None = None
+
+    def set_initial_disturbance(self, d_hat) -> None:
+        """Start the observers at these estimates (``DISTURBANCE_NAMES`` order) instead of zero, at
+        the next initialisation: a take-over from a vehicle already flying (bumpless transfer)."""
+        self._d0 = [float(v) for v in d_hat]
 
     def feedback_applied(self, u_applied_rad) -> None:
         """A lower layer (mixer, actuator limits) applied a different input: observers use it."""
@@ -157,19 +163,22 @@ class BBSController:
         return [*est.pos_ned_m.tolist(), *est.vel_ned_m_s.tolist(), *est.euler_rad.tolist(), *est.rates_frd_rad_s.tolist()]
 
     def _init_observers(self, xs: list[float]) -> None:
-        """Remark 8: xi_1 (and xi_2) from the measurement (or all zeros), estimates zero."""
+        """Remark 8: xi_1 (and xi_2) from the measurement (or all zeros), estimates zero unless
+        ``set_initial_disturbance`` gave them."""
+        d0 = self._d0 if self._d0 is not None else [0.0] * len(DISTURBANCE_NAMES)
+        self._d0 = None
         inits = []
-        for k in DISTURBANCE_NAMES:
+        for k, d in zip(DISTURBANCE_NAMES, d0):
             ob = self.observers[k]
             if isinstance(ob, GPIO):
                 if self.observer_init == "zero":
                     inits.append(None)
                 elif ob.kind == 12:
-                    inits.append([xs[_GPIO_MEAS[k]], xs[_GPIO_MEAS[k] + 3]])
+                    inits.append([xs[_GPIO_MEAS[k]], xs[_GPIO_MEAS[k] + 3], d])
                 else:
-                    inits.append([xs[_GPIO_MEAS[k]]])
+                    inits.append([xs[_GPIO_MEAS[k]], d])
             else:
-                ob.reset([xs[_DO_MEAS[k]]])
+                ob.reset([xs[_DO_MEAS[k]]], d_hat=d)
         if self._bank is not None:
             self._bank.reset(inits)
 

@@ -132,8 +132,8 @@ class NonlinearDO:
         self.name = name
         self.reset()
 
-    def reset(self, initial=None) -> None:
-        self.d = 0.0
+    def reset(self, initial=None, d_hat: float = 0.0) -> None:
+        self.d = float(d_hat)
         self.x2_prev = None if initial is None else float(np.atleast_1d(initial)[0])
 
     @property

@@ -37,6 +37,18 @@ the law sends and sees of the rate loop, 3-6 on the state and reference it is ha
    smoother (``ref_smooth_rad_s``): a 4th-order filter with full feed-forward whose error decays
    as (s + a)^4, so the figure eight's velocity steps become a smooth catch-up instead of a
    saturating rate-command spike (the roll limit cycle and tilt trip measured on the firmware).
+   On ArduCopter-heli the limit must leave room for what the firmware adds: GUIDED body rates are
+   integrated into an attitude target that its angle P chases, so a vehicle lagging the command
+   gets up to +1.2 rad/s more (measured), and the swashplate limits the roll-pitch vector
+   (H_CYC_MAX 2500: |(roll, pitch) out| <= 0.556, AP_MotorsHeli_Single; the rate loop's
+   feed-forward ATC_RAT_*_FF is ~0.2 per rad/s). With 1.5 rad/s per axis the figure eight in wind
+   went into a 1 Hz roll-pitch limit cycle at the swash limit (tilt failsafe, four boots); 1.0
+   flies it. A lower limit is itself a hazard: a position loop whose demand stays above a rate
+   limit for long builds up a rate-limited limit cycle (measured on our SITL's firmware-like loop).
+   The smoother keeps the demand near it: a velocity step dV gives a feed-forward tilt rate of
+   ~0.73 dV a^2 / g (1.94 rad/s for the figure eight's 1.05 m/s at a = 5, 1.24 at 4), so the
+   bandwidth is 4 rad/s. The slope limit is left off: set to the firmware's ATC_ACCEL_*_MAX
+   (10.5 rad/s^2) with the 1.0 limit it tripped the tilt failsafe on our SITL's loop.
 7. Servo level (``servo_gain_rad_s_per_rad`` set; ``--output actuators``): the helicopter's own
    servo -> rate response is the loop. ArduPilot's SIM_Helicopter.cpp rotor (flapping b1s' = -p
    - b1s / tf + Lflt ctrl / tf, p' = Lb1s b1s) is a rate command by itself: p -> (Lflt / tf) ctrl
@@ -60,6 +72,11 @@ the law sends and sees of the rate loop, 3-6 on the state and reference it is ha
    (pitch wn 22.4 rad/s, no noise) 10-15 rad/s hover within 1.5 mm, 20-30 rad/s oscillate, 40 and
    the paper's 50 diverge; on the firmware 50 trips the tilt failsafe at 0.9 s and 10 hovers
    (docs/identify.md).
+10. Bumpless take-over: a law with disturbance observers (``set_initial_disturbance``, the BBS laws)
+   starts them at the disturbances that make the attitude at take-over a hover (``trim_disturbance``)
+   instead of zero (seed 000 Remark 8's zeros): otherwise the vehicle's trim tilt (3.3 deg of roll
+   for the tail rotor, 6 deg into a 3 m/s wind) reads as an attitude error and the first request
+   is -0.7 rad/s of roll at 0.09 rad of roll trim (the firmware profile, offline; -0.2 with it).
 The wrapped law's control law is unchanged (composition). Bandwidth separation is checked at construction,
 conservatively, against the *raw* identified loop with its delay (no credit for 1. and 2.): the
 law's attitude loop k / s around K wn^2 / (s^2 + 2 zeta wn s + wn^2) e^(-sT) must keep a phase
@@ -149,7 +166,7 @@ class RateLoopController:
                  g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf),
                  vel_bias_bw_rad_s: float = 0.0, acc_bias_tau_s: float = 0.0,
                  rate_max_rad_s=(math.inf, math.inf, math.inf), ref_smooth_rad_s: float = 0.0,
-                 servo_gain_rad_s_per_rad=None, servo_bias_rad_s=(0.0, 0.0, 0.0)):
+                 servo_gain_rad_s_per_rad=None, servo_bias_rad_s=(0.0, 0.0, 0.0), warm_start: bool = True):
         self.inner = inner
         self.name = name
         self.k = np.asarray(gain, float)
@@ -167,6 +184,7 @@ class RateLoopController:
         self.measurement_delay_s = 0.0
         self.servo_k = None if servo_gain_rad_s_per_rad is None else np.asarray(servo_gain_rad_s_per_rad, float)
         self.servo_bias = np.asarray(servo_bias_rad_s, float)
+        self.warm_start = bool(warm_start)
         if hasattr(inner, "set_rate_loop_tau"):  # 8. above: the law's lead is for the loop it now drives
             inner.set_rate_loop_tau(2.0 * self.zeta_d / self.wn + (0.0 if predict == "smith" else self.delay_s))
         self.reset()
@@ -369,6 +387,8 @@ class RateLoopController:
         # predicted from the first step on (empty history: no rotation in flight yet), so the law's
         # measurement does not jump by v T at its second step (a step an ESO differentiates)
         seen = self._predicted(est) if self.predict == "smith" else est
+        if not self._started and self.warm_start and hasattr(self.inner, "set_initial_disturbance"):
+            self.inner.set_initial_disturbance(trim_disturbance(seen.euler_rad, self.g))
         cmd = self.inner.update(seen, ref, dt_s)
         u_star = np.asarray(cmd.rates_sp_frd_rad_s, float)
         if not np.all(np.isfinite(u_star)):
@@ -408,6 +428,16 @@ class RateLoopController:
         u = self._inner_u.copy()
         u[list(SERVO_OF_AXIS)] = (sent - self.servo_bias) / self.servo_k
         return replace(cmd, rates_sp_frd_rad_s=sent, u_rad=u, u_unsat_rad=u.copy())
+
+
+def trim_disturbance(euler_rad, g_m_s2: float) -> np.ndarray:
+    """10. above: the disturbances (``DISTURBANCE_NAMES``) that make the vehicle's attitude at take-over
+    a hover: thrust -g / r33 along the body z axis and no acceleration, so the horizontal ones
+    (d3, d4) are g (r13, r23) / r33 (seed 000 eq. 7: V1' = R1 Tm + d); the others zero."""
+    r = rotation_body_to_ned(*euler_rad)
+    d = np.zeros(6)
+    d[2], d[3] = g_m_s2 * r[0, 2] / r[2, 2], g_m_s2 * r[1, 2] / r[2, 2]
+    return d
 
 
 def _wrap(a: float) -> float:

@@ -93,9 +93,11 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
         # measured on the firmware, harmless where there is none
         rl.setdefault("vel_bias_bw_rad_s", 0.3)
         rl.setdefault("acc_bias_tau_s", 1.0)
-        # a rate loop this slow: limit the law's rate command and smooth the reference's steps (part 6)
-        rl.setdefault("rate_max_rad_s", [1.5, 1.5, 1.5])
-        rl.setdefault("ref_smooth_rad_s", 5.0)
+        # a rate loop this slow: limit the law's rate command and smooth the reference's steps (part 6);
+        # roll/pitch 1.0: the firmware adds its own angle recovery on top (measured up to +1.2 rad/s)
+        # and its swashplate limits the roll-pitch vector (H_CYC_MAX): 1.5 tripped in wind
+        rl.setdefault("rate_max_rad_s", [1.0, 1.0, 1.5])
+        rl.setdefault("ref_smooth_rad_s", 4.0)
         for key in ("vel_bias_bw_rad_s", "acc_bias_tau_s", "rate_max_rad_s", "ref_smooth_rad_s"):
             prov.append({"key": f"controllers.rateloop.{key}", "value": rl[key], "status": "design",
                          "derived_from": "heliflight/control/rateloop.py parts 3-6, measured on the firmware "
