@@ -161,3 +161,27 @@ def test_px4_take_off_height_is_sent_as_amsl():
                      log=log.append).run()
     assert res.completed and res.fallback_mode == "HOLD" and res.fallback_confirmed, log
     assert abs(-res.x[0, 2] - 3.0) <= 0.3
+
+
+def test_take_off_settles_on_means_in_turbulence_but_not_in_a_sway():
+    """Take-off done (heliflight.bridge.startup.TakeoffSettle), sampled at 200 Hz like the firmware's
+    LOCAL_POSITION_NED. In SIM_WIND turbulence 2 the firmware's climb rate swings +-1 m/s about zero
+    (measured: the instantaneous |climb| < 0.3 m/s never held for 1.2 s in 79 s): the 1 s means
+    settle. The take-off's sideways sway (0.25 m/s, ~5 s period) is slow, so its mean passes zero:
+    every sample's horizontal speed must be below 0.1 m/s. Still climbing at 0.5 m/s: not done."""
+    from heliflight.bridge.startup import TakeoffSettle
+
+    def first_done(height, vel):
+        st = TakeoffSettle(5.0)
+        for k in range(2000):
+            t = k * 0.005
+            if st.add(t, height(t), vel(t)):
+                return t
+        return None
+
+    turbulent = first_done(lambda t: 5.0 + 0.1 * math.sin(2 * math.pi * 2 * t),
+                           lambda t: (0.02, 0.0, -1.0 * math.cos(2 * math.pi * 2 * t)))
+    assert turbulent is not None and turbulent <= 1.05
+    sway = first_done(lambda t: 5.0, lambda t: (0.0, 0.25 * math.sin(2 * math.pi * t / 5.0) * (t < 6.0), 0.0))
+    assert sway is not None and 6.0 < sway <= 7.05
+    assert first_done(lambda t: 4.9 + 0.5 * t / 10, lambda t: (0.0, 0.0, -0.5)) is None

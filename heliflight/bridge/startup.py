@@ -171,6 +171,35 @@ def arm(s: Session, cfg, ap: ModuleType, pilot) -> None:
     s.wait("the HEARTBEAT to report armed", lambda: s.ap_armed, cfg.step_timeout_s)
 
 
+class TakeoffSettle:
+    """When a take-off is done: over the last ``TAKEOFF_SETTLE_S`` the mean height is within
+    ``TAKEOFF_TOL_M`` of the target and the mean climb below ``TAKEOFF_CLIMB_TOL_M_S`` (means: in
+    SIM_WIND turbulence 2 the firmware's instantaneous climb rate swings +-1 m/s about zero), and
+    every horizontal speed below ``TAKEOFF_SPEED_TOL_M_S`` (a sway is slow: its mean can pass zero)."""
+
+    def __init__(self, height_m: float):
+        self.height_m = float(height_m)
+        self._w: list[tuple[float, float, float, float]] = []  # (t_s, height_m, climb_m_s, speed_m_s)
+
+    def add(self, t_s: float, height_m: float, vel_ned_m_s) -> bool:
+        if self._w and t_s <= self._w[-1][0]:
+            return self._settled()
+        v = [float(x) for x in vel_ned_m_s]
+        self._w.append((float(t_s), float(height_m), -v[2], math.hypot(v[0], v[1])))
+        while len(self._w) > 1 and self._w[1][0] <= t_s - TAKEOFF_SETTLE_S:
+            self._w.pop(0)
+        return self._settled()
+
+    def _settled(self) -> bool:
+        w = self._w
+        if len(w) < 2 or w[-1][0] - w[0][0] < TAKEOFF_SETTLE_S - 1e-9:
+            return False
+        n = len(w)
+        return (abs(sum(x[1] for x in w) / n - self.height_m) <= TAKEOFF_TOL_M
+                and abs(sum(x[2] for x in w) / n) <= TAKEOFF_CLIMB_TOL_M_S
+                and max(x[3] for x in w) <= TAKEOFF_SPEED_TOL_M_S)
+
+
 def takeoff(s: Session, cfg, ap: ModuleType, height_m: float) -> None:
     """The autopilot's own NAV_TAKEOFF (ArduPilot: in GUIDED, whoever armed)."""
     if ap is ardupilot:
@@ -178,20 +207,11 @@ def takeoff(s: Session, cfg, ap: ModuleType, height_m: float) -> None:
     s.log(f"taking off to {height_m:.1f} m above home")
     s.command("take-off", lambda: s.link.takeoff(ap.takeoff_param_m(s, height_m)), mavlink.MAV_CMD_NAV_TAKEOFF,
               cfg.step_timeout_s)
-    settled_since = [math.nan]
+    settle = TakeoffSettle(height_m)
 
     def done() -> bool:
         est = s.estimator.estimate()
-        h = s.height_above_home_m()
-        ok = (abs(h - height_m) <= TAKEOFF_TOL_M and abs(float(est.vel_ned_m_s[2])) <= TAKEOFF_CLIMB_TOL_M_S
-              and math.hypot(float(est.vel_ned_m_s[0]), float(est.vel_ned_m_s[1])) <= TAKEOFF_SPEED_TOL_M_S)
-        t = est.t_s
-        if not ok:
-            settled_since[0] = math.nan
-            return False
-        if math.isnan(settled_since[0]):
-            settled_since[0] = t
-        return t - settled_since[0] >= TAKEOFF_SETTLE_S
+        return settle.add(est.t_s, s.height_above_home_m(), est.vel_ned_m_s)
 
     def progress() -> str:
         est = s.estimator.estimate()
@@ -199,8 +219,8 @@ def takeoff(s: Session, cfg, ap: ModuleType, height_m: float) -> None:
         return (f"height {s.height_above_home_m():.2f} m, climb {-float(v[2]):.2f} m/s, "
                 f"horizontal speed {math.hypot(float(v[0]), float(v[1])):.2f} m/s, mode {s.ap_mode}")
 
-    s.wait(f"take-off to {height_m:.1f} m (within {TAKEOFF_TOL_M} m, |climb| < {TAKEOFF_CLIMB_TOL_M_S} m/s, "
-           f"horizontal speed < {TAKEOFF_SPEED_TOL_M_S} m/s for {TAKEOFF_SETTLE_S:g} s)", done, cfg.takeoff_timeout_s,
-           progress)
+    s.wait(f"take-off to {height_m:.1f} m (over {TAKEOFF_SETTLE_S:g} s: mean height within {TAKEOFF_TOL_M} m, "
+           f"mean |climb| < {TAKEOFF_CLIMB_TOL_M_S} m/s, horizontal speed < {TAKEOFF_SPEED_TOL_M_S} m/s)", done,
+           cfg.takeoff_timeout_s, progress)
     s.log(f"take-off done: {progress()}")
     s.event("info", "take-off done", height_m=s.height_above_home_m())
