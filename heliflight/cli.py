@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "heliflight.commands.compare",
     "heliflight.commands.keygen",
     "heliflight.commands.identify",
+    "heliflight.commands.physics",
 ]
 
 

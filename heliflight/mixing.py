@@ -202,6 +202,14 @@ class ActuatorMap:
             raise ValueError(f"unmix_pwm needs PWM on channels {self.channels}, missing {exc}") from None
         return self.servo_norm_to_u(norms)
 
+    def servo_norms_from_firmware_pwm(self, pwm_us) -> np.ndarray:
+        """ArduPilot heli servo outputs (PWM per channel) -> servo norms (after reversal), as the
+        firmware writes them: swash servos SERVOn_TRIM +- 500 s (AP_MotorsHeli_Swash::rc_write through
+        set_output_pwm_trimmed), the tail over its MIN/TRIM/MAX (rc_write_angle). Same as ``mix``'s
+        PWM for servo_pwm_us symmetric about trim."""
+        sw = [min(max((float(pwm_us[ch]) - self.pwm_trim_us) / 500.0, -1.0), 1.0) for ch in self.channels[:3]]
+        return np.array(sw + [self._norm_from_pwm(pwm_us[self.channels[3]])])
+
     def controls_to_u(self, controls) -> np.ndarray:
         """SET_ACTUATOR_CONTROL_TARGET group 0 [roll, pitch, yaw, thrust01] -> u_rad (clamped)."""
         roll, pitch, yaw, thrust = (float(v) for v in list(controls)[:4])

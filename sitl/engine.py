@@ -15,13 +15,13 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from heliflight.control.allocation import LinearAllocation
-from heliflight.frames import rotation_body_to_ned
 from heliflight.mixing import ActuatorMap
 from heliflight.scenarios import make_scenario
 from sitl.actuators import ServoBank, ServoParams
 from sitl.apcontrol import ApController, ApGains
 from sitl.ardupilot import HFA_SCRIPT
 from sitl.autopilot import PX4_MODES, ARDUPILOT_MODES, Autopilot
+from sitl.contact import ground_contact, rotor_effect, specific_force_frd
 from sitl.ftp import FileStore
 from sitl.integrate import rk4_step
 from sitl.plants import make_plant
@@ -189,34 +189,15 @@ class Engine:
         return dict(pwm_us) | {8: ap.rotor.output_pwm_us(ap.armed, ap.params)}
 
     def _rotor_effect(self, u) -> list[float]:
-        """Rotor below flight speed: thrust and control power scale with speed squared, so the
-        inputs fade towards minimum collective and zero cyclic/tail (a stand-in for rotor physics)."""
-        k = self.autopilot.lift_scale()
-        if k >= 1.0:
-            return list(u)
-        u_min = float(self.amap.dcol_from_thrust01(0.0))
-        return [u_min + k * (u[0] - u_min), k * u[1], k * u[2], k * u[3]]
+        return rotor_effect(u, self.autopilot.lift_scale(), float(self.amap.dcol_from_thrust01(0.0)))
 
     def reboot(self) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: the autopilot restarts, the vehicle stays where it is."""
         self.autopilot.boot(self.t_us, self.files.exists(HFA_SCRIPT))
 
     def _ground_contact(self, x):
-        r = [float(v) for v in self.plant.rigid_state(x)]
-        if r[2] < 0.0 or (r[2] == 0.0 and r[5] < 0.0):
-            return x
-        if r[5] < 0.0 and r[2] < 0.01:  # lifting off through the contact
-            return x
-        return self.plant.initial_state([r[0], r[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, r[8], 0.0, 0.0, 0.0])
+        return ground_contact(self.plant, x)
 
     def _update_accel(self) -> None:
         """Specific force in body FRD from the plant derivative (for HIGHRES_IMU)."""
-        r = self.rigid()
-        g = self.autopilot.ctl.gravity
-        if r[2] >= 0.0 and r[5] == 0.0:
-            a_ned = [0.0, 0.0, 0.0]
-        else:
-            xd = self.plant(self.time_s, self.x, self._u_rotor)
-            a_ned = [float(xd[3]), float(xd[4]), float(xd[5])]
-        f = np.array([a_ned[0], a_ned[1], a_ned[2] - g])
-        self.accel_frd = (rotation_body_to_ned(*r[6:9]).T @ f).tolist()
+        self.accel_frd = specific_force_frd(self.plant, self.time_s, self.x, self._u_rotor, self.autopilot.ctl.gravity)

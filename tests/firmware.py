@@ -111,19 +111,28 @@ class Firmware:
         return m
 
 
-def start_firmware(tmp_path: Path, extra_parm: str = "") -> Firmware:
-    """Boot a fresh firmware instance (returns once its SERIAL0 port accepts a connection)."""
+def start_firmware(tmp_path: Path, extra_parm: str = "", parm_files: tuple[Path, ...] = (), model: str | None = None,
+                   args: tuple[str, ...] = ()) -> Firmware:
+    """Boot a fresh firmware instance (returns once its SERIAL0 port accepts a connection; on
+    external physics at once, as the firmware waits for the physics before it opens them).
+
+    ``parm_files`` load before the overlay; ``model`` e.g. ``json:127.0.0.1`` (external physics on
+    UDP 9002 + 10 x instance); ``args`` more firmware arguments (``--speedup 4``)."""
     inst = free_instance()
     rundir = tmp_path / f"fw{inst}"
     rundir.mkdir(parents=True, exist_ok=True)
     overlay = rundir / "overlay.parm"
     overlay.write_text(OVERLAY + extra_parm)
     log_path = rundir / "firmware.log"
-    env = {**os.environ, "HELI_SITL_DEFAULTS": str(overlay)}
+    env = {**os.environ, "HELI_SITL_DEFAULTS": ",".join([*(str(p) for p in parm_files), str(overlay)])}
+    if model is not None:
+        env["HELI_SITL_MODEL"] = model
     with open(log_path, "wb") as log:
-        proc = subprocess.Popen([str(FIRMWARE_DIR / "run.sh"), str(inst), str(rundir)], stdout=log,
+        proc = subprocess.Popen([str(FIRMWARE_DIR / "run.sh"), str(inst), str(rundir), *args], stdout=log,
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True)
     fw = Firmware(inst, rundir, proc, log_path, extra_parm)
+    if model is not None and model.startswith("json"):  # its ports open once the physics answers
+        return fw
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
         if not fw.alive():

@@ -4,6 +4,8 @@ The requirements of each autopilot live in one table each (``_ardupilot`` / ``_p
 explains every value. ``required_params`` and ``setup_problems`` are the pure part the bridge also
 uses before arming; ``run_setup`` reads, prints the diff, and with ``apply`` writes (PARAM_SET, read
 back as PARAM_VALUE), uploads ``heliflight_act.lua`` by MAVLink FTP, reboots when needed and re-checks.
+With a profile's ``linkage`` (``ardupilot_parm.parameters``) ArduPilot's SERVOn_REVERSED/TRIM are
+checked too, and its collective/cyclic ranges noted where they differ (``linkage_notes``).
 """
 from __future__ import annotations
 
@@ -11,17 +13,18 @@ import math
 import time
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Callable
+from typing import Callable, Sequence
 
 from heliflight.bridge import mavftp
+from heliflight.bridge.ardupilot_parm import SERVO_FUNCTIONS, SWASH_TYPES, ParmValue
 from heliflight.bridge.link import (AutopilotVersion, FileTransfer, Heartbeat, LinkError, ParamValue, StatusText,
                                     float_of_param, param_of_float)
 
 SCRIPT_NAME = "heliflight_act.lua"
 READY_TEXT = "heliflight_act: ready"
 ARDUPILOT_SCRIPT_DIRS = ("/APM/scripts", "scripts")  # flight controller SD card (ChibiOS); SITL (run dir)
-SWASH_TYPES = {"H3-140": 2, "H3-120": 3, "H1": 1}  # AP_MotorsHeli_Swash.cpp H_SW_TYPE values
-SERVO_FUNCTIONS = {"swash1": 33, "swash2": 34, "swash3": 35, "tail": 36}  # heli Motor1..3 swash, Motor4 tail
+# advisory (``linkage_notes``): the firmware's own helicopter has other ranges, so a difference is a note only
+ADVISORY_PARAMS = ("H_COL_MIN", "H_COL_MAX", "H_CYC_MAX", "H_COL_ANG_MIN", "H_COL_ANG_MAX")
 PX4_OFFBOARD_FUNCTIONS = {"swash1": 301, "swash2": 302, "swash3": 303, "tail": 304}  # Offboard Actuator Set 1..4
 HFA_TIMEOUT_MS = 100.0
 
@@ -38,6 +41,7 @@ class Req:
     writable: bool = True
     reboot: bool = False
     from_script: bool = False  # created by heliflight_act.lua: exists only once the script runs
+    absent_ok: bool = False  # an autopilot without it has nothing to check (our SITL lists no SERVOn_TRIM)
     also: tuple[str, ...] = ()  # more parameters the verdict depends on (read too)
     target_in: Callable[[float, dict], float | None] | None = None  # verdict from all values; NaN = refuse
 
@@ -75,7 +79,20 @@ def _interlock(now: float, params: dict[str, float]) -> float | None:
 _OTHER_RC_OPTIONS = tuple(f"RC{n}_OPTION" for n in range(1, 17) if n != 8)
 
 
-def _ardupilot(output: str, channels: dict[str, int] | None, swashplate: str | None) -> list[Req]:
+def _linkage(linkage: Sequence[ParmValue]) -> list[Req]:
+    """SERVOn_REVERSED and SERVOn_TRIM of the profile's servos, check-only, in every output."""
+    out = []
+    for v in linkage:
+        if v.name.startswith("SERVO") and v.name.endswith(("_REVERSED", "_TRIM")):
+            unit = " us" if v.name.endswith("_TRIM") else ""
+            out.append(Req(v.name, _equal(v.value), f"{v.value:g}{unit}",
+                           f"{v.rule}: the profile's linkage, which the firmware's mixer applies too; check-only "
+                           "(fix the servo, profile or parameter by hand)", writable=False, absent_ok=True))
+    return out
+
+
+def _ardupilot(output: str, channels: dict[str, int] | None, swashplate: str | None,
+               linkage: Sequence[ParmValue]) -> list[Req]:
     reqs = [
         Req("FRAME_CLASS", _equal(6), "6 (Heli)",
             "single-rotor helicopter frame: our mixer and laws are for one main rotor (11 dual and 13 "
@@ -108,7 +125,7 @@ def _ardupilot(output: str, channels: dict[str, int] | None, swashplate: str | N
             reqs.append(Req(f"SERVO{ch}_FUNCTION", _equal(fn), f"{fn} ({servo})",
                             f"the profile's {servo} output; check-only (fix the wiring, profile or parameter by hand)",
                             writable=False))
-    return reqs
+    return reqs + _linkage(linkage)
 
 
 def _px4(output: str, channels: dict[str, int] | None, swashplate: str | None) -> list[Req]:
@@ -130,34 +147,59 @@ def _px4(output: str, channels: dict[str, int] | None, swashplate: str | None) -
 
 
 def requirements(flavour: str, output: str, channels: dict[str, int] | None = None,
-                 swashplate: str | None = None) -> list[Req]:
+                 swashplate: str | None = None, linkage: Sequence[ParmValue] = ()) -> list[Req]:
+    """``linkage``: the profile's ``ardupilot_parm.parameters`` (ArduPilot: its SERVOn_REVERSED and
+    SERVOn_TRIM are checked in every output); () without an actuators section."""
     if output not in ("rates", "actuators", "position"):
         raise ValueError(f"unknown output '{output}'; available: rates, actuators, position")
     if flavour == "ardupilot":
-        return _ardupilot(output, channels, swashplate)
+        return _ardupilot(output, channels, swashplate, linkage)
     if flavour == "px4":
         return _px4(output, channels, swashplate)
     raise ValueError(f"unknown autopilot flavour '{flavour}'; setup knows ardupilot and px4")
 
 
-def required_params(flavour: str, output: str, channels: dict[str, int] | None = None) -> list[str]:
+def required_params(flavour: str, output: str, channels: dict[str, int] | None = None,
+                    linkage: Sequence[ParmValue] = ()) -> list[str]:
     """Names of the parameters ``setup_problems`` needs (read them with PARAM_REQUEST_READ). The
     interlock on a channel other than RC8 is seen only if its RCn_OPTION is in ``params`` too
     (``Req.also``; setup reads those when RC8_OPTION is not 32)."""
-    return [r.name for r in requirements(flavour, output, channels)]
+    return [r.name for r in requirements(flavour, output, channels, linkage=linkage)]
 
 
 def setup_problems(flavour: str, output: str, params: dict[str, float],
-                   channels: dict[str, int] | None = None) -> list[str]:
-    """One line per unmet requirement (a missing parameter is a problem too); [] = ready to fly."""
+                   channels: dict[str, int] | None = None, linkage: Sequence[ParmValue] = ()) -> list[str]:
+    """One line per unmet requirement (a missing parameter is a problem too, unless ``absent_ok``);
+    [] = ready to fly. The advisory ranges are never a problem (``linkage_notes``)."""
     out = []
-    for r in requirements(flavour, output, channels):
+    for r in requirements(flavour, output, channels, linkage=linkage):
         if r.name not in params:
+            if r.absent_ok:
+                continue
             hint = " (is heliflight_act.lua running?)" if r.from_script else ""
             out.append(f"{r.name} not readable{hint}: needed {r.needed_text} ({r.why})")
             continue
         if r.verdict(params[r.name], params) is not None:
             out.append(f"{r.name} = {params[r.name]:g}: needed {r.needed_text} ({r.why})")
+    return out
+
+
+def advisory_names(flavour: str, linkage: Sequence[ParmValue]) -> list[str]:
+    """The collective/cyclic range parameters read for ``linkage_notes`` (ArduPilot only)."""
+    return [v.name for v in linkage if v.name in ADVISORY_PARAMS] if flavour == "ardupilot" else []
+
+
+def linkage_notes(linkage: Sequence[ParmValue], params: dict[str, float]) -> list[str]:
+    """One note per collective/cyclic range parameter read with another value than the profile's.
+
+    Advisory only: the firmware's own helicopter (copter-heli.parm) scales the collective and cyclic
+    in its own way, and its mixer flies rates output correctly with that."""
+    out = []
+    for v in linkage:
+        now = params.get(v.name)
+        if v.name in ADVISORY_PARAMS and now is not None and not math.isclose(now, v.value, abs_tol=1e-3):
+            out.append(f"note: {v.name} is {now:g}, the profile's linkage assumes {v.value:g} ({v.rule}): "
+                       "blade-pitch values of the profile are in its own scale")
     return out
 
 
@@ -246,16 +288,19 @@ class Session:
         return m
 
     def read_params(self, names: list[str], attempts: int = 2, timeout_s: float = 0.75) -> dict[str, float]:
-        """PARAM_REQUEST_READ each name (retried); names the autopilot does not have stay absent."""
-        out: dict[str, float] = {}
-        for name in names:
+        """PARAM_REQUEST_READ all names at once, up to ``attempts`` rounds of ``timeout_s`` for the
+        missing ones; names the autopilot does not have stay absent (costing the rounds once, not each)."""
+        pending = list(dict.fromkeys(names))
+        for name in pending:
             self.params.pop(name, None)
-            for _ in range(attempts):
+        for _ in range(attempts):
+            for name in pending:
                 self.link.request_param(name)
-                if self.pump(timeout_s, lambda m: isinstance(m, ParamValue) and m.name == name) is not None:
-                    out[name] = self.params[name]
-                    break
-        return out
+            self.pump(timeout_s, lambda m: isinstance(m, ParamValue) and all(n in self.params for n in pending))
+            pending = [n for n in pending if n not in self.params]
+            if not pending:
+                break
+        return {n: self.params[n] for n in names if n in self.params}
 
     def write_param(self, name: str, value: float, attempts: int = 3) -> float | None:
         """PARAM_SET, then the PARAM_VALUE the autopilot answers with; None if none came."""
@@ -304,12 +349,14 @@ def _fmt(v: float | None) -> str:
     return f"{v:g}"
 
 
-def plan(session: Session, flavour: str, output: str, channels, swashplate) -> tuple[list[Row], str | None, str | None]:
-    """Rows of the diff table, the script state and folder (ArduPilot actuators only)."""
-    reqs = requirements(flavour, output, channels, swashplate)
+def plan(session: Session, flavour: str, output: str, channels, swashplate,
+         linkage: Sequence[ParmValue] = ()) -> tuple[list[Row], str | None, str | None]:
+    """Rows of the diff table, the script state and folder (ArduPilot actuators only); the advisory
+    parameters are read too (``linkage_notes`` of ``session.params``)."""
+    reqs = requirements(flavour, output, channels, swashplate, linkage)
     if session.bytewise is None:
         session.read_encoding()
-    session.read_params([r.name for r in reqs])
+    session.read_params([r.name for r in reqs] + advisory_names(flavour, linkage))
     extra = [n for r in reqs if r.also and r.name in session.params
              and r.verdict(session.params[r.name], session.params) is not None for n in r.also]
     if extra:  # e.g. the interlock on another channel than RC8
@@ -318,7 +365,7 @@ def plan(session: Session, flavour: str, output: str, channels, swashplate) -> t
     for r in reqs:
         now = session.params.get(r.name)
         if now is None:
-            action = "after reboot" if r.from_script else "refuse"
+            action = "after reboot" if r.from_script else "ok" if r.absent_ok else "refuse"
             rows.append(Row(r.name, "absent", r.needed_text, r.why, action))
             continue
         target = r.verdict(now, session.params)
@@ -349,8 +396,10 @@ def print_table(rows: list[Row], log: Callable[[str], None]) -> None:
 
 
 def run_setup(open_link: Callable[[], object], output: str, channels, swashplate,
-              apply: bool, log: Callable[[str], None] = print, reconnect_timeout_s: float = 30.0) -> SetupReport:
-    """Read, show, and with ``apply`` set up. ``open_link()`` opens a new Link (also after a reboot)."""
+              apply: bool, log: Callable[[str], None] = print, reconnect_timeout_s: float = 30.0,
+              linkage: Sequence[ParmValue] = ()) -> SetupReport:
+    """Read, show, and with ``apply`` set up. ``open_link()`` opens a new Link (also after a reboot);
+    ``linkage``: the profile's ``ardupilot_parm.parameters`` (checked, and noted where advisory)."""
     link = open_link()
     s = Session(link, log)
     try:
@@ -360,8 +409,10 @@ def run_setup(open_link: Callable[[], object], output: str, channels, swashplate
         if flavour not in ("ardupilot", "px4"):
             return SetupReport(False, problems=[f"autopilot type {flavour}: setup knows ArduPilot and PX4"])
         log(f"autopilot: {flavour}, system {s.hb.sysid}, {'ARMED' if s.hb.armed else 'disarmed'}, mode {s.hb.mode}")
-        rows, state, sdir = plan(s, flavour, output, channels, swashplate)
+        rows, state, sdir = plan(s, flavour, output, channels, swashplate, linkage)
         print_table(rows, log)
+        for note in linkage_notes(linkage, s.params):
+            log(note)
         refuse = [r for r in rows if r.action == "refuse"]
         todo = [r for r in rows if r.action in ("write", "upload")]
         pending = [r for r in rows if r.action == "after reboot"]
@@ -380,7 +431,7 @@ def run_setup(open_link: Callable[[], object], output: str, channels, swashplate
             rep.problems = ["refusing to change an armed vehicle: disarm first"]
             return rep
         need_reboot = False
-        reqs = {r.name: r for r in requirements(flavour, output, channels, swashplate)}
+        reqs = {r.name: r for r in requirements(flavour, output, channels, swashplate, linkage)}
         n_text = len(s.statustext)
         for r in todo:
             if r.action != "write":
@@ -432,7 +483,7 @@ def run_setup(open_link: Callable[[], object], output: str, channels, swashplate
         if actuators_ap:  # scripts start a moment after boot; their parameters exist from then on
             s.pump(5.0, lambda m: s.ready_seen)
         # re-check (and write what only exists now, e.g. HFA_TIMEOUT_MS once the script runs)
-        rows2, _, _ = plan(s, flavour, output, channels, swashplate)
+        rows2, _, _ = plan(s, flavour, output, channels, swashplate, linkage)
         for r in rows2:
             if r.action == "write" and r.name in reqs and reqs[r.name].from_script:
                 got = s.write_param(r.name, r.value)
