@@ -105,7 +105,7 @@ def test_firmware_rate_loop_from_the_shared_dataflash_log(tmp_path):
     out = tmp_path / "fw.yaml"
     rep = tmp_path / "rep"
     rc = main(["identify", str(FW_BIN), "--base", "xcell60_wang2019", "--out", str(out), "--mass-kg", "4.54",
-               "--report", str(rep)])
+               "--report", str(rep), "--allow-unvalidated"])  # one step per axis in this log
     assert rc == 0
     p = load_profile(out)
     rl = p.gains("rateloop")
@@ -134,7 +134,7 @@ def test_firmware_rate_loop_from_the_shared_dataflash_log(tmp_path):
 def test_identify_some_axes_only(tmp_path):
     out = tmp_path / "p.yaml"
     assert main(["identify", str(FW_BIN), "--base", "xcell60_wang2019", "--out", str(out), "--axes", "pitch",
-                 "--order", "1"]) == 0
+                 "--order", "1", "--allow-unvalidated"]) == 0
     rl = load_profile(out).gains("rateloop")
     assert rl.delay_s[1] == pytest.approx(0.137, abs=0.01) and rl.delay_s[0] == 0.05  # roll: default, marked
     side = json.loads(out.with_suffix(".provenance.json").read_text())

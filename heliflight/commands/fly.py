@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 from heliflight.commands import signing_key_flag
 
@@ -131,6 +132,9 @@ def run(args) -> int:
         raise UserError(f"--output rates: {args.profile}'s controllers.rateloop is a servo-level loop "
                         "(servo_gain_rad_s_per_rad, from `identify --output actuators`); fly it with "
                         "--output actuators, or rates output with a rates-identified profile")
+    warning = rate_loop_check(profile, args.controller, args.output)
+    if warning:
+        print(warning, file=sys.stderr)
     from heliflight.bridge.missions import MissionError, make_mission
 
     try:  # validate the mission (file) before touching the vehicle; it is rebuilt at take-over
@@ -169,6 +173,37 @@ def run(args) -> int:
         with open(args.json, "w") as fh:
             json.dump({"outcome": res.action, "failsafe": res.failsafe, "loop": loop}, fh, indent=2)
     return 0 if res.completed else 1
+
+
+def rate_loop_check(profile, controller: str, output: str) -> str | None:
+    """Rates output drives the autopilot's closed rate loop: a law's attitude gain must keep its phase
+    margin around the identified loop (UserError otherwise, with the largest gain that would); a
+    profile with no identified loop gets a warning (returned)."""
+    from heliflight.cli import UserError
+    from heliflight.control.rateloop import (MIN_PHASE_MARGIN_DEG, _attitude_gains, angle_loop_phase_margin_deg,
+                                             max_attitude_gain)
+
+    if output != "rates":
+        return None
+    if "rateloop" not in profile.controllers:
+        return (f"heliflight fly: warning: {profile.source_path} has no identified rate loop (controllers.rateloop): "
+                "rates output then assumes the autopilot's rate loop is fast; identify it first "
+                "(docs/own_helicopter.md: identify --predict, --mission identify, identify)")
+    if controller == "rateloop":
+        return None  # the wrapper checks the law it wraps when it is built
+    loop = profile.gains("rateloop")
+    k = _attitude_gains(profile, controller)
+    for i, ax in enumerate(("roll", "pitch")):
+        if k is None:
+            break
+        wn, zeta, delay = float(loop.wn_rad_s[i]), float(loop.zeta[i]), float(loop.delay_s[i])
+        pm = angle_loop_phase_margin_deg(k[i], wn, zeta, delay)
+        if pm < MIN_PHASE_MARGIN_DEG:
+            raise UserError(f"{profile.source_path}: controllers.{controller}.k_r1 {k[i]:g} 1/s leaves {pm:.0f} deg "
+                            f"phase margin around the identified {ax} rate loop (wn {wn:g} rad/s, zeta {zeta:g}, "
+                            f"delay {delay:g} s), need >= {MIN_PHASE_MARGIN_DEG:g}: fly --controller rateloop, "
+                            f"or lower k_r1 to <= {max_attitude_gain(wn, zeta, delay, MIN_PHASE_MARGIN_DEG):.1f}")
+    return None
 
 
 def _check_writable(flag: str, path: str) -> None:

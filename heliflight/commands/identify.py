@@ -16,7 +16,7 @@ def register(sub) -> None:
                        description="Fit the autopilot's closed rate loop (rates output), heave (Zw, Zcol, hover "
                                    "collective) and, from servo-level records, the seed-000 A and B; write a "
                                    "profile with provenance and an HTML report.")
-    p.add_argument("logs", nargs="+", metavar="LOG", help="heliflight records (.hfr), DataFlash .bin, tlog or ULog")
+    p.add_argument("logs", nargs="*", metavar="LOG", help="heliflight records (.hfr), DataFlash .bin, tlog or ULog")
     p.add_argument("--base", required=True, metavar="PROFILE", help="profile whose values stay where nothing is identified")
     p.add_argument("--out", required=True, metavar="NEW.yaml", help="the identified profile to write")
     p.add_argument("--output", choices=("rates", "actuators"), default="rates",
@@ -26,6 +26,18 @@ def register(sub) -> None:
     p.add_argument("--name", help="profile name (default: the --out file stem)")
     p.add_argument("--mass-kg", type=float, help="the helicopter's mass, if known (not identifiable from these data)")
     p.add_argument("--report", metavar="DIR", help="write plots and index.html here")
+    p.add_argument("--allow-unvalidated", action="store_true",
+                   help="write a rate loop fitted on a log's only manoeuvre of that axis (no validation VAF)")
+    p.add_argument("--predict", action="store_true",
+                   help="no logs: predict the autopilot's rate loop from the --base profile's model and the autopilot's "
+                        "parameters (--autopilot-params / --connect), for the first identification flight")
+    p.add_argument("--autopilot-params", action="append", default=[], metavar="F.parm",
+                   help="with --predict: parameter files (NAME VALUE lines; later files win), e.g. the firmware's "
+                        "defaults and `setup --write-parm`'s file")
+    p.add_argument("--connect", default=None, metavar="CONN",
+                   help="with --predict: read the parameters from the autopilot (after the files)")
+    p.add_argument("--rate", type=float, default=100.0, metavar="HZ",
+                   help="with --predict: the setpoint rate `fly --rate` will use (default 100)")
     p.set_defaults(func=run)
 
 
@@ -51,6 +63,10 @@ def run(args) -> int:
     base = load_profile(args.base)
     base_path = resolve_profile_path(args.base)
     base_raw = yaml.safe_load(base_path.read_text())
+    if args.predict:
+        return _run_predict(args, base, base_raw, out)
+    if not args.logs:
+        raise UserError("give the flight logs to identify from, or --predict (no logs) for a first-flight profile")
     amap = ActuatorMap.from_profile(base) if base.actuators is not None else None
     data = []
     for path in args.logs:
@@ -68,6 +84,11 @@ def run(args) -> int:
                                + [ident.heave.problem if ident.heave else None]
                                + [ident.angular.problem if ident.angular else None]))
         raise UserError(f"nothing could be identified from {', '.join(args.logs)}: {why}")
+    from heliflight.identify.plausible import problems
+
+    bad = problems(ident, float(base.sitl.get("servo_delay_s", 0.005)), args.allow_unvalidated)
+    if bad:
+        raise UserError(f"not written: {out}: " + "; ".join(bad))
     new, prov = build_profile(ident, base_raw, base.name, name=args.name or out.stem, mass_kg=args.mass_kg)
     cmdline = "heliflight identify " + " ".join(shlex.quote(a) for a in _argv(args))
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -101,9 +122,89 @@ def run(args) -> int:
     return 0
 
 
+def read_parm_file(path: str) -> dict[str, float]:
+    """``NAME VALUE`` lines (``#`` comments; Mission Planner's ``NAME,VALUE`` too) -> values."""
+    from heliflight.cli import UserError
+
+    out: dict[str, float] = {}
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise UserError(f"--autopilot-params {path}: {exc.strerror or exc}") from None
+    for n, line in enumerate(text.splitlines(), 1):
+        parts = line.split("#")[0].replace(",", " ").split()
+        if not parts:
+            continue
+        try:
+            out[parts[0]] = float(parts[1])
+        except (IndexError, ValueError):
+            raise UserError(f"--autopilot-params {path}:{n}: expected 'NAME VALUE', got {line.strip()!r}") from None
+    return out
+
+
+def _run_predict(args, base, base_raw, out: Path) -> int:
+    """``identify --predict``: a first-flight profile whose rate loop is predicted, not identified."""
+    from heliflight.cli import UserError
+    from heliflight.identify.predict import first_flight, param_names
+    from heliflight.identify.profile_out import build_profile, write_profile
+    from heliflight.profile import load_profile
+
+    if args.logs:
+        raise UserError("--predict takes no logs (it predicts before the first flight); drop the logs or --predict")
+    if not args.autopilot_params and args.connect is None:
+        raise UserError("--predict needs the autopilot's parameters: --autopilot-params F.parm and/or --connect CONN")
+    if not 10.0 <= args.rate <= 1000.0:
+        raise UserError(f"--rate {args.rate}: allowed 10..1000 Hz")
+    params: dict[str, float] = {}
+    for f in args.autopilot_params:
+        params.update(read_parm_file(f))
+    sources = list(args.autopilot_params)
+    if args.connect is not None:
+        from heliflight.bridge.link import Link, LinkError
+        from heliflight.bridge.setup import Session
+
+        try:
+            link = Link(args.connect)
+            s = Session(link, log=lambda _t: None)
+            if s.wait_heartbeat() is None:
+                raise UserError(f"--connect {args.connect}: no heartbeat from an autopilot in 10 s")
+            params.update(s.read_params(param_names()))
+            link.close()
+        except LinkError as exc:
+            raise UserError(f"--connect {args.connect}: {exc}") from None
+        sources.append(args.connect)
+    if base.actuators is None:
+        raise UserError(f"{base.source_path}: --predict needs the profile's 'actuators' section")
+    ident = first_flight(base, params, ", ".join(sources), args.rate)
+    new, prov = build_profile(ident, base_raw, base.name, name=args.name or out.stem, mass_kg=args.mass_kg)
+    for p in prov:
+        if str(p.get("log", "")).startswith("predicted"):
+            p["status"] = "predicted"
+    new["description"] = (f"first-flight profile of {base.name}: rate loop predicted by `heliflight identify --predict` "
+                          f"(heliflight/identify/predict.py) from {', '.join(sources)}; fly the identification mission, "
+                          "then identify from its log")
+    cmdline = "heliflight identify " + " ".join(shlex.quote(a) for a in _argv(args))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    side = write_profile(new, prov, out, cmdline)
+    try:
+        load_profile(out)
+    except Exception as exc:  # noqa: BLE001 - the written profile must load; say so in one line
+        raise UserError(f"--out: the predicted profile {out} does not load: {exc}") from None
+    for axis, r in ident.axes.items():
+        f = r.fit
+        print(f"{axis:5s} rate loop (predicted): K {f.gain:.3f}  wn {f.wn_rad_s:.2f} rad/s  zeta {f.zeta:.3f}  "
+              f"delay {1000 * f.delay_s:.0f} ms")
+    print(f"wrote {out} and {side}")
+    return 0
+
+
 def _argv(args) -> list[str]:
     """The command line that reproduces this run (for the profile's provenance header)."""
     out = [*args.logs, "--base", args.base, "--out", args.out]
+    if args.predict:
+        out += ["--predict"] + [a for f in args.autopilot_params for a in ("--autopilot-params", f)]
+        out += ["--connect", args.connect] if args.connect else []
+        out += ["--rate", f"{args.rate:g}"] if args.rate != 100.0 else []
     if args.output != "rates":
         out += ["--output", args.output]
     if args.axes != ",".join(ALL_AXES):
@@ -114,6 +215,8 @@ def _argv(args) -> list[str]:
         out += ["--name", args.name]
     if args.mass_kg is not None:
         out += ["--mass-kg", f"{args.mass_kg:g}"]
+    if args.allow_unvalidated:
+        out += ["--allow-unvalidated"]
     return out
 
 

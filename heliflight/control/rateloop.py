@@ -166,6 +166,7 @@ class RateLoopController:
                  g_m_s2: float = 9.81, name: str = "rateloop", accel_max_rad_s2=(math.inf, math.inf, math.inf),
                  vel_bias_bw_rad_s: float = 0.0, acc_bias_tau_s: float = 0.0,
                  rate_max_rad_s=(math.inf, math.inf, math.inf), ref_smooth_rad_s: float = 0.0,
+                 ref_smooth_z_rad_s: float | None = None,
                  servo_gain_rad_s_per_rad=None, servo_bias_rad_s=(0.0, 0.0, 0.0), warm_start: bool = True):
         self.inner = inner
         self.name = name
@@ -178,6 +179,8 @@ class RateLoopController:
         self.accel_max = np.asarray(accel_max_rad_s2, float)
         self.rate_max = np.asarray(rate_max_rad_s, float)
         self.ref_smooth = float(ref_smooth_rad_s)
+        a_z = self.ref_smooth if ref_smooth_z_rad_s is None or self.ref_smooth <= 0 else float(ref_smooth_z_rad_s)
+        self._smooth_a = np.array([self.ref_smooth, self.ref_smooth, a_z, self.ref_smooth])  # x, y, z, yaw
         self.g = float(g_m_s2)
         self.vel_bias_bw = float(vel_bias_bw_rad_s)
         self.acc_bias_tau_s = float(acc_bias_tau_s)
@@ -199,7 +202,7 @@ class RateLoopController:
                    g_m_s2=getattr(profile.physics, "gravity_m_s2", 9.81), name=name,
                    accel_max_rad_s2=s.accel_max_rad_s2, vel_bias_bw_rad_s=s.vel_bias_bw_rad_s,
                    acc_bias_tau_s=s.acc_bias_tau_s, rate_max_rad_s=s.rate_max_rad_s,
-                   ref_smooth_rad_s=s.ref_smooth_rad_s,
+                   ref_smooth_rad_s=s.ref_smooth_rad_s, ref_smooth_z_rad_s=s.ref_smooth_z_rad_s,
                    servo_gain_rad_s_per_rad=s.servo_gain_rad_s_per_rad,
                    servo_bias_rad_s=(0.0, 0.0, 0.0) if s.servo_bias_rad_s is None else s.servo_bias_rad_s)
         _check_eso_bandwidth(profile, s.law, ctrl.wn)
@@ -332,7 +335,8 @@ class RateLoopController:
 
     def _smoothed(self, est: StateEstimate, ref: Reference) -> Reference:
         """The reference through x = r + sum_k c_k (r^(k) - x^(k)), c from (s + a)^4: the
-        error r - x decays without overshoot (a = ``ref_smooth_rad_s``), and a jump in a derivative
+        error r - x decays without overshoot (a = ``ref_smooth_rad_s``; the vertical axis at
+        ``ref_smooth_z_rad_s``, the heave loop's own), and a jump in a derivative
         of r (the figure eight's lateral velocity step at 7 s, the climb's at 0 s) becomes a smooth
         catch-up instead of a rate-command spike. Starts at the vehicle's position, velocity, yaw."""
         r = np.vstack([ref.pos_ned_m.T, ref.yaw_rad[None, :]])  # (4 axes, 5 derivatives)
@@ -341,24 +345,24 @@ class RateLoopController:
             self._ref_x[:3, 0], self._ref_x[:3, 1] = est.pos_ned_m, est.vel_ned_m_s
             self._ref_x[3, 0] = r[3, 0] - _wrap(r[3, 0] - est.euler_rad[2])
             self._ref_t = ref.t_s
-        a = self.ref_smooth
-        c = np.array([a ** 4, 4 * a ** 3, 6 * a * a, 4 * a])
+        a = self._smooth_a
+        c = np.column_stack([a ** 4, 4 * a ** 3, 6 * a * a, 4 * a])  # per axis (x, y, z, yaw)
         h_total = min(max(ref.t_s - self._ref_t, 0.0), 0.1)
         self._ref_t = ref.t_s
-        n = max(1, int(math.ceil(h_total * a / 0.05)))
+        n = max(1, int(math.ceil(h_total * float(a.max()) / 0.05)))
         x = self._ref_x
         for _ in range(n):  # semi-implicit Euler, a h <= 0.05
             h = h_total / n
             e = r[:, :4] - x
             e[3, 0] = _wrap(e[3, 0])
-            x4 = r[:, 4] + e @ c
+            x4 = r[:, 4] + (e * c).sum(axis=1)
             x[:, 3] += h * x4
             x[:, 2] += h * x[:, 3]
             x[:, 1] += h * x[:, 2]
             x[:, 0] += h * x[:, 1]
         e = r[:, :4] - x
         e[3, 0] = _wrap(e[3, 0])
-        out = np.hstack([x, (r[:, 4] + e @ c)[:, None]])
+        out = np.hstack([x, (r[:, 4] + (e * c).sum(axis=1))[:, None]])
         return replace(ref, pos_ned_m=out[:3].T.copy(), yaw_rad=out[3].copy())
 
     def _advanced(self, ref: Reference) -> Reference:

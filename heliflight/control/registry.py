@@ -135,6 +135,9 @@ LAWS: dict[str, Law] = {
             # the reference smoother's bandwidth (0: the mission's reference as it is)
             "rate_max_rad_s": Arr((3,), 0.1, 20.0, required=False, default=[20.0, 20.0, 20.0]),
             "ref_smooth_rad_s": Num(0.0, 50.0, required=False, default=0.0),
+            # the vertical axis' own smoother bandwidth (heave is the collective's: no tilt-rate limit);
+            # default: ref_smooth_rad_s
+            "ref_smooth_z_rad_s": Num(0.0, 100.0, required=False, default=None),
             # servo level (--output actuators): the identified servo -> rate static gain per axis
             # (rad/s per rad of dlat, dlon, dped) and its rate bias at U = 0; rateloop.py part 7
             "servo_gain_rad_s_per_rad": Arr((3,), -1e4, 1e4, required=False, default=None),

@@ -89,19 +89,7 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
                 if ax in fits:
                     vals[i] = round(float(getattr(fits[ax], key)), 4)
             rl[key] = vals
-        # the telemetry's velocity bias and the prediction's missing side force (rateloop part 3):
-        # measured on the firmware, harmless where there is none
-        rl.setdefault("vel_bias_bw_rad_s", 0.3)
-        rl.setdefault("acc_bias_tau_s", 1.0)
-        # a rate loop this slow: limit the law's rate command and smooth the reference's steps (part 6);
-        # roll/pitch 1.0: the firmware adds its own angle recovery on top (measured up to +1.2 rad/s)
-        # and its swashplate limits the roll-pitch vector (H_CYC_MAX): 1.5 tripped in wind
-        rl.setdefault("rate_max_rad_s", [1.0, 1.0, 1.5])
-        rl.setdefault("ref_smooth_rad_s", 4.0)
-        for key in ("vel_bias_bw_rad_s", "acc_bias_tau_s", "rate_max_rad_s", "ref_smooth_rad_s"):
-            prov.append({"key": f"controllers.rateloop.{key}", "value": rl[key], "status": "design",
-                         "derived_from": "heliflight/control/rateloop.py parts 3-6, measured on the firmware "
-                                         "(docs/identify.md)"})
+        _design_values(new, rl, prov)
         new["default_controller"] = "rateloop"
         prov.append({"key": "default_controller", "value": "rateloop", "status": "derived",
                      "derived_from": "a rate loop was identified: rates output flies the rateloop wrapper"})
@@ -147,12 +135,65 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
                     ctrl["aadrc"][key] = math.floor(lim)
                     prov.append({"key": f"controllers.aadrc.{key}", "value": ctrl["aadrc"][key], "status": "derived",
                                  "derived_from": f"<= {ESO_SEPARATION:g} x the identified rate loop's natural frequency"})
+    if h is not None:
+        _heave_gains(new, h.delay_s, prov)
     touched = {p["key"].split("[")[0] for p in prov}
     for sect in (phys_key,):
         for k in (new.get(sect) or {}):
             if f"{sect}.{k}" not in touched:
                 prov.append({"key": f"{sect}.{k}", "status": f"from base {base_name} (not identified)"})
     return new, prov
+
+
+def _design_values(new: dict, rl: dict, prov: list[dict]) -> None:
+    """The wrapper's rate limit, smoother and bias filters by the rules of heliflight/identify/design.py."""
+    from heliflight.identify import design
+
+    env_rate = float((new.get("envelope") or {}).get("max_rate_rad_s", 3.0))
+    law_gains = (new.get("controllers") or {}).get(rl.get("law", "bbs-do")) or {}
+    k_p1 = law_gains.get("k_p1")
+    rl["rate_max_rad_s"] = design.rate_max_rad_s(env_rate)
+    rl["ref_smooth_rad_s"] = design.ref_smooth_rad_s(rl["wn_rad_s"])
+    rl["acc_bias_tau_s"] = design.acc_bias_tau_s(rl["ref_smooth_rad_s"])
+    rules = {"rate_max_rad_s": f"envelope.max_rate_rad_s {env_rate:g} / (3, 3, 2)",
+             "ref_smooth_rad_s": f"{design.SMOOTH_SEPARATION:g} x the slower roll/pitch wn_rad_s",
+             "acc_bias_tau_s": "4 / ref_smooth_rad_s"}
+    if k_p1 is not None:
+        rl["vel_bias_bw_rad_s"] = design.vel_bias_bw_rad_s(k_p1)
+        rules["vel_bias_bw_rad_s"] = f"min(controllers.{rl.get('law', 'bbs-do')}.k_p1) / {design.VEL_BIAS_SEPARATION:g}"
+    else:
+        rl.setdefault("vel_bias_bw_rad_s", 0.3)
+        rules["vel_bias_bw_rad_s"] = "the wrapped law has no position gain k_p1: 0.3 rad/s (a design value)"
+    for key, rule in rules.items():
+        prov.append({"key": f"controllers.rateloop.{key}", "value": rl[key], "status": "derived",
+                     "derived_from": f"{rule} (heliflight/identify/design.py)"})
+
+
+def _heave_gains(new: dict, delay_s: float, prov: list[dict]) -> None:
+    """The BBS laws' heave gains from the identified heave delay (heliflight/identify/design.py)."""
+    from heliflight.identify import design
+
+    k_z, k_w = design.heave_gains(delay_s)
+    for law in ("bbs-do", "bbs-gpio"):
+        g = (new.get("controllers") or {}).get(law)
+        if not g or "k_z" not in g:
+            continue
+        g["k_z"], g["k_w"] = k_z, k_w
+        rl = (new.get("controllers") or {}).get("rateloop")
+        if rl is not None and law == rl.get("law", "bbs-do"):
+            rl["ref_smooth_z_rad_s"] = k_w
+            prov.append({"key": "controllers.rateloop.ref_smooth_z_rad_s", "value": k_w, "status": "derived",
+                         "derived_from": f"= controllers.{law}.k_w: the vertical reference smoothed at the heave "
+                                         "loop's inner bandwidth (heliflight/identify/design.py)"})
+        keys = ["k_z", "k_w"]
+        if law == "bbs-do" and "do_lambda" in g:
+            g["do_lambda"] = [round(k_w / 2.0, 2), *list(g["do_lambda"])[1:]]
+            keys.append("do_lambda[0]")
+        for key in keys:
+            prov.append({"key": f"controllers.{law}.{key}", "value": g[key.split("[")[0]], "status": "derived",
+                         "derived_from": f"heave delay {1000 * delay_s:.0f} ms, {design.HEAVE_PHASE_MARGIN_DEG:g} deg "
+                                         "phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 "
+                                         "(heliflight/identify/design.py)"})
 
 
 def _servo_level(ident: Identification, a, phys_key: str, new: dict, prov: list[dict], note) -> None:

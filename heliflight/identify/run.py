@@ -1,8 +1,9 @@
 """Identification of a set of logs: find the manoeuvres, fit each model, validate on the rest.
 
-Per axis the manoeuvre with the largest command excursion is the fit window; every other
-manoeuvre of that axis (any log) is a validation the fitted model did not see (VAF of the
-prediction). Pure: LogData in, ``Identification`` out (no files written here).
+Rate loops: each manoeuvre of an axis is fitted, and the fit kept is the one that best predicts
+the axis' other manoeuvres (any log), which it did not see (validation VAF; with one manoeuvre,
+that one). Other models: the manoeuvre with the largest excursion is the fit window, the rest
+validate it. Pure: LogData in, ``Identification`` out (no files written here).
 """
 from __future__ import annotations
 
@@ -123,22 +124,50 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
         if not wins:
             ar.problem = f"no {axis}-rate manoeuvre (command excursion > {RATE_THRESHOLD_RAD_S} rad/s) in the logs"
             continue
-        best = max(range(len(wins)), key=lambda k: wins[k][2])
-        d, m, _ = wins[best]
-        cmd, meas = d.rate_cmd_rad_s.col(i), d.rate_meas_rad_s.col(i)
-        try:
-            ar.fit = fit_rate_loop(cmd.t_s, cmd.values, meas.t_s, meas.values, axis=axis, order=order,
-                                   window_s=(m.start_s, m.end_s))
-        except ValueError as exc:
-            ar.problem = str(exc)
+        channels = lambda dv, i=i: (dv.rate_cmd_rad_s.col(i), dv.rate_meas_rad_s.col(i))  # noqa: E731
+        best, problem = _best_rate_fit(ar, wins, channels, axis, order)
+        if best is None:
+            ar.problem = problem
             continue
-        ar.source = d.label
-        _add_traces(ar, wins, best, lambda dv, i=i: (dv.rate_cmd_rad_s.col(i), dv.rate_meas_rad_s.col(i)))
+        ar.source = wins[best][0].label
+        _add_traces(ar, wins, best, channels)
     if "heave" in axes:
         res.heave = _heave(data)
     if output == "actuators":
         res.angular = _angular(data, tuple(a for a in AXES if a in axes), order)
     return res
+
+
+def _best_rate_fit(ar: AxisResult, wins, channels, axis: str, order: int) -> tuple[int | None, str | None]:
+    """Fit each manoeuvre; keep the fit that best predicts the manoeuvres it did not see (the largest
+    of their smallest validation VAF; with one manoeuvre, that one). Sets ``ar.fit``."""
+    order_k = sorted(range(len(wins)), key=lambda k: -wins[k][2])  # largest excursion first
+    fits: dict[int, RateLoopFit] = {}
+    problem = None
+    for k in order_k:
+        d, m, _ = wins[k]
+        cmd, meas = channels(d)
+        try:
+            fits[k] = fit_rate_loop(cmd.t_s, cmd.values, meas.t_s, meas.values, axis=axis, order=order,
+                                    window_s=(m.start_s, m.end_s))
+        except ValueError as exc:
+            problem = str(exc)
+    if not fits:
+        return None, problem
+
+    def score(k: int) -> float:
+        vafs = []
+        for j in range(len(wins)):
+            if j == k:
+                continue
+            dv, mv, _ = wins[j]
+            u, y = channels(dv)
+            vafs.append(_rate_trace(fits[k], u, y, mv, "", "validation").vaf_pct)
+        return min(vafs) if vafs else fits[k].vaf_pct
+
+    best = max((k for k in order_k if k in fits), key=score)  # max keeps the first (largest) on ties
+    ar.fit = fits[best]
+    return best, None
 
 
 def _heave(data: list[IdentData]) -> HeaveResult:
