@@ -111,3 +111,20 @@ def test_fly_refuses_a_raw_law_too_stiff_for_the_identified_loop_and_warns_witho
     rc = main(["fly", "--profile", "trex250_ppc", "--connect", "tcp:127.0.0.1:9", "--output", "rates"])
     err = capsys.readouterr().err
     assert "warning" in err and "no identified rate loop" in err
+
+
+def test_figure_eight_fitted_to_a_small_field_and_left_alone_in_a_large_one():
+    from heliflight.bridge.missions import FENCE_USE, check_envelope, make_mission
+    from heliflight.bridge.safety import Envelope
+
+    small = Envelope.from_profile(load_profile("trex250_ppc"))  # geofence +-20 m
+    m = make_mission("figure8", (0.0, 0.0, -5.0), 0.0, None, "auto", small)
+    assert m.scale == pytest.approx(FENCE_USE * 20.0 / 20.0) and "geofence north 20 m" in m.note
+    xs = [float(m.trajectory(t).pos_ned_m[0][0]) for t in np.arange(0, m.duration_s, 0.5)]
+    assert max(xs) == pytest.approx(16.0, abs=0.05) and check_envelope(m, small) == []
+    large = Envelope.from_profile(load_profile("xcell60_wang2019"))
+    m = make_mission("figure8", (0.0, 0.0, -5.0), 0.0, None, "auto", large)
+    assert m.scale == 1.0 and m.note == ""
+    from heliflight.bridge.missions import MissionError
+    with pytest.raises(MissionError, match="no room for a figure eight"):
+        make_mission("figure8", (19.5, 0.0, -5.0), 0.0, None, "auto", small)

@@ -23,7 +23,10 @@ The contract with the physics (``sitl.ardupilot_json``) and with ``heliflight.mi
   FF = a / b (the steady-state inverse: a target rate of 1 rad/s asks the output that holds it);
   P = w_c / b with the crossover w_c = 12 rad/s roll/pitch, 8 rad/s yaw (the middle of ArduPilot's
   TradHeli tuning range, AC_AutoTune_Heli starts its sweeps there); I = 0.5 FF roll/pitch
-  (copter-heli.parm's ratio), I = 0.1 w_c P yaw; D = 0.
+  (copter-heli.parm's ratio), I = 0.1 w_c P yaw; D = 0. ATC_ACCEL_{R,P,Y}_MAX = 0.5 b (half the
+  angular acceleration of the full input) up to the firmware's 180000 cdeg/s^2: the firmware slews
+  GUIDED's rate command at this limit (AC_AttitudeControl::input_rate_bf_roll_pitch_yaw), and a
+  limit below the airframe's capability makes the loop's delay grow with the command's size.
 """
 from __future__ import annotations
 
@@ -40,6 +43,8 @@ RSC_SETPOINT_PCT = 70.0
 RSC_RAMP_TIME_S = 2.0
 RSC_RUNUP_TIME_S = 5.0
 COL2YAW_RANGE = 5.0  # AP_MOTORS_HELI_SINGLE_COLYAW_RANGE
+ACCEL_FRACTION = 0.5  # ATC_ACCEL_*_MAX: half the angular acceleration of the full cyclic / tail
+ACCEL_MAX_CDEG_S2 = 180000.0  # the firmware's range of ATC_ACCEL_*_MAX
 CROSSOVER_RP_RAD_S = 12.0
 CROSSOVER_YAW_RAD_S = 8.0
 
@@ -56,7 +61,7 @@ def _deg_range(lo: float, hi: float) -> str:
 
 
 def rate_loop_start(profile) -> list[ParmValue]:
-    """ATC_RAT_* from the profile's linear model (rule in the module docstring)."""
+    """ATC_RAT_* and ATC_ACCEL_*_MAX from the profile's linear model (rule in the module docstring)."""
     p = Wang2019Params.from_profile(profile)
     a = profile.actuators
     travel_rad = {"lat": math.radians(a.cyclic_max_deg), "lon": math.radians(a.cyclic_max_deg),
@@ -69,7 +74,10 @@ def rate_loop_start(profile) -> list[ParmValue]:
         ff, kp = damp / b, wc / b
         ki = 0.1 * wc * kp if axis == "YAW" else 0.5 * ff
         src = f"a = {damp:.4g} 1/s, b = {b:.4g} rad/s^2 per unit"
+        accel_cdeg_s2 = min(ACCEL_FRACTION * math.degrees(b) * 100.0, ACCEL_MAX_CDEG_S2)
         out += [
+            ParmValue(f"ATC_ACCEL_{axis[0]}_MAX", round(accel_cdeg_s2, -2),
+                      f"{ACCEL_FRACTION:g} b in cdeg/s^2, at most {ACCEL_MAX_CDEG_S2:g}: {src}"),
             ParmValue(f"ATC_RAT_{axis}_FF", round(ff, 5), f"a/b: {src}"),
             ParmValue(f"ATC_RAT_{axis}_P", round(kp, 5), f"w_c/b, w_c = {wc:g} rad/s: {src}"),
             ParmValue(f"ATC_RAT_{axis}_I", round(ki, 5), "0.1 w_c P" if axis == "YAW" else "0.5 FF"),

@@ -276,7 +276,8 @@ class Bridge:
         cfg = self.cfg
         est = self.estimator.estimate()
         try:
-            mission = make_mission(cfg.mission, est.pos_ned_m, float(est.euler_rad[2]), cfg.duration_s, cfg.yaw)
+            mission = make_mission(cfg.mission, est.pos_ned_m, float(est.euler_rad[2]), cfg.duration_s, cfg.yaw,
+                                   self.envelope)
         except MissionError as exc:
             raise BridgeError(f"mission: {exc}") from None
         problems = check_envelope(mission, self.envelope, float(self.profile.physics.get("gravity_m_s2", 9.81)))
@@ -293,6 +294,9 @@ class Bridge:
         mission = self._mission = self._make_mission()
         self.log(f"mission {mission.name}: {mission.duration_s:.1f} s from NED "
                  f"{[round(float(v), 2) for v in self.estimator.estimate().pos_ned_m]} m, within the envelope")
+        if mission.note:
+            self.log(f"mission {mission.name}: {mission.note}")
+            self.s.event("info", f"mission {mission.name}: {mission.note}", scale=round(mission.scale, 4))
         output = self._output = Output(cfg.output, self.flavour, self.profile, self.envelope, cfg.slew_full_travel_s)
         f = _Flight(
             output=output, ctrl=self._ctrl if output.uses_law else None,

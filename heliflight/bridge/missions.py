@@ -158,17 +158,47 @@ class Mission:
     trajectory: Trajectory
     duration_s: float
     excitation: object = None  # heliflight.bridge.excitation.Excitation of an identify mission
+    scale: float = 1.0  # figure eight: its size relative to seed 000's (fitted to the envelope)
+    note: str = ""  # what was changed to fit the envelope, for the log and the record
+
+
+FENCE_USE = 0.8  # a fitted figure eight keeps to this fraction of the room between its start and the fence
+MIN_SCALE = 0.1
+
+
+def fitted_figure8(start_ned_m, envelope) -> tuple[ClimbingFigureEight, float, str]:
+    """Seed 000's climbing figure eight (x 0..20 m north of the start, y +-6 m, 6 m of climb), scaled
+    down as a whole (so its speeds and tilt too) until it keeps ``FENCE_USE`` of the room between the
+    start and the envelope's geofence and altitude ceiling. (trajectory, scale, why) ; scale 1: as is."""
+    base = ClimbingFigureEight()
+    n0, e0, d0 = (float(v) for v in start_ned_m)
+    room = {
+        f"geofence north {envelope.north_m[1]:g} m": (float(envelope.north_m[1]) - n0) / (2 * base.x_amp_m),
+        f"geofence east [{envelope.east_m[0]:g}, {envelope.east_m[1]:g}] m":
+            min(float(envelope.east_m[1]) - e0, e0 - float(envelope.east_m[0])) / base.y_amp_m,
+        f"altitude ceiling {envelope.altitude_m[1]:g} m": (float(envelope.altitude_m[1]) + d0) / base.climb_m,
+    }
+    why, r = min(room.items(), key=lambda kv: kv[1])
+    s = min(1.0, FENCE_USE * r)
+    if s >= 1.0:
+        return base, 1.0, ""
+    if s < MIN_SCALE:
+        raise MissionError(f"no room for a figure eight from NED [{n0:.1f}, {e0:.1f}, {d0:.1f}] m: the {why} is "
+                           f"{r * 100:.0f} % of its size away")
+    traj = ClimbingFigureEight(climb_m=base.climb_m * s, x_amp_m=base.x_amp_m * s, y_amp_m=base.y_amp_m * s)
+    return traj, s, (f"figure eight scaled x{s:.2f} ({2 * traj.x_amp_m:.1f} x {2 * traj.y_amp_m:.1f} m, climb "
+                     f"{traj.climb_m:.1f} m) to keep {FENCE_USE:.0%} of the room to the {why}")
 
 
 def make_mission(name: str, start_ned_m, start_yaw_rad: float, duration_s: float | None = None,
-                 yaw: str = "auto") -> Mission:
+                 yaw: str = "auto", envelope=None) -> Mission:
     """Mission ``name`` (hover | figure8 | circle | identify[:axes] | a waypoint file) at ``start_ned_m``.
 
     identify[:roll,pitch,yaw,heave]: hover with the excitation of ``heliflight.bridge.excitation``.
 
     yaw: "current" holds the current heading as the yaw reference origin, "mission" keeps the
     mission's own yaw (the paper's figure eight: yaw 0 = north); "auto" = mission for figure8,
-    current otherwise.
+    current otherwise. With an ``envelope`` the figure eight is fitted to it (``fitted_figure8``).
     """
     start = np.asarray(start_ned_m, dtype=float)
     if name == "identify" or name.startswith("identify:"):
@@ -183,9 +213,12 @@ def make_mission(name: str, start_ned_m, start_yaw_rad: float, duration_s: float
         if not (math.isfinite(dur) and dur > 0):
             raise MissionError(f"mission duration must be positive and finite, got {dur}")
         return Mission(name, traj, dur, exc)
+    scale, note = 1.0, ""
     if name in BUILTIN:
         keep_mission_yaw = yaw == "mission" or (yaw == "auto" and name == "figure8")
         base = {"hover": Hover(), "figure8": ClimbingFigureEight(), "circle": Circle()}[name]
+        if name == "figure8" and envelope is not None:
+            base, scale, note = fitted_figure8(start, envelope)
         traj = starting_at(base, start, None if keep_mission_yaw else start_yaw_rad)
     elif Path(name).suffix.lower() in (".yaml", ".yml", ".csv"):
         traj = load_waypoints(name, start, start_yaw_rad)
@@ -194,7 +227,7 @@ def make_mission(name: str, start_ned_m, start_yaw_rad: float, duration_s: float
     dur = traj.duration_s if duration_s is None else float(duration_s)
     if not (math.isfinite(dur) and dur > 0):
         raise MissionError(f"mission duration must be positive and finite, got {dur}")
-    return Mission(traj.name, traj, dur)
+    return Mission(traj.name, traj, dur, scale=scale, note=note)
 
 
 def check_envelope(mission: Mission, env: Envelope, g_m_s2: float = 9.81, dt_s: float = 0.05) -> list[str]:

@@ -102,9 +102,11 @@ def check_mission_from_takeoff(s: Session, cfg, envelope, g_m_s2: float) -> None
         home_z = s.vehicle.home.pos_ned_m[2] if s.vehicle.home is not None else 0.0
         start[2] = home_z - cfg.takeoff_alt_m
     try:
-        mission = make_mission(cfg.mission, start, float(est.euler_rad[2]), cfg.duration_s, cfg.yaw)
+        mission = make_mission(cfg.mission, start, float(est.euler_rad[2]), cfg.duration_s, cfg.yaw, envelope)
     except MissionError as exc:
         raise BridgeError(f"mission: {exc}") from None
+    if mission.note:
+        s.log(f"mission {mission.name}: {mission.note}")
     problems = check_envelope(mission, envelope, g_m_s2)
     if problems:
         where = f"{cfg.takeoff_alt_m:g} m above home" if cfg.takeoff_alt_m is not None else "the current position"

@@ -77,16 +77,19 @@ def run(args) -> int:
         if log.problem:
             print(f"identify: {log.recovered_message()}", file=sys.stderr)
         data.append(extract(log, amap, args.output))
-    ident = identify_logs(data, output=args.output, axes=axes, order=args.order)
+    from heliflight.identify.plausible import min_delay_s, problems
+
+    prior = base.gains("rateloop").delay_s if "rateloop" in base.controllers else None
+    servo_delay_s = float(base.sitl.get("servo_delay_s", 0.005))
+    ident = identify_logs(data, output=args.output, axes=axes, order=args.order, prior_delay_s=prior,
+                          min_delay_s=min_delay_s(servo_delay_s))
     found = [a for a, r in ident.axes.items() if r.fit is not None]
     if not found and not (ident.heave and ident.heave.fit) and not (ident.angular and ident.angular.fit):
         why = "; ".join(filter(None, [r.problem for r in ident.axes.values()]
                                + [ident.heave.problem if ident.heave else None]
                                + [ident.angular.problem if ident.angular else None]))
         raise UserError(f"nothing could be identified from {', '.join(args.logs)}: {why}")
-    from heliflight.identify.plausible import problems
-
-    bad = problems(ident, float(base.sitl.get("servo_delay_s", 0.005)), args.allow_unvalidated)
+    bad = problems(ident, servo_delay_s, args.allow_unvalidated)
     if bad:
         raise UserError(f"not written: {out}: " + "; ".join(bad))
     new, prov = build_profile(ident, base_raw, base.name, name=args.name or out.stem, mass_kg=args.mass_kg)

@@ -138,11 +138,12 @@ def _profile_stderr(d: np.ndarray, sse: np.ndarray, dof: int) -> float:
 def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 2,
                   window_s: tuple[float, float] | None = None, max_delay_s: float = 0.3,
                   grid_dt_s: float = GRID_DT_S, gain_bounds: tuple[float, float] = (0.05, 20.0),
-                  gain0: float = 1.0, bias_bound: float = 10.0) -> RateLoopFit:
+                  gain0: float = 1.0, bias_bound: float = 10.0, min_delay_s: float = 0.0) -> RateLoopFit:
     """Fit the closed rate loop of one axis from commanded vs measured body rate (rad/s).
 
-    The delay is searched on a grid (10 ms, then 1 ms around the best) because the cost is not
-    smooth in it; gain, dynamics and bias by least squares at each delay.
+    The delay is searched on a grid (10 ms, then 1 ms around the best) from ``min_delay_s`` (the
+    hardware's own transport: a fit may otherwise trade dead time for dynamics below it) because the
+    cost is not smooth in it; gain, dynamics and bias by least squares at each delay.
     """
     t_cmd_s, cmd = np.asarray(t_cmd_s, float), np.asarray(cmd, float)
     t_meas_s, meas = np.asarray(t_meas_s, float), np.asarray(meas, float)
@@ -180,14 +181,14 @@ def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 
     best = None
     for start in starts:
         prev = None
-        for delay in np.arange(0.0, max_delay_s + 1e-9, 0.01):
+        for delay in np.arange(min_delay_s, max_delay_s + 1e-9, 0.01):
             r = solve(delay, start if prev is None else prev.x)
             prev = r
             if best is None or r.cost < best[1].cost:
                 best = (delay, r)
     d0 = best[0]
     profile_d, profile_s = [], []
-    for delay in np.arange(max(0.0, d0 - 0.009), d0 + 0.0091, 0.001):
+    for delay in np.arange(max(min_delay_s, d0 - 0.009), d0 + 0.0091, 0.001):
         r = solve(delay, best[1].x)
         profile_d.append(delay)
         profile_s.append(2.0 * r.cost)

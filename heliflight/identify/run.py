@@ -2,7 +2,9 @@
 
 Rate loops: each manoeuvre of an axis is fitted, and the fit kept is the one that best predicts
 the axis' other manoeuvres (any log), which it did not see (validation VAF; with one manoeuvre,
-that one). Other models: the manoeuvre with the largest excursion is the fit window, the rest
+that one); of fits that predict equally well, the one whose delay is nearest the prior's (the base
+profile's loop, predicted or identified before): the same response is fitted by a faster loop
+behind a longer delay, and the Smith predictor would then look too far ahead. Other models: the manoeuvre with the largest excursion is the fit window, the rest
 validate it. Pure: LogData in, ``Identification`` out (no files written here).
 """
 from __future__ import annotations
@@ -18,6 +20,7 @@ from heliflight.identify.fit import (SERVO_OF_AXIS, HeaveFit, RateLoopFit, Servo
 RATE_THRESHOLD_RAD_S = 0.05  # a rate command this far from its hold is a manoeuvre
 COLLECTIVE_THRESHOLD = 0.02  # collective 0..1 excursion that is a heave manoeuvre
 SERVO_THRESHOLD_RAD = 0.005  # a servo this far (blade pitch) from its hold is a manoeuvre (no rate command)
+EQUAL_VAF_PCT = 2.0  # validation VAFs this close predict equally well
 RELATIVE_THRESHOLD = 0.5  # ... and at least this fraction of the log's largest excursion on that input
 
 
@@ -109,7 +112,7 @@ def _rate_trace(fit: RateLoopFit, cmd: Channel, meas: Channel, m: Manoeuvre, lab
 
 
 def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str, ...] = (*AXES, "heave"),
-                  order: int = 2) -> Identification:
+                  order: int = 2, prior_delay_s=None, min_delay_s: float = 0.0) -> Identification:
     """Fit every requested axis from the logs' manoeuvres (rates: rate loop; heave; actuators: A, B)."""
     res = Identification(output, logs=[d.label for d in data])
     for i, axis in enumerate(AXES):
@@ -125,7 +128,8 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
             ar.problem = f"no {axis}-rate manoeuvre (command excursion > {RATE_THRESHOLD_RAD_S} rad/s) in the logs"
             continue
         channels = lambda dv, i=i: (dv.rate_cmd_rad_s.col(i), dv.rate_meas_rad_s.col(i))  # noqa: E731
-        best, problem = _best_rate_fit(ar, wins, channels, axis, order)
+        prior = None if prior_delay_s is None else float(prior_delay_s[i])
+        best, problem = _best_rate_fit(ar, wins, channels, axis, order, prior, min_delay_s)
         if best is None:
             ar.problem = problem
             continue
@@ -138,9 +142,12 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
     return res
 
 
-def _best_rate_fit(ar: AxisResult, wins, channels, axis: str, order: int) -> tuple[int | None, str | None]:
+def _best_rate_fit(ar: AxisResult, wins, channels, axis: str, order: int,
+                   prior_delay_s: float | None = None, min_delay_s: float = 0.0) -> tuple[int | None, str | None]:
     """Fit each manoeuvre; keep the fit that best predicts the manoeuvres it did not see (the largest
-    of their smallest validation VAF; with one manoeuvre, that one). Sets ``ar.fit``."""
+    of their smallest validation VAF; with one manoeuvre, that one), and of fits within
+    ``EQUAL_VAF_PCT`` of it the one with the delay nearest ``prior_delay_s``; delays are searched
+    from ``min_delay_s``, the hardware's own. Sets ``ar.fit``."""
     order_k = sorted(range(len(wins)), key=lambda k: -wins[k][2])  # largest excursion first
     fits: dict[int, RateLoopFit] = {}
     problem = None
@@ -149,7 +156,7 @@ def _best_rate_fit(ar: AxisResult, wins, channels, axis: str, order: int) -> tup
         cmd, meas = channels(d)
         try:
             fits[k] = fit_rate_loop(cmd.t_s, cmd.values, meas.t_s, meas.values, axis=axis, order=order,
-                                    window_s=(m.start_s, m.end_s))
+                                    window_s=(m.start_s, m.end_s), min_delay_s=min_delay_s)
         except ValueError as exc:
             problem = str(exc)
     if not fits:
@@ -165,7 +172,15 @@ def _best_rate_fit(ar: AxisResult, wins, channels, axis: str, order: int) -> tup
             vafs.append(_rate_trace(fits[k], u, y, mv, "", "validation").vaf_pct)
         return min(vafs) if vafs else fits[k].vaf_pct
 
-    best = max((k for k in order_k if k in fits), key=score)  # max keeps the first (largest) on ties
+    scores = {k: score(k) for k in order_k if k in fits}
+    top = max(scores.values())
+    best = max(scores, key=lambda k: scores[k])
+    if prior_delay_s is not None:
+        # fits that predict the unseen manoeuvres about equally well trade dead time for dynamics
+        # (a fast loop behind a long delay, or a slower one behind a short one): keep the one whose
+        # delay is nearest the prior's (the loop flown: predicted or identified before)
+        near = [k for k in order_k if k in scores and scores[k] >= top - EQUAL_VAF_PCT]
+        best = min(near, key=lambda k: abs(fits[k].delay_s - prior_delay_s))  # ties: the largest excursion
     ar.fit = fits[best]
     return best, None
 
