@@ -128,3 +128,14 @@ def test_figure_eight_fitted_to_a_small_field_and_left_alone_in_a_large_one():
     from heliflight.bridge.missions import MissionError
     with pytest.raises(MissionError, match="no room for a figure eight"):
         make_mission("figure8", (19.5, 0.0, -5.0), 0.0, None, "auto", small)
+
+
+@pytest.mark.parametrize("name", ["xcell60_wang2019", "trex250_ppc", "vario_martini2010"])
+def test_shipped_parameter_files_are_what_setup_writes(name, tmp_path):
+    """hardware_profiles/NAME.parm is `heliflight setup --profile NAME --write-parm` (PARM_FILES.md)."""
+    from pathlib import Path
+
+    from heliflight.bridge.ardupilot_parm import parm_text
+
+    shipped = Path(load_profile(name).source_path).with_suffix(".parm").read_text()
+    assert shipped == parm_text(load_profile(name))

@@ -278,6 +278,9 @@ def run(a, work: Path, res: dict) -> dict:
             if any("AutoTune: Failed" in t for t in texts):
                 outcome = "failed"
                 break
+            if sum("failing to level" in m["text"] for m in p.msgs) >= a.max_level_fails:
+                outcome = f"'AutoTune: failing to level, please tune manually' {a.max_level_fails} times"
+                break
             if p.mode != AUTOTUNE:
                 outcome = f"left AUTOTUNE (mode {MODE_NAMES.get(p.mode, p.mode)})"
                 break
@@ -354,8 +357,8 @@ def _autotuned_parm(text: str, res: dict, a) -> str:
         else:
             lines.append(ln)
     head = [f"# AUTOTUNE (ArduCopter-heli 4.5.7 SITL firmware on heliflight physics of {a.airframe}; not hardware):",
-            f"# AUTOTUNE_AXES {a.axes}, AUTOTUNE_SEQ {a.seq}; tools/firmware_json_autotune.py; "
-            "every value AUTOTUNE saved is marked 'ArduPilot AUTOTUNE'"]
+            f"# AUTOTUNE_AXES {a.axes}, AUTOTUNE_SEQ {a.seq}{''.join(', ' + x for x in a.param)}; "
+            "tools/firmware_json_autotune.py; every value AUTOTUNE saved is marked 'ArduPilot AUTOTUNE'"]
     tail = ["# saved by AUTOTUNE, not in the generated file (was: copter-heli.parm / firmware default)"] if changed else []
     tail += [f"{k} {new:g}  # ArduPilot AUTOTUNE (was {old:g})" for k, (old, new) in changed.items()
              if not k.startswith("AUTOTUNE_")]
@@ -375,6 +378,8 @@ def main() -> int:
     ap.add_argument("--alt", type=float, default=10.0, help="take-off height (m)")
     ap.add_argument("--max-drift-m", type=float, default=40.0)
     ap.add_argument("--min-alt-m", type=float, default=3.0)
+    ap.add_argument("--max-level-fails", type=int, default=6,
+                    help="give up after this many 'failing to level' warnings (the firmware sends one per 5 s)")
     ap.add_argument("--wind-m-s", type=float, default=0.0)
     ap.add_argument("--wind-from-deg", type=float, default=90.0)
     ap.add_argument("--seed", type=int, default=0)
@@ -391,7 +396,7 @@ def main() -> int:
     res: dict = {}
     try:
         run(a, out, res)
-    except Exception as e:  # keep what we have
+    except (Exception, KeyboardInterrupt) as e:  # keep what we have
         res["error"] = f"{type(e).__name__}: {e}"
     (out / "summary.json").write_text(json.dumps(res, indent=1))
     print(json.dumps(res))

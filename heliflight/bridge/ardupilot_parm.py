@@ -157,7 +157,9 @@ def parameters(profile) -> list[ParmValue]:
 
 def parm_text(profile) -> str:
     """The parameter file: one ``NAME VALUE`` a line (Mission Planner / MAVProxy / --defaults format)."""
-    lines = [f"# ArduPilot TradHeli parameters of heliflight profile {profile.name} ({profile.source_path})",
+    from pathlib import Path
+
+    lines = [f"# ArduPilot TradHeli parameters of heliflight profile {profile.name} ({Path(str(profile.source_path)).name})",
              "# written by `heliflight setup --write-parm`; every value's rule follows it (heliflight/bridge/ardupilot_parm.py)"]
     for v in parameters(profile):
         lines.append(f"{v.name} {v.value:g}  # {v.rule}")
