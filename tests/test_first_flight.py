@@ -139,3 +139,17 @@ def test_shipped_parameter_files_are_what_setup_writes(name, tmp_path):
 
     shipped = Path(load_profile(name).source_path).with_suffix(".parm").read_text()
     assert shipped == parm_text(load_profile(name))
+
+
+def test_predicted_loop_of_the_firmwares_own_helicopter_from_its_servo_level_identification(tmp_path):
+    """From ardupilot_sitl_heli_act's servo -> rate loop and copter-heli.parm's gains: near the loop the
+    shipped ardupilot_sitl_heli identified from the firmware (roll wn 30.0 zeta 0.25 delay 71 ms,
+    pitch 22.4, 0.23, 95 ms), and with the longer delay (the conservative side)."""
+    p = load_profile("ardupilot_sitl_heli_act")
+    params = {"ATC_RAT_RLL_P": 0.06, "ATC_RAT_RLL_I": 0.105, "ATC_RAT_RLL_D": 0.0001, "ATC_RAT_RLL_FF": 0.21,
+              "ATC_RAT_PIT_P": 0.024, "ATC_RAT_PIT_I": 0.095, "ATC_RAT_PIT_D": 0.002, "ATC_RAT_PIT_FF": 0.19,
+              "ATC_ANG_RLL_P": 4.0, "ATC_ANG_PIT_P": 6.0, "ATC_ACCEL_R_MAX": 60000, "ATC_ACCEL_P_MAX": 60000}
+    for axis, (wn, zeta, delay) in (("roll", (30.0, 0.25, 0.071)), ("pitch", (22.4, 0.23, 0.095))):
+        f = predict(p, params, axis)
+        assert f.wn_rad_s == pytest.approx(wn, rel=0.25) and f.zeta == pytest.approx(zeta, abs=0.2)
+        assert delay <= f.delay_s <= delay + 0.04

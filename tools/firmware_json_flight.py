@@ -18,6 +18,7 @@ import json
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -26,6 +27,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SITL_OVERLAY = "ARMING_CHECK 0\nRPM1_TYPE 0\n"
+BUILTIN = "builtin"  # --airframe builtin: the firmware's own SIM_Helicopter (--profile names the profile flown)
 
 
 def _hf(*args: str, timeout_s: float, log: Path | None = None) -> subprocess.CompletedProcess:
@@ -47,30 +49,52 @@ def _wait_text(path: Path, text: str, timeout_s: float, proc: subprocess.Popen) 
     raise RuntimeError(f"'{text}' not seen in {path}:\n{path.read_text(errors='replace')[-2000:] if path.exists() else ''}")
 
 
+def _wait_port(port: int, timeout_s: float, proc: subprocess.Popen) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and proc.poll() is None:
+        with socket.socket() as sk:
+            if sk.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.2)
+    raise RuntimeError(f"the firmware did not open tcp:127.0.0.1:{port}")
+
+
 def fly(a, work: Path) -> dict:
+    """One cold-boot flight; ``a.airframe`` ``builtin``: the firmware's own helicopter (no physics)."""
     fw_dir = Path(os.environ.get("HELIFLIGHT_ARDUPILOT_SITL", ROOT.parent / "shared" / "ardupilot-sitl"))
-    parm = work / f"{a.airframe}.parm"
-    r = _hf("setup", "--profile", a.airframe, "--write-parm", str(parm), timeout_s=60)
-    if r.returncode:
-        raise RuntimeError(r.stderr)
-    (work / "overlay.parm").write_text(SITL_OVERLAY + "".join(f"{p}\n" for p in a.param))
-    env = {**os.environ, "HELI_SITL_MODEL": "json:127.0.0.1",
-           "HELI_SITL_DEFAULTS": f"{parm},{work / 'overlay.parm'}"}
+    builtin = a.airframe == BUILTIN
+    overlay = work / "overlay.parm"
+    overlay.write_text(("ARMING_CHECK 0\n" if builtin else SITL_OVERLAY) + "".join(f"{p}\n" for p in a.param))
+    env = {**os.environ, "HELI_SITL_DEFAULTS": str(overlay)}
+    if not builtin:
+        parm = work / f"{a.airframe}.parm"
+        r = _hf("setup", "--profile", a.airframe, "--write-parm", str(parm), timeout_s=60)
+        if r.returncode:
+            raise RuntimeError(r.stderr)
+        env |= {"HELI_SITL_MODEL": "json:127.0.0.1", "HELI_SITL_DEFAULTS": f"{parm},{overlay}"}
+    if builtin and a.wind_m_s:
+        overlay.write_text(overlay.read_text() + f"SIM_WIND_SPD {a.wind_m_s:g}\nSIM_WIND_DIR {a.wind_from_deg:g}\n"
+                           "SIM_WIND_TURB 1\n")
     procs = []
     try:
         with open(work / "firmware.log", "wb") as flog:
             fw = subprocess.Popen([str(fw_dir / "run.sh"), str(a.instance), str(work / "run"), "--speedup", str(a.speedup)],
                                   stdout=flog, stderr=subprocess.STDOUT, env=env, start_new_session=True)
         procs.append(fw)
-        plog = work / "physics.log"
-        with open(plog, "w") as pl:
-            phys = subprocess.Popen([sys.executable, "-u", "-m", "heliflight", "physics", "--airframe", a.airframe,
-                                     "--ardupilot-json", f"127.0.0.1:{9002 + 10 * a.instance}", "--wind-m-s",
-                                     str(a.wind_m_s), "--wind-from-deg", str(a.wind_from_deg), "--seed", str(a.seed)],
-                                    stdout=pl, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True)
-        procs.append(phys)
-        _wait_text(plog, "mixing parameters match", 60, phys)
+        if builtin:
+            _wait_port(5763 + 10 * a.instance, 30, fw)
+        else:
+            plog = work / "physics.log"
+            with open(plog, "w") as pl:
+                phys = subprocess.Popen([sys.executable, "-u", "-m", "heliflight", "physics", "--airframe", a.airframe,
+                                         "--ardupilot-json", f"127.0.0.1:{9002 + 10 * a.instance}", "--wind-m-s",
+                                         str(a.wind_m_s), "--wind-from-deg", str(a.wind_from_deg), "--seed", str(a.seed)],
+                                        stdout=pl, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True)
+            procs.append(phys)
+            _wait_text(plog, "mixing parameters match", 60, phys)
         conn = f"tcp:127.0.0.1:{5760 + 10 * a.instance}"
+        if builtin and not a.profile:
+            raise RuntimeError("--airframe builtin needs --profile (the profile flown)")
         profile = a.profile or a.airframe
         r = _hf("setup", "--connect", conn, "--profile", profile, "--output", a.output, "--apply", "--yes",
                 timeout_s=180, log=work / "setup.log")

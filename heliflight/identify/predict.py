@@ -12,6 +12,8 @@ attitude_controller_run_quat; AC_AttitudeControl_Heli::rate_bf_to_motor_roll_pit
     rate target = c + ATC_ANG_*_P (attitude target - attitude)
     output = FF lpf_T(target) + P lpf_E(e) + I int(e),  e = lpf_T(target) - rate
     -> swashplate servo (delay + first-order lag) -> rate' = A_ii rate + b output
+    (or, where the profile has a servo-level loop identified from servo data, that loop: its delay
+    and second order from servo to rate, ``identify --output actuators``)
 
 is simulated on the identification mission's own excitation (``heliflight.bridge.excitation``) and
 fitted with the same second-order-plus-delay model ``heliflight identify`` fits to flight data
@@ -52,6 +54,10 @@ class AxisLoop:
     flte_hz: float
     servo_delay_s: float
     servo_lag_s: float
+    servo_level: tuple[float, float] | None = None  # (wn rad/s, zeta) of an identified servo -> rate loop
+
+
+SERVO_OF_AXIS = {"roll": 0, "pitch": 1, "yaw": 2}
 
 
 def axis_loop(profile, params: dict[str, float], axis: str) -> AxisLoop:
@@ -69,6 +75,16 @@ def axis_loop(profile, params: dict[str, float], axis: str) -> AxisLoop:
     n = AXIS_NAMES[axis]
     g = lambda k, d: float(params.get(k, d))  # noqa: E731
     s = profile.sitl
+    servo = _servo_level_loop(profile, axis)
+    if servo is not None:  # identified from servo-level data: its delay and dynamics are the airframe's
+        k_rad_s_per_rad, wn, zeta, delay = servo
+        return AxisLoop(
+            a_1_s=0.0, b_rad_s2=k_rad_s_per_rad * travel,
+            ff=g(f"ATC_RAT_{n}_FF", 0.0), kp=g(f"ATC_RAT_{n}_P", 0.0), ki=g(f"ATC_RAT_{n}_I", 0.0),
+            kd=g(f"ATC_RAT_{n}_D", 0.0), ang_p_1_s=g(f"ATC_ANG_{n}_P", ANG_P_DEFAULT),
+            accel_max_rad_s2=math.radians(g(f"ATC_ACCEL_{ACCEL_NAMES[axis]}_MAX", ACCEL_MAX_DEFAULT_CDEG_S2) / 100.0),
+            fltt_hz=g(f"ATC_RAT_{n}_FLTT", FILT_DEFAULT_HZ), flte_hz=g(f"ATC_RAT_{n}_FLTE", FILT_DEFAULT_HZ),
+            servo_delay_s=delay, servo_lag_s=0.0, servo_level=(wn, zeta))
     return AxisLoop(
         a_1_s=max(-m.a_1_s[row][row], 0.0), b_rad_s2=abs(m.b_1_s2[row][col]) * travel,
         ff=g(f"ATC_RAT_{n}_FF", 0.0), kp=g(f"ATC_RAT_{n}_P", 0.0), ki=g(f"ATC_RAT_{n}_I", 0.0),
@@ -76,6 +92,18 @@ def axis_loop(profile, params: dict[str, float], axis: str) -> AxisLoop:
         accel_max_rad_s2=math.radians(g(f"ATC_ACCEL_{ACCEL_NAMES[axis]}_MAX", ACCEL_MAX_DEFAULT_CDEG_S2) / 100.0),
         fltt_hz=g(f"ATC_RAT_{n}_FLTT", FILT_DEFAULT_HZ), flte_hz=g(f"ATC_RAT_{n}_FLTE", FILT_DEFAULT_HZ),
         servo_delay_s=float(s.get("servo_delay_s", 0.005)), servo_lag_s=float(s.get("servo_lag_s", 0.015)))
+
+
+def _servo_level_loop(profile, axis: str):
+    """(static gain rad/s per rad, wn, zeta, delay) of the profile's servo-level rate loop, if it has one
+    (``identify --output actuators``: controllers.rateloop.servo_gain_rad_s_per_rad)."""
+    if "rateloop" not in profile.controllers:
+        return None
+    rl = profile.gains("rateloop")
+    if rl.servo_gain_rad_s_per_rad is None:
+        return None
+    i = SERVO_OF_AXIS[axis]
+    return abs(float(rl.servo_gain_rad_s_per_rad[i])), float(rl.wn_rad_s[i]), float(rl.zeta[i]), float(rl.delay_s[i])
 
 
 def _lpf_alpha(hz: float, dt_s: float) -> float:
@@ -89,6 +117,7 @@ def simulate_axis(loop: AxisLoop, cmd_rad_s: np.ndarray, dt_s: float = LOOP_DT_S
     k_lag = 1.0 if loop.servo_lag_s <= 0 else 1.0 - math.exp(-dt_s / loop.servo_lag_s)
     queue = [0.0] * n_delay
     ang_t = ang = rate = tgt_f = err_f = integ = servo = prev_err = 0.0
+    rate_dot = 0.0
     ff_rate = 0.0
     out = np.empty(len(cmd_rad_s))
     for i, c in enumerate(cmd_rad_s):
@@ -104,7 +133,12 @@ def simulate_axis(loop: AxisLoop, cmd_rad_s: np.ndarray, dt_s: float = LOOP_DT_S
         prev_err = err_f
         queue.append(min(max(u, -1.0), 1.0))
         servo += k_lag * (queue.pop(0) - servo)
-        rate += dt_s * (-loop.a_1_s * rate + loop.b_rad_s2 * servo)
+        if loop.servo_level is None:
+            rate += dt_s * (-loop.a_1_s * rate + loop.b_rad_s2 * servo)
+        else:  # rate = b wn^2 / (s^2 + 2 zeta wn s + wn^2) servo, semi-implicit
+            wn, zeta = loop.servo_level
+            rate_dot += dt_s * (wn * wn * (loop.b_rad_s2 * servo - rate) - 2.0 * zeta * wn * rate_dot)
+            rate += dt_s * rate_dot
         ang += rate * dt_s
         out[i] = rate
     return out

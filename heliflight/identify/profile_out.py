@@ -82,6 +82,10 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
     if fits:
         ctrl = new.setdefault("controllers", {})
         rl = ctrl.setdefault("rateloop", {"law": "bbs-do"})
+        for key in ("servo_gain_rad_s_per_rad", "servo_bias_rad_s"):  # a base's servo-level loop: not this one
+            if rl.pop(key, None) is not None:
+                prov.append({"key": f"controllers.rateloop.{key}", "status": "removed",
+                             "why": "the rate loop written here is the body-rate (rates output) loop"})
         defaults = {"gain": 1.0, "wn_rad_s": 30.0, "zeta": 0.7, "delay_s": 0.05}
         for key in defaults:
             vals = [defaults[key]] * 3
