@@ -158,9 +158,3 @@ controllers:
     varsigma_nm: [4.0e-4, 4.0e-4, 4.0e-4]
     filter_omega_rad_s: 30.0
     filter_zeta: 0.9
-
-# Simulation (heliflight sitl / physics): only what differs from the 60-size defaults of sitl/*.py.
-sitl:
-  # ESTIMATE: the X-Cell's fuselage Cd*A 0.15 m^2 x (rotor diameter ratio 0.3)^2; the 60-size default
-  # would push 2.3 N on 0.35 kg in a 5 m/s wind (a 34 deg lean)
-  drag_area_m2: 0.014

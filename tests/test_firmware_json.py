@@ -6,7 +6,6 @@ import subprocess
 import sys
 import time
 
-import pytest
 from firmware import heliflight, requires_firmware, spawn_heliflight, start_firmware, wait_for_text
 
 pytestmark = requires_firmware

@@ -46,7 +46,7 @@ def run(args) -> int:
 
     from heliflight.analysis.readers import LogFormatError, load_log
     from heliflight.identify.data import extract
-    from heliflight.identify.profile_out import build_profile, write_profile
+    from heliflight.identify.profile_out import build_profile
     from heliflight.identify.run import identify_logs
     from heliflight.mixing import ActuatorMap
     from heliflight.profile import load_profile, resolve_profile_path
@@ -93,13 +93,7 @@ def run(args) -> int:
     if bad:
         raise UserError(f"not written: {out}: " + "; ".join(bad))
     new, prov = build_profile(ident, base_raw, base.name, name=args.name or out.stem, mass_kg=args.mass_kg)
-    cmdline = "heliflight identify " + " ".join(shlex.quote(a) for a in _argv(args))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    side = write_profile(new, prov, out, cmdline)
-    try:
-        load_profile(out)
-    except Exception as exc:  # noqa: BLE001 - the written profile must load; say so in one line
-        raise UserError(f"--out: the identified profile {out} does not load: {exc}") from None
+    side = _write(args, new, prov, out, "identified")
     for axis, r in ident.axes.items():
         print(_fit_line(f"{axis:5s} rate loop", r, "", 3))
     if ident.heave is not None:
@@ -149,8 +143,7 @@ def _run_predict(args, base, base_raw, out: Path) -> int:
     """``identify --predict``: a first-flight profile whose rate loop is predicted, not identified."""
     from heliflight.cli import UserError
     from heliflight.identify.predict import first_flight, param_names
-    from heliflight.identify.profile_out import build_profile, write_profile
-    from heliflight.profile import load_profile
+    from heliflight.identify.profile_out import build_profile
 
     if args.logs:
         raise UserError("--predict takes no logs (it predicts before the first flight); drop the logs or --predict")
@@ -186,19 +179,28 @@ def _run_predict(args, base, base_raw, out: Path) -> int:
     new["description"] = (f"first-flight profile of {base.name}: rate loop predicted by `heliflight identify --predict` "
                           f"(heliflight/identify/predict.py) from {', '.join(sources)}; fly the identification mission, "
                           "then identify from its log")
-    cmdline = "heliflight identify " + " ".join(shlex.quote(a) for a in _argv(args))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    side = write_profile(new, prov, out, cmdline)
-    try:
-        load_profile(out)
-    except Exception as exc:  # noqa: BLE001 - the written profile must load; say so in one line
-        raise UserError(f"--out: the predicted profile {out} does not load: {exc}") from None
+    side = _write(args, new, prov, out, "predicted")
     for axis, r in ident.axes.items():
         f = r.fit
         print(f"{axis:5s} rate loop (predicted): K {f.gain:.3f}  wn {f.wn_rad_s:.2f} rad/s  zeta {f.zeta:.3f}  "
               f"delay {1000 * f.delay_s:.0f} ms")
     print(f"wrote {out} and {side}")
     return 0
+
+
+def _write(args, new: dict, prov: list[dict], out: Path, what: str) -> Path:
+    """Write the profile and its provenance; the written profile must load (one line if not)."""
+    from heliflight.identify.profile_out import write_profile
+    from heliflight.profile import load_profile
+
+    cmdline = "heliflight identify " + " ".join(shlex.quote(a) for a in _argv(args))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    side = write_profile(new, prov, out, cmdline)
+    try:
+        load_profile(out)
+    except Exception as exc:  # noqa: BLE001 - the written profile must load; say so in one line
+        raise UserError(f"--out: the {what} profile {out} does not load: {exc}") from None
+    return side
 
 
 def _argv(args) -> list[str]:

@@ -26,6 +26,7 @@ import numpy as np
 from heliflight.bridge.ardupilot_parm import RSC_CHANNEL, RSC_SETPOINT_PCT
 from heliflight.mixing import ActuatorMap
 from heliflight.scenarios import make_scenario
+from heliflight.sim import wind_for
 from sitl.actuators import ServoBank, ServoParams
 from sitl.ardupilot_json.protocol import SensorReply, ServoFrame
 from sitl.contact import ground_contact, rotor_effect, specific_force_frd
@@ -61,7 +62,7 @@ class JsonVehicle:
         perturb = self.scenario.perturb_fraction if self.scenario else 0.0
         disturbance = self.scenario.disturbance if self.scenario else None
         self.yaw0_rad = float(self.scenario.x0[8]) if self.scenario else 0.0
-        drag = float(profile.sitl.get("drag_area_m2", WindParams().drag_area_m2))
+        drag = wind_for(profile, cfg.wind_m_s).drag_area_m2  # the profile's, or the X-Cell's scaled by mass
         wp = WindParams.from_speed(cfg.wind_m_s, cfg.wind_from_deg, cfg.gust_fraction, drag_area_m2=drag)
         self.wind = Wind(wp, cfg.dt_s, rng_wind)
         self.plant = make_plant(profile, rng_plant, perturb, disturbance)
