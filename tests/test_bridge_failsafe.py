@@ -202,9 +202,13 @@ def test_mission_outside_the_envelope_is_refused_before_take_over(tmp_path):
     from heliflight.bridge import BridgeError
     from heliflight.commands.demo import fly_against_sitl
 
-    prof = profile_with(tmp_path, envelope={"geofence_north_m": [-5.0, 5.0]})
-    with pytest.raises(BridgeError, match="does not fit the envelope.*north"):
-        fly_against_sitl(prof, output="actuators", lockstep=True, duration_s=30.0, log=lambda s: None)
+    prof = profile_with(tmp_path, envelope={"geofence_north_m": [-3.0, 3.0]})
+    with pytest.raises(BridgeError, match="does not fit the envelope.*north"):  # a circle is not fitted to it
+        fly_against_sitl(prof, output="actuators", lockstep=True, duration_s=30.0, mission="circle",
+                         log=lambda s: None)
+    tiny = profile_with(tmp_path, envelope={"geofence_north_m": [-1.0, 1.0]})
+    with pytest.raises(BridgeError, match="no room for a figure eight"):  # too small to fit a figure eight to
+        fly_against_sitl(tiny, output="actuators", lockstep=True, duration_s=30.0, log=lambda s: None)
 
 
 def test_ctrl_c_hands_back(tmp_path):
