@@ -132,9 +132,7 @@ def run(args) -> int:
         raise UserError(f"--output rates: {args.profile}'s controllers.rateloop is a servo-level loop "
                         "(servo_gain_rad_s_per_rad, from `identify --output actuators`); fly it with "
                         "--output actuators, or rates output with a rates-identified profile")
-    warning = rate_loop_check(profile, args.controller, args.output)
-    if warning:
-        print(warning, file=sys.stderr)
+    warning = rate_loop_check(profile, args.controller, args.output)  # a refusal raises here
     from heliflight.bridge.missions import MissionError, make_mission
 
     try:  # validate the mission (file) before touching the vehicle; it is rebuilt at take-over
@@ -158,6 +156,8 @@ def run(args) -> int:
             raise UserError(f"--realtime-priority {args.realtime_priority}: the OS refused SCHED_FIFO "
                             f"({exc.strerror or exc}); run as root, or grant CAP_SYS_NICE or an rtprio "
                             "limit (ulimit -r)") from None
+    if warning:  # every input is good: one warning line, then the flight
+        print(warning, file=sys.stderr)
     try:
         res = Bridge(profile, cfg).run()
     except BridgeError as exc:
