@@ -163,7 +163,8 @@ def predict(profile, params: dict[str, float], axis: str, setpoint_rate_hz: floa
     cmd = np.array([exc.value(ti)[0][idx] for ti in t])
     rate = simulate_axis(axis_loop(profile, params, axis), cmd)
     transport_s = LOOP_DT_S + 1.0 / setpoint_rate_hz  # telemetry, and the setpoint's wait for its send
-    fit = fit_rate_loop(t, cmd, t + transport_s, rate, axis=axis, bias_bound=0.1 * AMPLITUDE[axis])
+    fit = fit_rate_loop(t, cmd, t + transport_s, rate, axis=axis, bias_bound=0.1 * AMPLITUDE[axis],
+                        grid_dt_s=LOOP_DT_S)  # the simulation's own step: nothing finer to fit
     # the fit may trade a delay for damping (yaw's slow loop); the transport is there regardless
     floor_s = transport_s + axis_loop(profile, params, axis).servo_delay_s
     return replace(fit, delay_s=max(fit.delay_s, floor_s))
