@@ -173,7 +173,7 @@ def linkage_mismatches(profile, params: dict[str, float]) -> list[str]:
     range); tuning values (ATC_*, H_COL_HOVER, RSC times) may differ."""
     keys = ("H_SW_TYPE", "H_SW_COL_DIR", "H_COL_MIN", "H_COL_MAX", "H_CYC_MAX", "H_COL_ANG_MIN", "H_COL_ANG_MAX")
     want = {v.name: v for v in parameters(profile)}
-    names = [k for k in keys] + [n for n in want if n.startswith("SERVO") and not n.endswith(("_MIN", "_MAX"))]
+    names = list(keys) + [n for n in want if n.startswith("SERVO") and not n.endswith(("_MIN", "_MAX"))]
     out = []
     for n in names:
         if n not in params:
