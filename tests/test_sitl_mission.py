@@ -90,7 +90,9 @@ def test_mission_upload_download_and_fly_auto(flavour):
         assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=3, condition=f"HEARTBEAT.custom_mode=={auto}")
         reached, t0 = [], time.monotonic()
         t_beat = t0
-        while sim.autopilot.armed or not reached:
+        off = 1 if ardupilot else 0
+        # the physics thread disarms before the server sends the last MISSION_ITEM_REACHED: wait for both
+        while sim.autopilot.armed or len(reached) < len(items) - off:
             msg = m.recv_match(type=["MISSION_ITEM_REACHED", "HEARTBEAT"], blocking=True, timeout=0.1)
             if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED":
                 reached.append(msg.seq)
@@ -98,7 +100,6 @@ def test_mission_upload_download_and_fly_auto(flavour):
                 gcs_heartbeat(m)
                 t_beat = time.monotonic()
             assert time.monotonic() - t0 < 60, f"mission not finished: reached {reached}"
-        off = 1 if ardupilot else 0
         assert reached == [off + k for k in range(len(items) - off)]
         x = sim.true_state()
         assert x[0] == pytest.approx(15.0, abs=1.0) and x[1] == pytest.approx(15.0, abs=1.0)
