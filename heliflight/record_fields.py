@@ -35,6 +35,29 @@ _NAN6 = (math.nan,) * 6
 _NAN3 = (math.nan,) * 3
 
 
+def record_row(t_s: float, est: StateEstimate, ref_pos_ned_m, ref_yaw_rad: float, u_rad, saturated,
+               rates_sp_frd_rad_s, thrust_per_mass_m_s2: float, d_hat=None, truth_d=None, truth_pos_ned_m=None,
+               loop: Sequence[float] = (math.nan, math.nan, math.nan, math.nan)) -> list[float]:
+    """One row in ``CYCLE_FIELDS`` order; ``loop`` = (period_s, overrun, latency_s, age_s); None: NaN."""
+    return [
+        float(t_s),
+        *est.pos_ned_m.tolist(),
+        *est.vel_ned_m_s.tolist(),
+        *est.euler_rad.tolist(),
+        *est.rates_frd_rad_s.tolist(),
+        *(float(v) for v in ref_pos_ned_m),
+        float(ref_yaw_rad),
+        *(float(v) for v in u_rad),
+        *(1.0 if s else 0.0 for s in saturated),
+        *(float(v) for v in rates_sp_frd_rad_s),
+        float(thrust_per_mass_m_s2),
+        *(_NAN6 if d_hat is None else (float(v) for v in d_hat)),
+        *(_NAN6 if truth_d is None else (float(v) for v in truth_d)),
+        *(_NAN3 if truth_pos_ned_m is None else (float(v) for v in truth_pos_ned_m)),
+        *(float(v) for v in loop),
+    ]
+
+
 def cycle_row(
     t_s: float,
     est: StateEstimate,
@@ -45,21 +68,6 @@ def cycle_row(
     truth_pos_ned_m: Sequence[float] = _NAN3,
     loop: Sequence[float] = (math.nan, math.nan, math.nan, math.nan),
 ) -> list[float]:
-    """One row in ``CYCLE_FIELDS`` order; ``loop`` = (period_s, overrun, latency_s, age_s)."""
-    return [
-        t_s,
-        *est.pos_ned_m.tolist(),
-        *est.vel_ned_m_s.tolist(),
-        *est.euler_rad.tolist(),
-        *est.rates_frd_rad_s.tolist(),
-        *ref.pos_ned_m[0].tolist(),
-        float(ref.yaw_rad[0]),
-        *cmd.u_rad.tolist(),
-        *(1.0 if s else 0.0 for s in cmd.saturated),
-        *cmd.rates_sp_frd_rad_s.tolist(),
-        cmd.thrust_per_mass_m_s2,
-        *[float(v) for v in d_hat],
-        *[float(v) for v in truth_d],
-        *[float(v) for v in truth_pos_ned_m],
-        *[float(v) for v in loop],
-    ]
+    """One row of a law's command (``heliflight.sim``) in ``CYCLE_FIELDS`` order."""
+    return record_row(t_s, est, ref.pos_ned_m[0], float(ref.yaw_rad[0]), cmd.u_rad, cmd.saturated,
+                      cmd.rates_sp_frd_rad_s, cmd.thrust_per_mass_m_s2, d_hat, truth_d, truth_pos_ned_m, loop)

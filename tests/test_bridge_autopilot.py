@@ -1,6 +1,8 @@
 """Pure pieces of the bridge's autopilot handling: EKF flags, fallback choice, virtual RC, link kinds."""
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 
 from heliflight.bridge import ardupilot, px4, setup
@@ -28,21 +30,22 @@ def _vehicle(ch3_us: int, rssi: int = 255, rc_healthy: bool = True) -> VehicleSt
 
 
 def test_fallback_loiter_only_with_a_live_pilot_on_centred_sticks():
-    assert ardupilot.choose_fallback(_vehicle(1500), "auto", False, 1500, 3)[0] == "LOITER"
-    mode, why = ardupilot.choose_fallback(_vehicle(1000), "auto", False, 1500, 3)  # no radio: the firmware reads 1000
+    assert ardupilot.fallback_for_rc(_vehicle(1500), "auto", False, 1500, 3)[0] == "LOITER"
+    mode, why = ardupilot.fallback_for_rc(_vehicle(1000), "auto", False, 1500, 3)  # no radio: the firmware reads 1000
     assert mode == "LAND" and "1000 us" in why and "descend" in why
-    assert ardupilot.choose_fallback(_vehicle(1500, rc_healthy=False), "auto", False, 1500, 3)[0] == "LAND"
-    assert ardupilot.choose_fallback(_vehicle(1500, rssi=0), "auto", False, 1500, 3)[0] == "LAND"
-    mode, why = ardupilot.choose_fallback(_vehicle(1500), "auto", True, 1500, 3)
+    assert ardupilot.fallback_for_rc(_vehicle(1500, rc_healthy=False), "auto", False, 1500, 3)[0] == "LAND"
+    assert ardupilot.fallback_for_rc(_vehicle(1500, rssi=0), "auto", False, 1500, 3)[0] == "LAND"
+    mode, why = ardupilot.fallback_for_rc(_vehicle(1500), "auto", True, 1500, 3)
     assert mode == "LAND" and "virtual RC" in why
     with pytest.raises(BridgeError, match="LOITER refused.*descend"):
-        ardupilot.choose_fallback(_vehicle(1000), "LOITER", False, 1500, 3)
+        ardupilot.fallback_for_rc(_vehicle(1000), "LOITER", False, 1500, 3)
     with pytest.raises(BridgeError, match="PX4's"):
-        ardupilot.choose_fallback(_vehicle(1500), "HOLD", False, 1500, 3)
-    assert ardupilot.choose_fallback(_vehicle(1000), "LAND", False, 1500, 3)[0] == "LAND"
-    assert px4.choose_fallback("auto", False)[0] == "HOLD"
+        ardupilot.fallback_for_rc(_vehicle(1500), "HOLD", False, 1500, 3)
+    assert ardupilot.fallback_for_rc(_vehicle(1000), "LAND", False, 1500, 3)[0] == "LAND"
+    cfg = SimpleNamespace(fallback_mode="auto", virtual_rc=False)
+    assert px4.choose_fallback(None, cfg, {}, None)[0] == "HOLD"
     with pytest.raises(BridgeError, match="PX4 needs none"):
-        px4.choose_fallback("auto", True)
+        px4.pilot_for(None, SimpleNamespace(virtual_rc=True), {})
 
 
 def test_param_problems_name_the_parameter_and_the_fix():

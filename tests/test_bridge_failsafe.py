@@ -20,7 +20,7 @@ from heliflight.bridge import Bridge, BridgeConfig
 from heliflight.bridge.link import mavutil
 from heliflight.profile import load_profile
 from heliflight.recorder import read_record
-from heliflight.bridge.safety import State
+from heliflight.bridge.safety import Cause, State
 from sitl.simulator import Simulator
 
 RATE_HZ = 100.0
@@ -248,6 +248,31 @@ def test_crash_hands_back():
             bridge.run()
         assert sim.autopilot.mode_name == "LAND"
         assert any("bridge crashed" in e[2] for e in bridge.events)
+
+
+def test_a_stalled_bridge_hands_back_without_sending_what_it_computed_before_the_stall(tmp_path):
+    """The process stops for 0.3 s between the law and the send (SIGSTOP, a frozen companion computer):
+    the setpoint computed before it is not sent, the bridge hands back (LAND confirmed), and the
+    record holds the stall."""
+    rec = tmp_path / "stall.hfr"
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none", latency_s=0.0) as sim:
+        calls = {"n": 0, "sent_before": None}
+
+        def truth():
+            calls["n"] += 1
+            if calls["n"] == 50:
+                calls["sent_before"] = len(sim.autopilot._sp_times)
+                time.sleep(0.3)
+            return sim.engine.rigid(), sim.engine.true_disturbances()
+
+        bridge = Bridge(PROFILE, make_bridge(sim.tcp_port, record_path=str(rec)), log=lambda s: None, truth=truth)
+        res = bridge.run()
+        time.sleep(0.1)
+        assert res.cause is Cause.LOOP_STALLED and "not sent" in res.failsafe
+        assert res.fallback_mode == "LAND" and res.fallback_confirmed and sim.autopilot.mode_name == "LAND"
+        assert len(sim.autopilot._sp_times) == calls["sent_before"]  # nothing after the stall
+    r = read_record(rec)
+    assert r.complete and any("stalled" in e["message"] for e in r.events)
 
 
 def test_autopilot_link_dies():

@@ -10,7 +10,11 @@ AXES = ("x", "y", "z")
 
 
 def _sig(rec_cols: dict[str, np.ndarray], t: np.ndarray, names: list[str], labels, unit: str) -> Signal | None:
+    """A signal of these columns; None if one is missing or all are NaN (a part the writer did not have:
+    the truth of a flight on an autopilot, the law's outputs under the autopilot's position controller)."""
     if not names or any(n not in rec_cols for n in names):
+        return None
+    if len(t) and all(np.isnan(rec_cols[n]).all() for n in names):
         return None
     return Signal(t, np.column_stack([rec_cols[n] for n in names]), tuple(labels), unit)
 

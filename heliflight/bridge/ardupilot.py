@@ -171,7 +171,55 @@ class Pilot:
         s.event("info", "rotor run-up complete", runup_s=round(s.clock() - start, 2))
 
 
-def choose_fallback(v: VehicleStatus, requested: str, virtual_rc: bool, collective_mid_us: float,
+def pilot_for(s: Session, cfg, params: dict[str, float | None]) -> "Pilot | None":
+    """The interlock and sticks' owner when the bridge arms or plays the RC; None if the pilot armed."""
+    if not ((cfg.arm and not s.ap_armed) or cfg.virtual_rc):
+        return None
+    pilot = Pilot(s, params, cfg.virtual_rc, cfg.pilot_timeout_s, cfg.step_timeout_s)
+    if cfg.virtual_rc:
+        pilot.wait_sticks_taken()
+    s.wait("RC_CHANNELS", lambda: s.vehicle.rc is not None, cfg.step_timeout_s)
+    return pilot
+
+
+def choose_fallback(s: Session, cfg, params: dict[str, float | None], pilot: "Pilot | None") -> tuple[str, str]:
+    if pilot is None:
+        mid_us, ch = 1500.0, int(params.get("RCMAP_THROTTLE") or 3)
+    else:
+        mid_us, ch = pilot.collective_mid_us(), pilot.stick_channels["RCMAP_THROTTLE"]
+    return fallback_for_rc(s.vehicle, cfg.fallback_mode, cfg.virtual_rc, mid_us, ch)
+
+
+def before_arm(s: Session, cfg, pilot: "Pilot | None") -> None:
+    """GUIDED first when the bridge takes off (ArduPilot's NAV_TAKEOFF is GUIDED's); interlock off to arm."""
+    if cfg.takeoff_alt_m is not None:
+        s.switch_mode(TAKEOVER_MODE, cfg.mode_timeout_s)
+    if pilot is not None:
+        pilot.set_interlock(False)
+
+
+def run_up(pilot: "Pilot | None") -> None:
+    """After the bridge armed: interlock on, rotor run-up (a pilot who armed has run it up)."""
+    if pilot is not None:
+        pilot.set_interlock(True)
+        pilot.wait_runup()
+
+
+def before_takeoff(s: Session, cfg) -> None:
+    s.switch_mode(TAKEOVER_MODE, cfg.mode_timeout_s)
+
+
+def prestream_s(cfg) -> float:
+    """GUIDED takes a mode request at once: no pre-stream."""
+    return 0.0
+
+
+def check_output_path(bridge) -> None:
+    """Servo-level output: the Lua path is live and hands the servos back (``Bridge.verify_actuator_path``)."""
+    bridge.verify_actuator_path()
+
+
+def fallback_for_rc(v: VehicleStatus, requested: str, virtual_rc: bool, collective_mid_us: float,
                     collective_channel: int) -> tuple[str, str]:
     """(mode, why) for the hand-back. LOITER only with a live pilot on centred sticks; LAND otherwise.
 

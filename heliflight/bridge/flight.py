@@ -24,22 +24,14 @@ from heliflight.bridge.link import Link, LinkError, canonical_mode, enable_signi
 from heliflight.bridge.loop import LockstepScheduler, TelemetryDrivenScheduler
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
 from heliflight.bridge.output import Output
-from heliflight.bridge.safety import Action, CycleInputs, Decision, Envelope, FailsafeMonitor, State
+from heliflight.bridge.core import FlightCore, Tick
+from heliflight.bridge.safety import Action, Cause, Decision, Envelope, FailsafeMonitor, State
 from heliflight.bridge.session import BridgeError, LinkLost, Session
 from heliflight.realtime import collect_if_due, collector_in_slack, freeze_startup_objects
-from heliflight.types import DISTURBANCE_NAMES, INPUT_NAMES
+from heliflight.record_fields import CYCLE_FIELDS
 
-RECORD_FIELDS = (
-    ["t_s"]
-    + [f"est.pos_ned_m.{a}" for a in "xyz"] + [f"est.vel_ned_m_s.{a}" for a in "xyz"]
-    + [f"est.euler_rad.{a}" for a in ("roll", "pitch", "yaw")] + [f"est.rates_frd_rad_s.{a}" for a in "pqr"]
-    + [f"ref.pos_ned_m.{a}" for a in "xyz"] + ["ref.yaw_rad"]
-    + [f"cmd.u_rad.{n}" for n in INPUT_NAMES] + [f"cmd.sat.{n}" for n in INPUT_NAMES]
-    + [f"cmd.rates_sp_frd_rad_s.{a}" for a in "pqr"] + ["cmd.thrust_per_mass_m_s2"]
-    + [f"obs.d_hat.{n}" for n in DISTURBANCE_NAMES]
-    + ["loop.period_s", "loop.overrun", "loop.latency_s", "tel.age_s"]
-)
-TRUTH_FIELDS = [f"truth.d.{n}" for n in DISTURBANCE_NAMES] + [f"truth.pos_ned_m.{a}" for a in "xyz"]
+_U0 = CYCLE_FIELDS.index("cmd.u_rad.col")  # the applied inputs' columns
+_D0 = CYCLE_FIELDS.index("obs.d_hat.d1")
 
 
 @dataclass
@@ -85,6 +77,7 @@ class FlightResult:
     completed: bool
     failsafe: str | None  # reason of a failsafe / stop, None if the mission completed
     action: str  # "mission complete" | "failsafe" | "stop"
+    cause: Cause | None  # why the flight ended (None: aborted before the loop)
     fallback_mode: str | None
     fallback_confirmed: bool | None
     loop: dict
@@ -108,17 +101,12 @@ TruthFn = Callable[[], tuple]  # () -> (rigid12, d6)
 
 @dataclass
 class _Flight:
-    """Loop state of one flight (between ticks)."""
+    """The loop's take-over handshake between ticks (the core holds the flight's own state)."""
 
-    output: Output
-    ctrl: object
     target_mode: str
+    prestream_s: float
     t_stream0: float
-    last_t: float
-    last_tick_t: float = math.nan
-    active: bool = False
     mode_requested_at: float | None = None
-    prev_tick: float | None = None
     overruns_seen: int = 0
 
 
@@ -143,6 +131,7 @@ class Bridge:
         self._fallback: tuple[str | None, bool | None] = (None, None)
         self._mission = None
         self._ctrl = None
+        self._core: FlightCore | None = None
 
     @property
     def link(self) -> Link:
@@ -174,7 +163,7 @@ class Bridge:
             return
         from heliflight.recorder import RecordWriter
 
-        fields = list(RECORD_FIELDS) + (TRUTH_FIELDS if self.truth else [])
+        fields = list(CYCLE_FIELDS)
         meta = {
             "controller": self.cfg.controller if self.cfg.output != "position" else "autopilot-position",
             "airframe": self.profile.name, "mission": mission_name, "source": self.cfg.source,
@@ -212,16 +201,16 @@ class Bridge:
             startup.run(self.s, cfg, self.envelope, g, self._telemetry_rate_hz(), self.state, self.profile.name, channels)
             outcome, stats = self._fly()
         except KeyboardInterrupt:
-            outcome = Decision(Action.FAILSAFE, "interrupted (Ctrl-C)")
+            outcome = Decision(Action.FAILSAFE, "interrupted (Ctrl-C)", Cause.SIGNAL)
             self._abort(outcome)
             raise
         except BridgeError as exc:
             self.log(f"aborted: {exc}")
             self.s.event("failsafe" if self.monitor.state is State.ACTIVE else "info", f"aborted: {exc}")
-            self._abort(Decision(Action.FAILSAFE, str(exc)))
+            self._abort(Decision(Action.FAILSAFE, str(exc), Cause.ABORTED))
             raise
         except Exception as exc:
-            outcome = Decision(Action.FAILSAFE, f"bridge crashed: {type(exc).__name__}: {exc}")
+            outcome = Decision(Action.FAILSAFE, f"bridge crashed: {type(exc).__name__}: {exc}", Cause.CRASHED)
             self._abort(outcome)
             raise
         finally:
@@ -237,12 +226,12 @@ class Bridge:
     def _abort(self, d: Decision) -> None:
         """Leave the vehicle as a pilot would accept it: after take-over the fallback; before it, if the
         bridge armed the vehicle, disarm it on the ground or hand back in the fallback in the air."""
-        if isinstance(d.reason, str) and d.reason.startswith("link lost"):
+        if d.cause is not None and d.cause.link_dead:
             return
         try:
             if self._t_commanding:  # streaming started: stop it; request the fallback only if we had control
                 took_over = self.monitor.state is not State.STARTING
-                self._handback(d if took_over else Decision(Action.STOP, d.reason))
+                self._handback(d if took_over else Decision(Action.STOP, d.reason, d.cause))
                 if took_over:
                     return
             if not (self.state.we_armed and self.s.ap_armed):
@@ -255,7 +244,7 @@ class Bridge:
                 self.s.event("info", "disarmed on the ground after the abort")
             else:
                 self.log("abort after arming, in the air: handing back")
-                self._handback(Decision(Action.FAILSAFE, d.reason))
+                self._handback(Decision(Action.FAILSAFE, d.reason, d.cause))
         except (BridgeError, LinkError, OSError) as exc:
             self.log(f"could not make the vehicle safe after the abort: {exc}")
             self.s.event("failsafe", f"abort clean-up failed: {exc}")
@@ -298,50 +287,50 @@ class Bridge:
             self.log(f"mission {mission.name}: {mission.note}")
             self.s.event("info", f"mission {mission.name}: {mission.note}", scale=round(mission.scale, 4))
         output = self._output = Output(cfg.output, self.flavour, self.profile, self.envelope, cfg.slew_full_travel_s)
-        f = _Flight(
-            output=output, ctrl=self._ctrl if output.uses_law else None,
-            target_mode=self.state.autopilot.TAKEOVER_MODE,
-            t_stream0=self.estimator.position_time_s, last_t=self.estimator.position_time_s,
-        )
-        if f.ctrl is not None and mission.excitation is not None:
+        ctrl = self._ctrl if output.uses_law else None
+        if ctrl is not None and mission.excitation is not None:
             from heliflight.bridge.excitation import ExcitedLaw
 
-            f.ctrl = ExcitedLaw(f.ctrl, mission.excitation)
-        if f.ctrl is not None and cfg.input_delay_s > 0 and hasattr(f.ctrl, "set_measurement_delay"):
-            f.ctrl.set_measurement_delay(cfg.input_delay_s)
-        if cfg.output == "actuators" and self.flavour == "ardupilot" and not cfg.lockstep:
-            self._verify_actuator_path()  # (lockstep: our SITL steps only on setpoints, so no timeout to see)
+            ctrl = ExcitedLaw(ctrl, mission.excitation)
+        if ctrl is not None and cfg.input_delay_s > 0 and hasattr(ctrl, "set_measurement_delay"):
+            ctrl.set_measurement_delay(cfg.input_delay_s)
+        ap = self.state.autopilot
+        if cfg.output == "actuators" and not cfg.lockstep:  # (lockstep: our SITL steps only on setpoints)
+            ap.check_output_path(self)
+        f = _Flight(target_mode=ap.TAKEOVER_MODE, prestream_s=ap.prestream_s(cfg),
+                    t_stream0=self.estimator.position_time_s)
+        core = self._core = FlightCore(self.monitor, self.envelope, output, ctrl, mission, cfg.rate_hz)
         if cfg.lockstep:
             self._quiet_position_stream()
-            f.last_t = self.estimator.position_time_s
-            sched = LockstepScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s > f.last_tick_t,
+            sched = LockstepScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s > core.last_t_s,
                                       cfg.lockstep_timeout_s, self.clock)
-            f.last_tick_t = f.last_t
         else:
             sched = TelemetryDrivenScheduler(cfg.rate_hz, lambda: self.estimator.position_time_s, self.clock,
                                              poll_s=cfg.loop_poll_s)
+        core.start_streaming(self.estimator.position_time_s)
         self._t_commanding = True
         self.log(f"streaming {cfg.output} setpoints at {cfg.rate_hz:g} Hz{' (lockstep)' if cfg.lockstep else ''}; "
-                 + ("switching to GUIDED" if f.target_mode == "GUIDED" else f"OFFBOARD after {cfg.px4_prestream_s:.1f} s"))
+                 + (f"{f.target_mode} after {f.prestream_s:.1f} s" if f.prestream_s > 0 else f"switching to {f.target_mode}"))
         with collector_in_slack():
             sched.start()
             while True:
                 try:
                     tick = sched.wait_next(s.pump)
                     if tick is None:
-                        d = self.monitor.trip(Action.FAILSAFE, f"lockstep: no telemetry step for {cfg.lockstep_timeout_s:.2f} s")
+                        d = core.fail(f"lockstep: no telemetry step for {cfg.lockstep_timeout_s:.2f} s",
+                                      Cause.LOCKSTEP_TIMEOUT)
                     else:
                         d = self._cycle(f, sched)
                         collect_if_due()  # the setpoint has gone: the collector's pause is off the latency path
                 except LinkLost as exc:
-                    d = self.monitor.trip(Action.FAILSAFE, str(exc))
+                    d = core.fail(str(exc), Cause.LINK_LOST)
                 except LinkError as exc:  # a send on a dead link
-                    d = self.monitor.trip(Action.FAILSAFE, f"link lost: {exc}")
+                    d = core.fail(f"link lost: {exc}", Cause.LINK_LOST)
                 if d is not None:
                     break
         return self._handback(d), sched.stats
 
-    def _verify_actuator_path(self) -> None:
+    def verify_actuator_path(self) -> None:
         """Before the law takes the servos: the Lua path is live (SERVO_OUTPUT_RAW follows a small offset on
         the tail servo within 2 cycles) and the firmware's mixer takes the servo back after the timeout."""
         s, cfg = self.s, self.cfg
@@ -364,80 +353,52 @@ class Bridge:
                lambda: self.estimator.age_s(self.clock()) < 0.5 * cfg.telemetry_timeout_s, cfg.step_timeout_s)
 
     def _cycle(self, f: "_Flight", sched) -> Decision | None:
-        """One tick: handshake, safety decision, law, limits, send, record. A Decision ends the flight."""
-        cfg = self.cfg
-        s = self.s
+        """One tick: pump -> handshake -> core step -> send -> record. A Decision ends the flight."""
+        s, core = self.s, self._core
         now = self.clock()
         est = self.estimator.estimate()
-        t_tel = est.t_s
-        new = t_tel > f.last_t or (cfg.lockstep and sched.stats.cycles == 1)  # lockstep kick-off tick
-        hb_age = now - s.hb_rx_s
-        if cfg.lockstep:  # the SITL may run slower or faster than the wall clock
-            f.last_tick_t = t_tel
-            hb_age = min(hb_age, t_tel - s.hb_rx_tel_s)
-        if not f.active:
-            self._handshake(f, t_tel, now)
-        violation = self.envelope.violation(est) if f.active and new else None
-        d = self.monitor.evaluate(CycleInputs(now, self.estimator.age_s(now), hb_age, s.mode_is(f.target_mode),
-                                              s.ap_mode, new, violation, t_tel, s.ap_armed, s.stream_note(now)))
-        if d.action in (Action.STOP, Action.FAILSAFE):
-            return d
-        period = now - f.prev_tick if f.prev_tick is not None else math.nan
-        f.prev_tick = now
-        if d.action is Action.HOLD:  # no new sample: keep the stream alive, do not step the law
-            if f.output.last is not None:
-                f.output.last.send(self.link, int(round(t_tel * 1e3)))
-                self.last_setpoint_wall_s = self.clock()
+        if not core.active:
+            self._handshake(f, est.t_s, now)
+        tick = Tick(now, est, self.estimator.age_s(now),
+                    sched.heartbeat_age_s(now - s.hb_rx_s, est.t_s - s.hb_rx_tel_s),
+                    s.mode_is(f.target_mode), s.ap_mode, s.ap_armed, sched.gap_s, sched.force_new,
+                    sched.world_waits, s.stream_note(now))
+        step = core.step(tick, overrun=sched.stats.overruns > f.overruns_seen)
+        f.overruns_seen = sched.stats.overruns
+        if step.decision is not None:
+            return step.decision
+        if step.setpoint is None:  # a HOLD before the first setpoint: nothing to repeat
             return None
-        dt = min(max(t_tel - f.last_t, 1e-4), 0.1) if math.isfinite(f.last_t) else 1.0 / cfg.rate_hz
-        f.last_t = t_tel
-        t_m = t_tel - self._t0_tel if f.active else 0.0
-        mission = self._mission
-        ref = mission.trajectory(min(t_m, mission.duration_s))
-        cmd = None
-        try:
-            if f.ctrl is not None:
-                cmd = f.ctrl.update(est, ref, dt)
-                sp = f.output.from_command(cmd, dt)
-            else:
-                sp = f.output.from_reference(ref)
-        except (ValueError, ZeroDivisionError, FloatingPointError) as exc:
-            return self.monitor.trip(Action.FAILSAFE, f"controller/output fault: {exc}")
-        truth = self.truth() if (self.truth is not None and f.active) else None  # before the SITL steps on
-        sp.send(self.link, int(round(t_tel * 1e3)))
+        truth = self.truth() if (self.truth is not None and core.active and not step.held) else None  # before the SITL steps on
+        late = core.late(tick, self.clock())
+        if late is not None:
+            return late
+        step.setpoint.send(self.link, int(round(est.t_s * 1e3)))
         self.last_setpoint_wall_s = self.clock()
+        if step.held:
+            return None
         latency = self.last_setpoint_wall_s - self.estimator.rx_time_s()
         sched.stats.latencies_s.append(latency)
-        # what is not needed for the setpoint comes after it is sent
-        if cmd is not None and any(abs(a - b) > 1e-9 for a, b in zip(sp.u_applied_rad.tolist(), cmd.u_rad.tolist())):
-            f.ctrl.feedback_applied(sp.u_applied_rad)  # observers see what the servos do (before the next update)
-        if f.active:
-            overrun = sched.stats.overruns > f.overruns_seen
-            f.overruns_seen = sched.stats.overruns
-            self._record(t_m, est, ref, cmd, sp, f.ctrl, period, overrun, latency, now, truth)
-            if t_m >= mission.duration_s:
-                return Decision(Action.COMPLETE, "mission complete")
-        return None
+        row = core.finish(step, latency, self.estimator.age_s(now), truth)  # what the setpoint does not need: after it
+        if row is not None:
+            self._keep_row(step, row, truth)
+        return core.is_complete(step)
 
     def _handshake(self, f: "_Flight", t_tel: float, now: float) -> None:
-        """Request GUIDED at once / OFFBOARD after the pre-stream; take over when the HEARTBEAT confirms."""
+        """Request the take-over mode after the adapter's pre-stream; take over when the HEARTBEAT confirms."""
         cfg = self.cfg
         if f.mode_requested_at is None:
-            if f.target_mode == "GUIDED" or t_tel - f.t_stream0 >= cfg.px4_prestream_s:
+            if t_tel - f.t_stream0 >= f.prestream_s:
                 self.log(f"requesting mode {f.target_mode}")
                 self.s.request_mode(f.target_mode)
                 f.mode_requested_at = now
         elif self.s.mode_is(f.target_mode):
             mission = self._mission = self._make_mission()  # from the take-over position
-            f.active = True
             self._t0_tel = t_tel
-            self.monitor.activate()
-            if f.ctrl is not None:
-                f.ctrl.reset()
-            f.output.reset()
+            self._core.take_over(mission, t_tel)
             self._open_record(mission.name, mission.duration_s)
             self.log(f"{f.target_mode} confirmed: flying {mission.name} "
-                     f"({cfg.controller if f.ctrl else 'autopilot position controller'})")
+                     f"({cfg.controller if self._core.ctrl else 'autopilot position controller'})")
             self.s.event("info", f"take-over in {f.target_mode}", t_tel_s=t_tel)
         elif now - f.mode_requested_at > cfg.mode_timeout_s:
             raise BridgeError(f"autopilot did not switch to {f.target_mode} within {cfg.mode_timeout_s:.1f} s "
@@ -460,36 +421,18 @@ class Bridge:
 
         self.s.wait("the free-run position stream to stop", quiet, self.cfg.step_timeout_s)
 
-    def _record(self, t_m, est, ref, cmd, sp, ctrl, period, overrun: bool, latency, now, truth) -> None:
-        d_hat = np.full(6, np.nan)
-        if ctrl is not None:
-            st = ctrl.observer_status()
-            if st is not None and tuple(st.names) == DISTURBANCE_NAMES:
-                d_hat = st.d_hat
-        if cmd is not None:
-            u, rates, tm = sp.u_applied_rad, cmd.rates_sp_frd_rad_s, cmd.thrust_per_mass_m_s2
-            if sp.kind == "rates":  # only the collective is ours; the autopilot's rate loop sets the rest
-                u = np.array([u[0], np.nan, np.nan, np.nan])
-        else:
-            u, rates, tm = np.full(4, np.nan), np.full(3, np.nan), math.nan
+    def _keep_row(self, step, row: list[float], truth) -> None:
+        """The row into the record, and the arrays of the FlightResult (the truth's full state when given)."""
+        est = step.est
         x = np.concatenate((est.pos_ned_m, est.vel_ned_m_s, est.euler_rad, est.rates_frd_rad_s))
         d_true = np.full(6, np.nan)
-        truth_pos = None
         if truth is not None:
-            rigid, d_true = truth
-            rigid = np.asarray(rigid, dtype=float)
-            d_true = np.asarray(d_true, dtype=float)
-            truth_pos = rigid[0:3]
-            x = rigid
-        self._rows.append((t_m, x, ref.pos_ned_m[0].copy(), float(ref.yaw_rad[0]), np.array(u), sp.saturated, d_hat.copy(), d_true))
-        if self._rec is None:
-            return
-        vals = [t_m, *est.pos_ned_m, *est.vel_ned_m_s, *est.euler_rad, *est.rates_frd_rad_s, *ref.pos_ned_m[0],
-                float(ref.yaw_rad[0]), *u, *(float(s) for s in sp.saturated), *rates, tm, *d_hat,
-                period, float(overrun), latency, self.estimator.age_s(now)]
-        if truth is not None:
-            vals += [*d_true, *truth_pos]
-        self._rec.write_cycle(vals)
+            x, d_true = np.asarray(truth[0], dtype=float), np.asarray(truth[1], dtype=float)
+        u = np.array(row[_U0:_U0 + 4])
+        self._rows.append((step.t_m, x, step.ref.pos_ned_m[0].copy(), float(step.ref.yaw_rad[0]), u,
+                           step.setpoint.saturated, np.array(row[_D0:_D0 + 6]), d_true))
+        if self._rec is not None:
+            self._rec.write_cycle(row)
 
     # -- hand-back ---------------------------------------------------------------------------
 
@@ -506,7 +449,7 @@ class Bridge:
         except (OSError, LinkError) as exc:  # a dead link: nothing more to send; the autopilot's own failsafe applies
             self.log(f"link error during hand-back: {exc}")
         reason = d.reason
-        if isinstance(reason, str) and reason.startswith("link lost"):
+        if d.cause is not None and d.cause.link_dead:
             self.log(f"FAILSAFE: {reason}; nothing can be sent: the autopilot's own failsafes apply")
             s.event("failsafe", reason, action="link lost")
             self._fallback = (None, None)
@@ -568,7 +511,7 @@ class Bridge:
         action = outcome.action.value if outcome else "aborted"
         return FlightResult(
             flavour=self.flavour, completed=completed, failsafe=None if completed else (outcome.reason if outcome else None),
-            action=action, fallback_mode=self._fallback[0], fallback_confirmed=self._fallback[1],
+            action=action, cause=outcome.cause if outcome else None, fallback_mode=self._fallback[0], fallback_confirmed=self._fallback[1],
             loop=stats.summary() if stats else {}, t_s=col(0, 1).ravel(), x=col(1, 12), ref_pos_ned_m=col(2, 3),
             ref_yaw_rad=col(3, 1).ravel(), u_rad=col(4, 4), u_sat=col(5, 4).astype(bool), d_hat=col(6, 6),
             d_true=col(7, 6), handback_wall_s=self.handback_wall_s, last_setpoint_wall_s=self.last_setpoint_wall_s,

@@ -139,6 +139,10 @@ class TelemetryDrivenScheduler:
         self.stats = LoopStats(rate_hz)
         self.late_ticks = 0
         """Ticks at the deadline, without a new sample."""
+        self.gap_s = 0.0
+        """Clock time between the last two ticks (a stalled process: long)."""
+        self.force_new = False  # real time: a tick steps the law only on a newer sample
+        self.world_waits = False
         self._last_tick: float | None = None
         self._used = math.nan
         self._deadline = math.inf
@@ -213,9 +217,14 @@ class TelemetryDrivenScheduler:
             now = self.clock()
         if last is not None:
             self.stats.periods_s.append(now - last)
+        self.gap_s = now - last if last is not None else 0.0
         self._last_tick = now
         self.stats.cycles += 1
         return now
+
+    @staticmethod
+    def heartbeat_age_s(wall_age_s: float, telemetry_age_s: float) -> float:
+        return wall_age_s
 
 
 class LockstepScheduler:
@@ -224,8 +233,13 @@ class LockstepScheduler:
     The SITL answers every setpoint with one marker, so exactly one step is in flight; the
     bridge stops the free-running LOCAL_POSITION_NED stream first so that only markers tick.
 
-    ``wait_next`` returns None if nothing arrived within ``timeout_s`` (the caller fails safe).
+    ``wait_next`` returns None if nothing arrived within ``timeout_s`` (the caller fails safe). The
+    simulated world waits for the bridge, so a slow tick is no stall (``gap_s`` 0) and ages are
+    the smaller of the wall clock's and the SITL's (it may run slower or faster than real time).
     """
+
+    gap_s = 0.0
+    world_waits = True
 
     def __init__(self, rate_hz: float, ready: Callable[[], bool], timeout_s: float = 1.0,
                  clock: Callable[[], float] = time.monotonic):
@@ -236,14 +250,21 @@ class LockstepScheduler:
         self.stats = LoopStats(rate_hz)
         self._last_tick: float | None = None
         self._kick = False
+        self.force_new = False
 
     def start(self, kick: bool = True) -> None:
         """``kick``: the first tick is immediate (its setpoint starts the SITL stepping)."""
         self._last_tick = None
         self._kick = kick
+        self.force_new = False
+
+    @staticmethod
+    def heartbeat_age_s(wall_age_s: float, telemetry_age_s: float) -> float:
+        return min(wall_age_s, telemetry_age_s)
 
     def wait_next(self, service: Callable[[float], object]) -> float | None:
         now = self.clock()
+        self.force_new = self._kick  # the kick-off tick steps the law on the sample at hand
         if self._kick:
             self._kick = False
             self._last_tick = now

@@ -41,9 +41,34 @@ def takeoff_param_m(s: Session, height_m: float) -> float:
     return s.vehicle.home.alt_amsl_m + height_m
 
 
-def choose_fallback(requested: str, virtual_rc: bool) -> tuple[str, str]:
-    if virtual_rc:
+def pilot_for(s: Session, cfg, params: dict[str, float | None]) -> None:
+    if cfg.virtual_rc:
         raise BridgeError("--virtual-rc is for ArduPilot's motor interlock and sticks; PX4 needs none")
+    return None
+
+
+def choose_fallback(s: Session, cfg, params: dict[str, float | None], pilot: None) -> tuple[str, str]:
+    requested = cfg.fallback_mode
     if requested in ("auto", "HOLD", "LOITER"):
         return "HOLD", "HOLD (AUTO.LOITER): holds position without sticks"
     return requested, f"{requested}: as requested"
+
+
+def before_arm(s: Session, cfg, pilot: None) -> None:
+    """PX4 arms in its current mode and takes off in its own (AUTO.TAKEOFF)."""
+
+
+def run_up(pilot: None) -> None:
+    """No motor interlock."""
+
+
+def before_takeoff(s: Session, cfg) -> None:
+    """NAV_TAKEOFF switches to AUTO.TAKEOFF itself."""
+
+
+def prestream_s(cfg) -> float:
+    return float(cfg.px4_prestream_s)
+
+
+def check_output_path(bridge) -> None:
+    """Servo norms go through MAV_CMD_DO_SET_ACTUATOR: no script to check."""

@@ -1,9 +1,10 @@
 """Safety layer: envelope, staleness, non-finite checks, saturation/slew limits, failsafe state machine.
 
-Pure: every function returns a decision and does no I/O; the bridge acts on it. Failsafe policy
-(issue 4, item 5): any trigger stops our setpoint stream at once; the bridge then requests the
-profile's fallback mode and confirms it. If the pilot or the autopilot left our mode, we only stop
-(the pilot's choice wins, nothing is requested).
+Pure: every function returns a decision and does no I/O; the bridge acts on it. Failsafe policy:
+any trigger stops our setpoint stream at once; the bridge then requests the fallback mode chosen at
+start-up and confirms it. If the pilot or the autopilot left our mode, we only stop (the pilot's
+choice wins, nothing is requested). A dead link: nothing can be sent, the autopilot's own failsafe
+applies. Every decision carries a ``Cause`` (what the bridge acts on) and its text (what it says).
 """
 from __future__ import annotations
 
@@ -121,10 +122,34 @@ class Action(Enum):
     COMPLETE = "complete"  # mission done: stop commanding and hand back in the fallback mode
 
 
+class Cause(Enum):
+    """Why a flight ends (the text of a Decision says the details)."""
+
+    COMPLETE = "mission complete"
+    DISARMED = "disarmed in flight"
+    MODE_CHANGED = "mode changed"
+    HEARTBEAT_LOST = "heartbeat lost"
+    TELEMETRY_STALE = "telemetry stale"
+    LOOP_STALLED = "bridge loop stalled"
+    ENVELOPE = "envelope"
+    CONTROLLER_FAULT = "controller fault"
+    LINK_LOST = "link lost"
+    LOCKSTEP_TIMEOUT = "lockstep timeout"
+    SIGNAL = "signal"
+    ABORTED = "aborted"
+    CRASHED = "bridge crashed"
+
+    @property
+    def link_dead(self) -> bool:
+        """Nothing can be sent any more: the hand-back only stops."""
+        return self is Cause.LINK_LOST
+
+
 @dataclass(frozen=True)
 class Decision:
     action: Action
     reason: str | None = None
+    cause: Cause | None = None
 
 
 @dataclass(frozen=True)
@@ -139,18 +164,25 @@ class CycleInputs:
     telemetry_time_s: float = 0.0  # the sample's own time: envelope persistence is measured in it
     armed: bool = True  # HEARTBEAT's armed flag
     telemetry_note: str | None = None  # what the session saw of the streams (why telemetry may be stale)
+    loop_gap_s: float = 0.0  # since the previous tick, on the loop's clock (a stalled process: large)
 
 
 @dataclass
 class FailsafeMonitor:
-    """Latching failsafe state machine: STARTING -> ACTIVE -> TRIPPED (never back)."""
+    """Latching failsafe state machine: STARTING -> ACTIVE -> TRIPPED (never back).
+
+    A loop gap longer than ``stall_limit_s`` (default: the telemetry timeout) is a stalled process
+    (SIGSTOP, a frozen companion computer): the samples read on resuming are fresh, but the law's
+    state and the autopilot's (its GUIDED timeout) moved on without us, so the bridge hands back."""
 
     telemetry_timeout_s: float = DEFAULT_TELEMETRY_TIMEOUT_S
     heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S
     envelope_persist_s: float = DEFAULT_ENVELOPE_PERSIST_S
+    stall_limit_s: float | None = None
     state: State = State.STARTING
     reason: str | None = None
     action: Action | None = None
+    cause: Cause | None = None
     trips: list = field(default_factory=list)
     _outside_since_s: float | None = None
 
@@ -158,34 +190,46 @@ class FailsafeMonitor:
         if self.state is State.STARTING:
             self.state = State.ACTIVE
 
-    def trip(self, action: Action, reason: str) -> Decision:
+    def stall_limit(self) -> float:
+        return self.telemetry_timeout_s if self.stall_limit_s is None else self.stall_limit_s
+
+    def trip(self, action: Action, reason: str, cause: Cause) -> Decision:
         if self.state is not State.TRIPPED:
-            self.state, self.reason, self.action = State.TRIPPED, reason, action
+            self.state, self.reason, self.action, self.cause = State.TRIPPED, reason, action, cause
             self.trips.append(reason)
-        return Decision(self.action, self.reason)
+        return Decision(self.action, self.reason, self.cause)
 
     def evaluate(self, c: CycleInputs) -> Decision:
-        """One cycle's decision. Order: disarm, then pilot override (it always wins), then link health."""
+        """One cycle's decision. Order: disarm, then pilot override (it always wins), then our own
+        loop, then link health, then the envelope."""
         if self.state is State.TRIPPED:
-            return Decision(self.action, self.reason)
+            return Decision(self.action, self.reason, self.cause)
         if self.state is State.ACTIVE and not c.armed:
             return self.trip(Action.STOP, "vehicle disarmed in flight (by a pilot, another GCS or the autopilot's "
-                                          "own failsafe): stopped commanding")
+                                          "own failsafe): stopped commanding", Cause.DISARMED)
         if self.state is State.ACTIVE and not c.mode_ok:
-            return self.trip(Action.STOP, f"mode changed to {c.mode} by pilot or autopilot: stopped commanding")
+            return self.trip(Action.STOP, f"mode changed to {c.mode} by pilot or autopilot: stopped commanding",
+                             Cause.MODE_CHANGED)
+        stall_s = self.stall_limit()
+        if c.loop_gap_s > stall_s:
+            return self.trip(Action.FAILSAFE, f"bridge loop stalled for {c.loop_gap_s * 1e3:.0f} ms (limit "
+                                              f"{stall_s * 1e3:.0f} ms): no setpoint from a law that missed the "
+                                              f"flight", Cause.LOOP_STALLED)
         if c.heartbeat_age_s > self.heartbeat_timeout_s:
             return self.trip(Action.FAILSAFE, f"autopilot heartbeat lost for {c.heartbeat_age_s:.2f} s "
-                                              f"(limit {self.heartbeat_timeout_s:.2f} s)")
+                                              f"(limit {self.heartbeat_timeout_s:.2f} s)", Cause.HEARTBEAT_LOST)
         if c.telemetry_age_s > self.telemetry_timeout_s:
             return self.trip(Action.FAILSAFE, f"telemetry stale for {c.telemetry_age_s * 1e3:.0f} ms "
                                               f"(limit {self.telemetry_timeout_s * 1e3:.0f} ms)"
-                                              + (f"; {c.telemetry_note}" if c.telemetry_note else ""))
+                                              + (f"; {c.telemetry_note}" if c.telemetry_note else ""),
+                             Cause.TELEMETRY_STALE)
         if c.envelope_violation:
             if self._outside_since_s is None:
                 self._outside_since_s = c.telemetry_time_s
             outside_s = c.telemetry_time_s - self._outside_since_s
             if outside_s >= self.envelope_persist_s:
-                return self.trip(Action.FAILSAFE, f"envelope: {c.envelope_violation} (for {outside_s:.2f} s)")
+                return self.trip(Action.FAILSAFE, f"envelope: {c.envelope_violation} (for {outside_s:.2f} s)",
+                                 Cause.ENVELOPE)
         elif c.new_telemetry:
             self._outside_since_s = None
         return Decision(Action.COMMAND if c.new_telemetry else Action.HOLD)

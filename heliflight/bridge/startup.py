@@ -11,14 +11,15 @@ timeout and fails with a reason (the autopilot's own words when it gave some):
      RC situation (no live pilot: LAND, said now), the virtual RC is read back by the autopilot;
   5. arming (motor interlock off first), rotor run-up (interlock on), take-off: done when within
      0.3 m of the height and |climb| < 0.3 m/s for 1 s.
-Autopilot-specific steps are in ``ardupilot`` and ``px4``. Servo-level output is verified live just
-before take-over (``flight``, ``actuator_check``).
+Autopilot-specific steps are in ``ardupilot`` and ``px4``, one module each with the same functions
+(``Autopilot`` below); this module and ``flight`` name no autopilot. Servo-level output is verified
+live just before take-over (``flight``, ``actuator_check``).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from types import ModuleType
+from typing import Protocol
 
 import numpy as np
 
@@ -34,20 +35,43 @@ TAKEOFF_TOL_M, TAKEOFF_CLIMB_TOL_M_S, TAKEOFF_SETTLE_S = 0.3, 0.3, 1.0
 TAKEOFF_SPEED_TOL_M_S = 0.1
 
 
+class Autopilot(Protocol):
+    """What ``heliflight.bridge.ardupilot`` and ``.px4`` provide (modules: one place per autopilot)."""
+
+    NAME: str
+    TAKEOVER_MODE: str
+    STATUS_STREAMS_HZ: dict[str, float]
+
+    def startup_params(self, output: str) -> list[str]: ...
+    def param_problems(self, params: dict[str, float | None], output: str) -> list[str]: ...
+    def estimate_problems(self, s: Session, since_request_s: float) -> list[str]: ...
+    def pilot_for(self, s: Session, cfg, params: dict[str, float | None]): ...
+    def choose_fallback(self, s: Session, cfg, params: dict[str, float | None], pilot) -> tuple[str, str]: ...
+    def before_arm(self, s: Session, cfg, pilot) -> None: ...
+    def run_up(self, pilot) -> None: ...
+    def before_takeoff(self, s: Session, cfg) -> None: ...
+    def takeoff_param_m(self, s: Session, height_m: float) -> float: ...
+    def prestream_s(self, cfg) -> float: ...
+    def check_output_path(self, bridge) -> None: ...
+
+
+AUTOPILOTS: dict[str, Autopilot] = {"ardupilot": ardupilot, "px4": px4}
+
+
 @dataclass
 class StartupState:
     """What start-up found and did; filled in as it goes, so an abort knows what to undo."""
 
-    autopilot: ModuleType | None = None  # heliflight.bridge.ardupilot or .px4
+    autopilot: Autopilot | None = None  # heliflight.bridge.ardupilot or .px4
     fallback_mode: str | None = None
     we_armed: bool = False  # the bridge armed the vehicle (an abort disarms it on the ground)
 
 
-def autopilot_module(flavour: str) -> ModuleType:
-    return ardupilot if flavour == "ardupilot" else px4
+def autopilot_module(flavour: str) -> Autopilot:
+    return AUTOPILOTS[flavour]
 
 
-def connect(s: Session, cfg) -> ModuleType:
+def connect(s: Session, cfg) -> Autopilot:
     s.log(f"connecting to {cfg.connect}; waiting up to {cfg.connect_timeout_s:.0f} s for an autopilot HEARTBEAT")
     s.link.send_heartbeat()
     s.wait("the autopilot HEARTBEAT (is the autopilot on this link? right port/baud?)",
@@ -59,7 +83,7 @@ def connect(s: Session, cfg) -> ModuleType:
     return ap
 
 
-def wait_estimate(s: Session, cfg, ap: ModuleType, rate_hz: float) -> None:
+def wait_estimate(s: Session, cfg, ap: Autopilot, rate_hz: float) -> None:
     streams = {"ATTITUDE": rate_hz, "LOCAL_POSITION_NED": rate_hz}
     s.request_streams(streams, cfg.step_timeout_s)
     s.keep_streams(streams)
@@ -133,20 +157,8 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
     verify_rates(s, cfg, telemetry_rate_hz)
     check_mission_from_takeoff(s, cfg, envelope, g_m_s2)
 
-    pilot = None
-    if ap is ardupilot and ((cfg.arm and not s.ap_armed) or cfg.virtual_rc):
-        pilot = ardupilot.Pilot(s, params, cfg.virtual_rc, cfg.pilot_timeout_s, cfg.step_timeout_s)
-        if cfg.virtual_rc:
-            pilot.wait_sticks_taken()
-        s.wait("RC_CHANNELS", lambda: s.vehicle.rc is not None, cfg.step_timeout_s)
-    if ap is ardupilot:
-        if pilot is None:
-            pilot_mid, ch = 1500.0, int(params.get("RCMAP_THROTTLE") or 3)
-        else:
-            pilot_mid, ch = pilot.collective_mid_us(), pilot.stick_channels["RCMAP_THROTTLE"]
-        mode, why = ardupilot.choose_fallback(s.vehicle, cfg.fallback_mode, cfg.virtual_rc, pilot_mid, ch)
-    else:
-        mode, why = px4.choose_fallback(cfg.fallback_mode, cfg.virtual_rc)
+    pilot = ap.pilot_for(s, cfg, params)
+    mode, why = ap.choose_fallback(s, cfg, params, pilot)
     state.fallback_mode = mode
     s.log(f"fallback (failsafe and mission end): {why}")
     s.event("info", f"fallback {mode}", why=why)
@@ -157,17 +169,13 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
     if not s.ap_armed:
         raise BridgeError("vehicle is not armed: arm it (pilot) or pass --arm")
     if cfg.takeoff_alt_m is not None:
-        if pilot is not None and state.we_armed:
-            pilot.set_interlock(True)
-            pilot.wait_runup()
+        if state.we_armed:
+            ap.run_up(pilot)
         takeoff(s, cfg, ap, cfg.takeoff_alt_m)
 
 
-def arm(s: Session, cfg, ap: ModuleType, pilot) -> None:
-    if cfg.takeoff_alt_m is not None and ap is ardupilot:  # ArduPilot takes off in GUIDED (PX4: its own mode)
-        s.switch_mode(ap.TAKEOVER_MODE, cfg.mode_timeout_s)
-    if pilot is not None:
-        pilot.set_interlock(False)
+def arm(s: Session, cfg, ap: Autopilot, pilot) -> None:
+    ap.before_arm(s, cfg, pilot)
     s.log("arming")
     s.command("arming", lambda: s.link.arm(True), mavlink.MAV_CMD_COMPONENT_ARM_DISARM, cfg.step_timeout_s)
     s.wait("the HEARTBEAT to report armed", lambda: s.ap_armed, cfg.step_timeout_s)
@@ -202,10 +210,9 @@ class TakeoffSettle:
                 and max(x[3] for x in w) <= TAKEOFF_SPEED_TOL_M_S)
 
 
-def takeoff(s: Session, cfg, ap: ModuleType, height_m: float) -> None:
+def takeoff(s: Session, cfg, ap: Autopilot, height_m: float) -> None:
     """The autopilot's own NAV_TAKEOFF (ArduPilot: in GUIDED, whoever armed)."""
-    if ap is ardupilot:
-        s.switch_mode(ap.TAKEOVER_MODE, cfg.mode_timeout_s)
+    ap.before_takeoff(s, cfg)
     s.log(f"taking off to {height_m:.1f} m above home")
     s.command("take-off", lambda: s.link.takeoff(ap.takeoff_param_m(s, height_m)), mavlink.MAV_CMD_NAV_TAKEOFF,
               cfg.step_timeout_s)

@@ -171,7 +171,8 @@ def run(args) -> int:
               f"{loop['period_p99_ms']:.2f} ms, overruns {loop['overruns']}, latency p99 {loop['latency_p99_ms']:.2f} ms")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"outcome": res.action, "failsafe": res.failsafe, "loop": loop}, fh, indent=2)
+            json.dump({"outcome": res.action, "cause": res.cause.name.lower() if res.cause else None,
+                       "failsafe": res.failsafe, "loop": loop}, fh, indent=2)
     return 0 if res.completed else 1
 
 
