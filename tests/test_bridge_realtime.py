@@ -56,7 +56,7 @@ def runs(tmp_path_factory):
     # a host stall (2 shared cores) can starve a run of telemetry for > 100 ms: the failsafe is then
     # right, but says nothing about the law; such a run is repeated once, alone (staleness itself is
     # tested in test_bridge_failsafe.py)
-    stalled = [k for k, v in out.items() if v[0]["failsafe"] and ("stale" in v[0]["failsafe"] or "heartbeat" in v[0]["failsafe"])]
+    stalled = [k for k, v in out.items() if v[0]["failsafe"] and any(w in v[0]["failsafe"] for w in ("stale", "heartbeat", "stalled"))]
     for key in stalled:
         print(f"repeating {key} after a host stall: {out[key][0]['failsafe']}")
         run_batch([key])
