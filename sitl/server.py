@@ -77,6 +77,7 @@ class Server:
         self.drop_telemetry = False
         self.heartbeats = True
         self.steps = 0
+        self.on_step = None  # called after each physics step (in the server thread): truth publishers
         self.lockstep_steps_done = 0
         self._last_sp_wall = -math.inf
         self._followups: list = []
@@ -218,6 +219,8 @@ class Server:
     def _compute(self) -> None:
         self.engine.step()
         self.steps += 1
+        if self.on_step is not None:
+            self.on_step()
 
     def _emit(self, send_markers: bool) -> None:
         self._emit_events()

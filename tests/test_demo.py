@@ -1,5 +1,9 @@
 """The README's main-job command works on a fresh checkout (no hardware)."""
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 from heliflight.cli import main
 
@@ -35,3 +39,22 @@ def test_main_job_demo_through_sitl_and_bridge(tmp_path, monkeypatch, capsys):
     assert rec.complete and rec.meta["source"] == "sitl"
     assert (tmp_path / "demo_report" / "report.html").stat().st_size > 100_000
     assert "failsafe" in capsys.readouterr().out
+
+
+def test_main_job_in_real_time_with_a_core_kept_busy(tmp_path):
+    """`heliflight demo` as the README runs it (real time, the SITL in its own process) beside a
+    process that keeps one core busy: the flight completes and tracks as on a quiet machine
+    (measured, 80 s, one core busy: x/y/z 28/34/16 mm after 30 s, loop p99 13.7 ms)."""
+    burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        js = tmp_path / "demo.json"
+        r = subprocess.run([sys.executable, "-m", "heliflight", "demo", "--duration", "40", "--json", str(js),
+                            "--report", ""], cwd=tmp_path, capture_output=True, text=True, timeout=240,
+                           env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)})
+    finally:
+        burner.kill()
+        burner.wait()
+    assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    m = json.loads(js.read_text())
+    assert m["failsafe"] is None and not m["diverged"] and m["loop"]["rate_hz"] == 100.0
+    assert max(m["rms_error_after_30s_m"].values()) < 0.08

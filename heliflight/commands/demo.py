@@ -1,11 +1,12 @@
 """``heliflight demo``: the built-in SITL on loopback + the bridge flying the paper's figure eight.
 
-One command, no hardware: starts ``sitl.Simulator`` in-process (scenario wang2019: the paper's
-disturbances and +-10 % model error), connects the bridge over a real TCP socket, flies the
-climbing figure eight of seed 000 with BBS+GPIO (default: actuator output, the full law as in the paper), prints the metrics table, and writes the flight
-record, a JSON summary and an HTML/plot report. ``--lockstep``: deterministic, the SITL steps
-once per setpoint, no sensor noise or latency; otherwise real time with the default noise and
-20 ms latency. JSON keys = ``heliflight sim --json`` keys + ``loop`` + ``failsafe``.
+One command, no hardware: starts the built-in SITL (scenario wang2019: the paper's disturbances and
++-10 % model error) in its own process (``sitl.process``: an autopilot is another computer), connects
+the bridge over a real TCP socket, flies the climbing figure eight of seed 000 with BBS+GPIO
+(default: actuator output, the full law as in the paper), prints the metrics table, and writes the
+flight record, a JSON summary and an HTML/plot report. ``--lockstep``: deterministic, the SITL (in
+this process) steps once per setpoint, no sensor noise or latency; otherwise real time with the
+default noise and 20 ms latency. JSON keys = ``heliflight sim --json`` keys + ``loop`` + ``failsafe``.
 ``--offline``: the paper's headline comparison instead (BBS+GPIO and BBS+DO on the offline plant,
 ``heliflight.sim``), metrics table, ``OUT/metrics.json`` and ``OUT/demo.png``.
 """
@@ -74,19 +75,18 @@ def input_delay_for(profile, latency_s: float) -> float:
 def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=100.0, controller="bbs-gpio",
                      duration_s=80.0, lockstep=False, record_path=None, seed=0, noise=None, latency_s=None,
                      scenario="wang2019", mission="figure8", log=print, sim_kwargs=None, bridge_kwargs=None,
-                     on_start=None):
+                     on_start=None, process=False):
     """Start the SITL, fly ``mission`` through the bridge, stop the SITL; returns (FlightResult, wall_s).
 
     The SITL starts in the air (armed, holding the scenario's initial state: the paper's P(0) = 0).
-
-    ``on_start(sim)`` runs once the SITL is up (tests inject faults from there)."""
-    import time
-
-    from heliflight.bridge import Bridge, BridgeConfig
+    ``process``: the SITL in its own process (``sitl.process``: the bridge's loop does not share the
+    interpreter with it), else a thread of this one. ``on_start(sim)`` runs once an in-process SITL
+    is up (tests inject faults from there)."""
+    from sitl.process import SimulatorProcess
     from sitl.simulator import Simulator
 
-    # SITL and bridge share this process: a short GIL switch interval keeps 200-400 Hz loops on time
-    sys.setswitchinterval(min(sys.getswitchinterval(), 0.0005))
+    if process and on_start is not None:
+        raise ValueError("on_start needs the in-process SITL (process=False)")
     kw = dict(flavour=flavour, listen=("tcp:127.0.0.1:0",), lockstep=lockstep, scenario=scenario, seed=seed,
               start="air",
               noise=noise or ("none" if lockstep else "default"),
@@ -96,27 +96,45 @@ def fly_against_sitl(profile, *, output="rates", flavour="ardupilot", rate_hz=10
         # the real ArduPilot's GUIDED rate loop (the SITL's default) is not (docs/sitl.md, docs/identify.md)
         kw["rate_loop"] = "fast"
     kw.update(sim_kwargs or {})
-    with Simulator(profile, **kw) as sim:
-        if output == "rates" and flavour == "ardupilot":
-            sim.set_param("GUID_OPTIONS", 8)  # direct-thrust collective, as a user sets it for rates output
-        if on_start is not None:
-            on_start(sim)
-        bkw = {"input_delay_s": input_delay_for(profile, kw["latency_s"])}
-        bkw.update(bridge_kwargs or {})
-        cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{sim.tcp_port}", mission=mission, output=output, rate_hz=rate_hz,
-                           controller=controller, record_path=record_path, arm=True, lockstep=lockstep,
-                           duration_s=duration_s, source="sitl", **bkw)
-        if lockstep:  # the SITL waits for our setpoint: ask its thread (exact)
-            def truth():
-                return sim.true_state(), sim.true_disturbances()
-        else:  # real time: read the engine's latest state directly, no round trip through its thread
-            def truth():
-                e = sim.engine
-                return np.array(e.rigid()), np.asarray(e.true_disturbances())
-        bridge = Bridge(profile, cfg, log=log, truth=truth)
-        t0 = time.perf_counter()
-        res = bridge.run()
-        return res, time.perf_counter() - t0
+    switch_s = sys.getswitchinterval()
+    if not process:  # SITL and bridge share this process: a short GIL switch interval keeps 200-400 Hz loops on time
+        sys.setswitchinterval(min(switch_s, 0.0005))
+    try:
+        with (SimulatorProcess(profile, **kw) if process else Simulator(profile, **kw)) as sim:
+            return _fly_one(sim, profile, kw, output, flavour, rate_hz, controller, duration_s, lockstep, record_path,
+                            mission, log, bridge_kwargs, on_start, process)
+    finally:
+        sys.setswitchinterval(switch_s)
+
+
+def _fly_one(sim, profile, kw, output, flavour, rate_hz, controller, duration_s, lockstep, record_path, mission, log,
+             bridge_kwargs, on_start, process):
+    import time
+
+    from heliflight.bridge import Bridge, BridgeConfig
+
+    if output == "rates" and flavour == "ardupilot":
+        sim.set_param("GUID_OPTIONS", 8)  # direct-thrust collective, as a user sets it for rates output
+    if on_start is not None:
+        on_start(sim)
+    bkw = {"input_delay_s": input_delay_for(profile, kw["latency_s"])}
+    bkw.update(bridge_kwargs or {})
+    cfg = BridgeConfig(connect=f"tcp:127.0.0.1:{sim.tcp_port}", mission=mission, output=output, rate_hz=rate_hz,
+                       controller=controller, record_path=record_path, arm=True, lockstep=lockstep,
+                       duration_s=duration_s, source="sitl", **bkw)
+    if process:  # published by the SITL process after each step
+        truth = sim.truth
+    elif lockstep:  # the SITL waits for our setpoint: ask its thread (exact)
+        def truth():
+            return sim.true_state(), sim.true_disturbances()
+    else:  # real time: read the engine's latest state directly, no round trip through its thread
+        def truth():
+            e = sim.engine
+            return np.array(e.rigid()), np.asarray(e.true_disturbances())
+    bridge = Bridge(profile, cfg, log=log, truth=truth)
+    t0 = time.perf_counter()
+    res = bridge.run()
+    return res, time.perf_counter() - t0
 
 
 def _json_safe(obj):
@@ -166,7 +184,8 @@ def run(args) -> int:
     try:
         res, wall = fly_against_sitl(profile, output=args.output, flavour=args.flavour, rate_hz=args.rate,
                                      controller=args.controller, duration_s=args.duration, lockstep=args.lockstep,
-                                     record_path=args.record or None, seed=args.seed, scenario=args.scenario)
+                                     record_path=args.record or None, seed=args.seed, scenario=args.scenario,
+                                     process=not args.lockstep)
     except BridgeError as exc:
         raise UserError(str(exc)) from None
     name = args.controller if args.output != "position" else "autopilot-pos"
