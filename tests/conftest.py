@@ -8,3 +8,22 @@ if str(ROOT) not in sys.path:
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from link_peer import tcp_pair  # noqa: E402,F401  (fixture: a pymavlink peer and our Link over loopback TCP)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test of the real firmware is marked ``firmware`` and goes first, as one group on one
+    worker (they wait mostly on the firmware's real time: EKF, run-up, flights); every other
+    file is its own group (module fixtures run once) on the other workers (``-n``, pyproject)."""
+    import pytest
+    from firmware import requires_firmware
+
+    def is_firmware(item) -> bool:
+        return any(m == requires_firmware.mark for m in item.iter_markers("skipif"))
+
+    for item in items:
+        if is_firmware(item):
+            item.add_marker(pytest.mark.firmware)
+            item.add_marker(pytest.mark.xdist_group("firmware"))
+        else:
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
+    items.sort(key=lambda it: not is_firmware(it))  # stable: collection order within each part

@@ -23,7 +23,9 @@ pytestmark = requires_firmware
 ROOT = Path(__file__).resolve().parent.parent
 PROFILE = str(ROOT / "hardware_profiles" / "xcell60_wang2019.yaml")
 RATE_HZ = 100.0
-FOLLOW_MAX_S = 2 / RATE_HZ  # two cycles of the 100 Hz stream
+# the check's own limit (two setpoint cycles + one SERVO_OUTPUT_RAW period) is what ``r.ok`` asserts;
+# beyond it the follow must show a live path, not a fast host (measured alone: 8 ms; loaded: 23-52 ms)
+FOLLOW_MAX_S = 0.1
 # over HFA_TIMEOUT_MS: a SERVO_OUTPUT_RAW period, the TCP path, and the SITL's clock: the firmware counts
 # the timeout in 400 Hz loops of its own time, which lags or catches up with the wall clock on a loaded
 # machine (seen: 107-116 ms alone, 43-140 ms with three firmwares and other jobs on two cores)

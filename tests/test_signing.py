@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
+from firmware import requires_firmware
 from heliflight.bridge.link import Heartbeat, Link, enable_signing, signing_counts
 from heliflight.bridge.signing import SigningKeyError, read_key_file, setup_signing, write_key_file
 from heliflight.cli import main
@@ -174,8 +175,7 @@ FIRMWARE = os.environ.get("HELIFLIGHT_ARDUPILOT_SITL")
 INSTANCE = 30
 
 
-@pytest.mark.skipif(not FIRMWARE, reason="set HELIFLIGHT_ARDUPILOT_SITL to the ArduPilot SITL directory "
-                    "(with run.sh), e.g. /work/shared/ardupilot-sitl, to check signing on the real firmware")
+@requires_firmware
 def test_firmware_signing(tmp_path: Path):
     run_sh = Path(FIRMWARE) / "run.sh"
     proc = subprocess.Popen([str(run_sh), str(INSTANCE), str(tmp_path / "run")], stdout=subprocess.DEVNULL,

@@ -2,8 +2,9 @@
 
 While the firmware flies (GUIDED hover, before take-over) or on the ground armed with the interlock
 low: command one channel's current output plus a small offset for ~0.3 s through
-SET_ACTUATOR_CONTROL_TARGET, verify SERVO_OUTPUT_RAW follows within ``follow_cycles`` stream cycles,
-stop, and verify the firmware's mixer has the channel back within HFA_TIMEOUT_MS + a margin.
+SET_ACTUATOR_CONTROL_TARGET, verify SERVO_OUTPUT_RAW follows within ``follow_cycles`` setpoint cycles
+plus one period of the SERVO_OUTPUT_RAW stream (the median measured during the check: the output is
+seen only when the stream next reports it), stop, and verify the firmware's mixer has the channel back within HFA_TIMEOUT_MS + a margin.
 
 Driven by small callables (``ActuatorOps``) so it runs over a live link or a test double; the delays
 are measured on the host clock at SERVO_OUTPUT_RAW arrival (so they include the telemetry latency and
@@ -79,6 +80,7 @@ def verify_actuator_path(ops: ActuatorOps, channel: int = 4, offset_us: int = 30
     t_follow = None
     held = 0
     last_seen = first[0]
+    arrivals = [first[0]]
     k = 0
     t_last_send = t_first_send
     while True:
@@ -94,12 +96,15 @@ def verify_actuator_path(ops: ActuatorOps, channel: int = 4, offset_us: int = 30
             s = ops.latest_servo()
             if s is not None and s[0] > last_seen:
                 last_seen = s[0]
+                arrivals.append(s[0])
                 if abs(s[1][channel - 1] - target) <= tolerance_us:
                     held += 1
                     if t_follow is None:
                         t_follow = s[0]
     follow = None if t_follow is None else t_follow - t_first_send
-    limit = follow_cycles * period
+    gaps = sorted(b - a for a, b in zip(arrivals, arrivals[1:]))
+    stream_s = gaps[len(gaps) // 2] if gaps else period  # the follow is seen through this stream: up to a period late
+    limit = follow_cycles * period + stream_s
     if follow is None:
         return CheckResult(False, f"SERVO_OUTPUT_RAW did not follow: channel {channel} stayed near {base} us while "
                                   f"{target} us was commanded for {hold_s:g} s (script not receiving "
@@ -120,7 +125,8 @@ def verify_actuator_path(ops: ActuatorOps, channel: int = 4, offset_us: int = 30
                release_delay_s=release, samples_held=held)
     if follow > limit:
         return CheckResult(False, f"SERVO_OUTPUT_RAW followed too late: {follow * 1e3:.0f} ms > {follow_cycles} "
-                                  f"cycles ({limit * 1e3:.0f} ms) at {rate_hz:g} Hz", **res)
+                                  f"cycles at {rate_hz:g} Hz + one SERVO_OUTPUT_RAW period "
+                                  f"({stream_s * 1e3:.0f} ms) = {limit * 1e3:.0f} ms", **res)
     if release is None:
         return CheckResult(False, f"the autopilot's mixer did not take channel {channel} back within "
                                   f"{timeout_ms:g} ms + {margin_s * 1e3:.0f} ms after the stream stopped "
