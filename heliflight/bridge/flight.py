@@ -27,6 +27,7 @@ from heliflight.bridge.output import Output
 from heliflight.bridge.core import FlightCore, Tick
 from heliflight.bridge.safety import Action, Cause, Decision, Envelope, FailsafeMonitor, State
 from heliflight.bridge.session import BridgeError, LinkLost, Session
+from heliflight.bridge.signals import Interrupted, signals_held
 from heliflight.realtime import collect_if_due, collector_in_slack, freeze_startup_objects
 from heliflight.record_fields import CYCLE_FIELDS
 
@@ -200,9 +201,14 @@ class Bridge:
             channels = dict(self.profile.actuators.channels) if cfg.output == "actuators" else None
             startup.run(self.s, cfg, self.envelope, g, self._telemetry_rate_hz(), self.state, self.profile.name, channels)
             outcome, stats = self._fly()
-        except KeyboardInterrupt:
-            outcome = Decision(Action.FAILSAFE, "interrupted (Ctrl-C)", Cause.SIGNAL)
-            self._abort(outcome)
+        except (KeyboardInterrupt, Interrupted) as exc:
+            name = exc.name if isinstance(exc, Interrupted) else "SIGINT"
+            outcome = Decision(Action.FAILSAFE, f"interrupted by {name}" + (" (Ctrl-C)" if name == "SIGINT" else ""),
+                               Cause.SIGNAL)
+            with signals_held():  # a second signal must not cut the hand-back short
+                self.log(f"{name}: handing back")
+                self.s.event("failsafe", outcome.reason, signal=name)
+                self._abort(outcome)
             raise
         except BridgeError as exc:
             self.log(f"aborted: {exc}")

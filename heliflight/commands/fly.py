@@ -158,10 +158,16 @@ def run(args) -> int:
                             "limit (ulimit -r)") from None
     if warning:  # every input is good: one warning line, then the flight
         print(warning, file=sys.stderr)
+    from heliflight.bridge.signals import Interrupted, handle_signals
+
+    handle_signals()
     try:
         res = Bridge(profile, cfg).run()
     except BridgeError as exc:
         raise UserError(str(exc)) from None
+    except Interrupted as exc:
+        print(f"heliflight fly: {exc.name}: handed back (see the log above and the record)", file=sys.stderr)
+        return exc.exit_code
     print(f"outcome: {res.action}" + (f" ({res.failsafe})" if res.failsafe else "")
           + (f"; fallback {res.fallback_mode} {'confirmed' if res.fallback_confirmed else 'NOT confirmed'}"
              if res.fallback_mode else ""))
