@@ -31,7 +31,8 @@ def test_serial_path_through_the_sitl_pseudo_terminal():
     with Simulator(PROFILE, scenario="hover", start="air", noise="none", latency_s=0.0, serial_pty=True,
                    lockstep=True) as sim:
         assert sim.pty_path
-        res = Bridge(PROFILE, cfg(sim.pty_path, baud=921600, lockstep=True), log=lambda s: None).run()
+        # MAVProxy's DEVICE,BAUD form (the baud in the connection string wins over --baud)
+        res = Bridge(PROFILE, cfg(f"{sim.pty_path},921600", baud=57600, lockstep=True), log=lambda s: None).run()
     assert res.completed and res.fallback_confirmed
     assert res.t_s.size == pytest.approx(300, abs=2)
     assert np.max(np.abs(res.ref_pos_ned_m - res.x[:, :3])) < 0.05

@@ -77,6 +77,7 @@ def test_sitl_numbers(capsys, argv, says):
     (["--connect", "tcp:127.0.0.1:99999"], "--connect: port"),
     (["--connect", "tcp:127.0.0.1:http"], "--connect: port"),
     (["--connect", "bogus"], "--connect"),
+    (["--connect", "/dev/ttyAMA0,fast"], "DEVICE,BAUD with BAUD a positive number"),
     (["--telemetry-timeout-ms", "0"], "--telemetry-timeout-ms"),
     (["--telemetry-timeout-ms", "nan"], "--telemetry-timeout-ms"),
     (["--duration", "-5"], "--duration"),

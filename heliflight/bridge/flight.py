@@ -70,6 +70,7 @@ class BridgeConfig:
     input_delay_s: float = 0.0  # telemetry latency + actuator delay: observers pair inputs with measurements
     loop_poll_s: float = 0.0  # real time: poll, not sleep, from this long before the sample due next
     signing_key: bytes | None = None  # MAVLink 2 signing (32-byte secret): sign all, accept only signed
+    tlog_path: str | None = None  # the autopilot's messages as received (replayable: heliflight.bridge.replay)
 
 
 @dataclass
@@ -115,8 +116,13 @@ class Bridge:
     """One flight: ``run()`` does start-up, the mission and the hand-back; returns a FlightResult."""
 
     def __init__(self, profile, cfg: BridgeConfig, log: Callable[[str], None] = print, truth: TruthFn | None = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, source=None):
+        """``source``: a message source instead of ``cfg.connect`` (a ``replay.ReplaySource``: then its
+        virtual clock is the bridge's)."""
+        if source is not None:
+            clock = source.clock
         self.profile, self.cfg, self._log, self.truth, self.clock = profile, cfg, log, truth, clock
+        self._source = source
         self.envelope = Envelope.from_profile(profile)
         self.estimator = Estimator()
         self.monitor = FailsafeMonitor(cfg.telemetry_timeout_s, cfg.heartbeat_timeout_s)
@@ -188,7 +194,7 @@ class Bridge:
         # not pause our heartbeat, the virtual RC or the setpoint stream later
         self._ctrl = make_controller(cfg.controller, self.profile) if cfg.output != "position" else None
         try:
-            link = Link(cfg.connect, cfg.baud, clock=self.clock)
+            link = Link(cfg.connect, cfg.baud, clock=self.clock, source=self._source, tlog_path=cfg.tlog_path)
             if cfg.signing_key is not None:
                 enable_signing(link, cfg.signing_key)
         except LinkError as exc:

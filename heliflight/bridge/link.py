@@ -425,6 +425,24 @@ class _TermiosSerial(mavutil.mavfile):
 _NET_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
 
 
+def serial_device(conn: str) -> tuple[str, int | None] | None:
+    """(device, baud or None) of a serial ``conn``: DEVICE, DEVICE,BAUD (MAVProxy's form) or serial:...;
+    None if ``conn`` is not a serial device. LinkError for a baud that is not a positive number."""
+    if conn.startswith(_NET_PREFIXES):
+        return None
+    dev = conn[len("serial:"):] if conn.startswith("serial:") else conn
+    baud = None
+    if "," in dev:
+        dev, _, text = dev.rpartition(",")
+        if not text.isdigit() or int(text) <= 0:
+            raise LinkError(f"connection '{conn}': expected DEVICE,BAUD with BAUD a positive number (e.g. "
+                            f"/dev/ttyAMA0,921600), or the device alone with --baud")
+        baud = int(text)
+    if dev.startswith(("/dev/", "/tmp/")) or os.path.exists(dev) or conn.startswith("serial:"):
+        return dev, baud
+    return None
+
+
 def open_connection(conn: str, baud: int = DEFAULT_BAUD):
     """pymavlink connection for ``conn``; raises LinkError with a clear message."""
     if conn.startswith(_NET_PREFIXES):
@@ -436,12 +454,13 @@ def open_connection(conn: str, baud: int = DEFAULT_BAUD):
                                               dialect="ardupilotmega", autoreconnect=False, retries=0)
         except OSError as exc:
             raise LinkError(f"connection '{conn}': {exc.strerror or exc}") from None
-    if conn.startswith("serial:"):
-        conn = conn[len("serial:"):]
-    if conn.startswith("/dev/") or conn.startswith("/tmp/") or os.path.exists(conn):
-        return _TermiosSerial(conn, baud, OUR_SYSID, OUR_COMPID)
+    serial = serial_device(conn)
+    if serial is not None:
+        dev, conn_baud = serial
+        return _TermiosSerial(dev, conn_baud or baud, OUR_SYSID, OUR_COMPID)
     raise LinkError(
-        f"connection '{conn}' not understood: use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device path"
+        f"connection '{conn}' not understood: use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial "
+        f"device DEVICE[,BAUD] (e.g. /dev/ttyAMA0,921600; or --baud)"
     )
 
 
@@ -451,9 +470,14 @@ def open_connection(conn: str, baud: int = DEFAULT_BAUD):
 class Link:
     """One MAVLink connection to one autopilot (target sysid/compid set from its heartbeat)."""
 
-    def __init__(self, conn: str, baud: int = DEFAULT_BAUD, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, conn: str, baud: int = DEFAULT_BAUD, clock: Callable[[], float] = time.monotonic,
+                 source=None, tlog_path: str | None = None):
+        """``source``: a pymavlink ``mavfile`` to talk over instead of opening ``conn`` (a replayed
+        recording: ``heliflight.bridge.replay``); ``tlog_path``: write every received message there."""
         self.conn_str = conn
-        self._m = open_connection(conn, baud)
+        self._m = source if source is not None else open_connection(conn, baud)
+        if tlog_path:
+            self._m.setup_logfile(tlog_path)
         if isinstance(self._m, mavutil.mavtcp):  # pymavlink only prints on a closed TCP peer: make it an error
             self._m.handle_eof = self._m.handle_disconnect = self._closed_by_peer
         self._clock = clock
@@ -619,6 +643,8 @@ class Link:
 
     def close(self) -> None:
         try:
+            if self._m.logfile is not None:
+                self._m.logfile.close()
             self._m.close()
         except OSError:
             pass

@@ -22,6 +22,8 @@ def register(sub) -> None:
     p.add_argument("--controller", default=None,
                    help="control law (default: the profile's default_controller, else bbs-gpio)")
     p.add_argument("--record", default=None, help="write the flight record to this file")
+    p.add_argument("--tlog", default=None, help="write the autopilot's messages as received to this .tlog "
+                                                "(MAVProxy's format: replayable, heliflight analyze reads it)")
     p.add_argument("--arm", action="store_true", help="arm the vehicle if it is not armed")
     p.add_argument("--takeoff-alt", type=float, default=None, help="take off to this height (m) first")
     p.add_argument("--fallback", choices=("auto", "LOITER", "HOLD", "LAND"), default="auto",
@@ -62,12 +64,18 @@ CONNECT_SCHEMES = ("tcp", "tcpin", "udp", "udpin", "udpout", "udpbcast")
 
 
 def check_connect(text: str) -> str | None:
-    """Why ``--connect`` cannot work (None if it may): SCHEME:HOST:PORT or a serial device."""
+    """Why ``--connect`` cannot work (None if it may): SCHEME:HOST:PORT or a serial DEVICE[,BAUD]."""
+    from heliflight.bridge.link import LinkError, serial_device
+
     scheme, sep, rest = text.partition(":")
     if not sep or scheme.lower() not in CONNECT_SCHEMES:
-        if text.startswith(("/dev/", "/tmp/", "serial:")) or os.path.exists(text):
-            return None  # a serial device (or the SITL's pty)
-        return f"'{text}' not understood: use {'|'.join(CONNECT_SCHEMES)}:HOST:PORT or a serial device (/dev/...)"
+        try:
+            if serial_device(text) is not None:
+                return None  # a serial device (or the SITL's pty)
+        except LinkError as exc:
+            return str(exc)
+        return (f"'{text}' not understood: use {'|'.join(CONNECT_SCHEMES)}:HOST:PORT or a serial device "
+                f"DEVICE[,BAUD] (e.g. /dev/ttyAMA0,921600; or --baud)")
     host, sep, port = rest.rpartition(":")
     if not sep or not host:
         return f"expected {scheme}:HOST:PORT, got '{text}'"
@@ -119,7 +127,7 @@ def run(args) -> int:
             raise UserError(f"{flag} must be in [{lo:g}, {hi:g}] s, got {value:g}")
     if args.confirm_virtual_rc and not args.virtual_rc:
         raise UserError("--confirm-virtual-rc is only meaningful with --virtual-rc")
-    for flag, path in (("--record", args.record), ("--json", args.json)):
+    for flag, path in (("--record", args.record), ("--json", args.json), ("--tlog", args.tlog)):
         if path:
             _check_writable(flag, path)
     check_inputs(args)
@@ -146,6 +154,7 @@ def run(args) -> int:
         telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
         input_delay_s=args.input_delay_ms * 1e-3, loop_poll_s=args.loop_poll_us * 1e-6, virtual_rc=args.virtual_rc, confirm_virtual_rc=args.confirm_virtual_rc,
         estimate_timeout_s=args.estimate_timeout, pilot_timeout_s=args.pilot_timeout, signing_key=key,
+        tlog_path=args.tlog,
     )
     if args.realtime_priority is not None:  # before the link opens: refused here, nothing has been touched
         from heliflight.realtime import set_fifo_priority

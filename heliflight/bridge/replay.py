@@ -1,0 +1,93 @@
+"""A recorded autopilot conversation as the bridge's message source: a ``.tlog`` replayed at its own
+timestamps on a virtual clock.
+
+``ReplaySource(path)`` stands where the socket or serial port is (``Link(..., source=...)``): the
+autopilot's messages arrive when the virtual clock reaches their recorded time (relative to the
+first), a wait on the link (``select``) moves the clock on, and what the bridge sends is decoded
+and kept in ``sent`` (time, message) instead of reaching an autopilot. The bridge runs on
+``source.clock``, so a recorded start-up, flight or hand-back replays in milliseconds and the same
+way every time. When the recording ends the link reads as closed by the peer.
+
+Record one with ``heliflight fly --tlog F`` (the autopilot's messages as received, pymavlink's tlog:
+8-byte big-endian microseconds then the frame).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from pymavlink import mavutil
+
+mavlink = mavutil.mavlink
+
+
+def read_tlog(path: str | Path) -> list[tuple[float, bytes]]:
+    """(seconds from the first message, frame bytes) of every message in a tlog."""
+    m = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", robust_parsing=True)
+    out: list[tuple[float, bytes]] = []
+    t0 = None
+    try:
+        while True:
+            msg = m.recv_msg()
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA":
+                continue
+            t0 = msg._timestamp if t0 is None else t0
+            out.append((msg._timestamp - t0, bytes(msg.get_msgbuf())))
+    finally:
+        m.close()
+    return out
+
+
+class ReplaySource(mavutil.mavfile):
+    """A pymavlink ``mavfile`` over a recording (see the module docstring)."""
+
+    def __init__(self, path: str | Path, source_system: int, source_component: int, start_s: float = 0.0):
+        self.frames = read_tlog(path)
+        if not self.frames:
+            raise ValueError(f"{path}: no MAVLink messages")
+        mavutil.mavfile.__init__(self, None, str(path), source_system=source_system, source_component=source_component)
+        self.t_s = float(start_s)
+        self._next = 0
+        self._pending = b""
+        self.sent: list[tuple[float, object]] = []
+        self._decoder = mavlink.MAVLink(None)
+        self._decoder.robust_parsing = True
+        self.closed = False
+
+    # -- the clock the bridge runs on --
+    def clock(self) -> float:
+        return self.t_s
+
+    @property
+    def ended(self) -> bool:
+        return self._next >= len(self.frames) and not self._pending
+
+    # -- mavfile --
+    def recv(self, n=None) -> bytes:
+        while self._next < len(self.frames) and self.frames[self._next][0] <= self.t_s:
+            self._pending += self.frames[self._next][1]
+            self._next += 1
+        if not self._pending:
+            if self.ended:
+                raise ConnectionResetError("the recording ended")
+            return b""
+        n = len(self._pending) if n is None else max(int(n), 1)
+        out, self._pending = self._pending[:n], self._pending[n:]
+        return out
+
+    def select(self, timeout: float) -> bool:
+        """Move the clock on by ``timeout``, or to the next message if it comes sooner."""
+        nxt = self.frames[self._next][0] if self._next < len(self.frames) else float("inf")
+        self.t_s = max(self.t_s, min(self.t_s + max(timeout, 0.0), nxt))
+        return nxt <= self.t_s
+
+    def write(self, buf) -> None:
+        for msg in self._decoder.parse_buffer(bytes(buf)) or []:
+            self.sent.append((self.t_s, msg))
+
+    def close(self) -> None:
+        self.closed = True
+
+    def sent_of(self, type_name: str) -> list[tuple[float, object]]:
+        return [(t, m) for t, m in self.sent if m.get_type() == type_name]

@@ -1,0 +1,102 @@
+"""Record the real firmware's side of the bridge's conversations into tests/data/firmware_tlogs/.
+
+Each scenario boots its own ArduCopter-heli 4.5.7 SITL (HELIFLIGHT_ARDUPILOT_SITL, default
+../shared/ardupilot-sitl; tests/firmware.py), runs ``heliflight fly --tlog`` as a user would, and
+keeps the tlog with the command line and the outcome (``NAME.json``). tests/test_replay_firmware.py
+replays them through the bridge in milliseconds. Scenarios, in parallel:
+
+  refused   factory parameters: rates output refused before anything is touched
+  flight    setup, then arm (virtual RC: interlock, run-up), take-off, 8 s hover, LAND, disarm
+  mode      as flight; another GCS switches to LOITER 2 s after the take-over
+  disarm    as flight; another GCS force-disarms 2 s after the take-over
+  link      as flight; the firmware is killed 2 s after the take-over
+
+    python tools/record_firmware_tlogs.py [--only NAME ...]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+os.environ.setdefault("HELIFLIGHT_ARDUPILOT_SITL", str((ROOT.parent / "shared" / "ardupilot-sitl").resolve()))
+
+from firmware import heliflight, spawn_heliflight, start_firmware, wait_for_text  # noqa: E402
+
+OUT = ROOT / "tests" / "data" / "firmware_tlogs"
+PROFILE = "xcell60_wang2019"
+FLIGHT = ["--mission", "hover", "--output", "position", "--arm", "--takeoff-alt", "5", "--virtual-rc"]
+
+
+def _fly(fw, tmp: Path, name: str, extra: list[str], after_takeover=None) -> dict:
+    tlog, log = tmp / f"{name}.tlog", tmp / f"{name}.log"
+    args = ["fly", "--profile", PROFILE, "--connect", fw.conn(), *extra, "--tlog", str(tlog)]
+    proc = spawn_heliflight(*args, log_path=log)
+    if after_takeover is not None:
+        wait_for_text(log, "confirmed: flying", 240, proc)
+        time.sleep(2.0)
+        after_takeover(fw)
+    rc = proc.wait(timeout=300)
+    shutil.copy(tlog, OUT / f"{name}.tlog")
+    args[args.index("--connect") + 1] = "REPLAY"
+    args[args.index("--tlog") + 1] = f"{name}.tlog"
+    text = log.read_text()
+    meta = {"command": "heliflight " + " ".join(args), "exit_code": rc,
+            "firmware": "ArduCopter-heli 4.5.7 SITL (built-in heli model), speedup 1",
+            "outcome": [ln for ln in text.splitlines() if ln.startswith(("outcome:", "heliflight fly: error"))]}
+    (OUT / f"{name}.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return meta
+
+
+def _setup(fw) -> None:
+    r = heliflight("setup", "--connect", fw.conn(), "--profile", PROFILE, "--output", "position", "--apply",
+                   timeout_s=180)
+    if r.returncode != 0:
+        raise RuntimeError(r.stdout + r.stderr)
+
+
+def _gcs_mode_loiter(fw) -> None:
+    gcs = fw.client()
+    gcs.mav.command_long_send(1, 1, 176, 0, 1, 5, 0, 0, 0, 0, 0)  # MAV_CMD_DO_SET_MODE LOITER
+
+
+def _gcs_force_disarm(fw) -> None:
+    gcs = fw.client()
+    gcs.mav.command_long_send(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)
+
+
+def scenario(name: str, tmp: Path) -> dict:
+    fw = start_firmware(tmp / name)
+    try:
+        if name == "refused":
+            return _fly(fw, tmp, name, ["--mission", "hover", "--output", "rates"])
+        _setup(fw)
+        hook = {"mode": _gcs_mode_loiter, "disarm": _gcs_force_disarm, "link": lambda f: f.kill()}.get(name)
+        return _fly(fw, tmp, name, [*FLIGHT, "--duration", "8" if name == "flight" else "60"], hook)
+    finally:
+        fw.stop()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", nargs="+", default=["refused", "flight", "mode", "disarm", "link"])
+    a = ap.parse_args()
+    OUT.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as d, ThreadPoolExecutor(len(a.only)) as pool:
+        futs = {n: pool.submit(scenario, n, Path(d)) for n in a.only}
+        for n, f in futs.items():
+            meta = f.result()
+            print(f"{n}: exit {meta['exit_code']}; {' | '.join(meta['outcome'])}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
