@@ -72,14 +72,14 @@ def test_flight_from_the_ground_interlock_arm_take_off_hover_and_hand_back_in_la
 def test_mode_change_by_another_gcs_stops_and_requests_nothing():
     res, src, logs = replay("mode")
     assert res.action == Action.STOP.value and res.cause is Cause.MODE_CHANGED and "LOITER" in res.failsafe
-    assert modes_requested(src) == [4]  # GUIDED only: the pilot's mode is never overridden
+    assert set(modes_requested(src)) == {4}  # GUIDED only (take-off, take-over): the pilot's mode is never overridden
     assert res.fallback_mode is None
 
 
 def test_disarm_in_flight_by_another_gcs_stops():
     res, src, logs = replay("disarm")
     assert res.cause is Cause.DISARMED and res.action == Action.STOP.value
-    assert modes_requested(src) == [4]
+    assert set(modes_requested(src)) == {4}
 
 
 def test_firmware_gone_mid_flight_is_link_lost_and_nothing_more_is_sent():

@@ -117,7 +117,7 @@ class FlightCore:
         stalled_s = send_now_s - tick.now_s
         if tick.world_waits:
             return None
-        limit_s = self.monitor.stall_limit()
+        limit_s = self.monitor.telemetry_timeout_s  # the estimate would be older than stale at the send
         if self.monitor.state is not State.TRIPPED and stalled_s > limit_s:
             return self.fail(f"bridge loop stalled for {stalled_s * 1e3:.0f} ms before the send (limit "
                              f"{limit_s * 1e3:.0f} ms): the setpoint was computed from an old estimate, not sent",

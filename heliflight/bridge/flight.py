@@ -367,10 +367,10 @@ class Bridge:
     def _cycle(self, f: "_Flight", sched) -> Decision | None:
         """One tick: pump -> handshake -> core step -> send -> record. A Decision ends the flight."""
         s, core = self.s, self._core
+        if not core.active:  # its work (the record opened at take-over) is not the setpoint's: read after it
+            self._handshake(f, self.estimator.estimate().t_s, self.clock())
         now = self.clock()
         est = self.estimator.estimate()
-        if not core.active:
-            self._handshake(f, est.t_s, now)
         tick = Tick(now, est, self.estimator.age_s(now),
                     sched.heartbeat_age_s(now - s.hb_rx_s, est.t_s - s.hb_rx_tel_s),
                     s.mode_is(f.target_mode), s.ap_mode, s.ap_armed, sched.gap_s, sched.force_new,

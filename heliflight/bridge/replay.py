@@ -6,7 +6,8 @@ autopilot's messages arrive when the virtual clock reaches their recorded time (
 first), a wait on the link (``select``) moves the clock on, and what the bridge sends is decoded
 and kept in ``sent`` (time, message) instead of reaching an autopilot. The bridge runs on
 ``source.clock``, so a recorded start-up, flight or hand-back replays in milliseconds and the same
-way every time. When the recording ends the link reads as closed by the peer.
+way every time. A recorded COMMAND_ACK waits for the command it answers (the replayed bridge may
+ask a little later than the recorded one did). When the recording ends the link reads as closed.
 
 Record one with ``heliflight fly --tlog F`` (the autopilot's messages as received, pymavlink's tlog:
 8-byte big-endian microseconds then the frame).
@@ -20,8 +21,9 @@ from pymavlink import mavutil
 mavlink = mavutil.mavlink
 
 
-def read_tlog(path: str | Path) -> list[tuple[float, bytes]]:
-    """(seconds from the first message, frame bytes) of every message in a tlog."""
+def read_tlog(path: str | Path) -> list[tuple[float, bytes, int | None]]:
+    """(seconds from the first message, frame bytes, the command a COMMAND_ACK answers or None) of
+    every message in a tlog."""
     m = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", robust_parsing=True)
     out: list[tuple[float, bytes]] = []
     t0 = None
@@ -33,7 +35,8 @@ def read_tlog(path: str | Path) -> list[tuple[float, bytes]]:
             if msg.get_type() == "BAD_DATA":
                 continue
             t0 = msg._timestamp if t0 is None else t0
-            out.append((msg._timestamp - t0, bytes(msg.get_msgbuf())))
+            acked = msg.command if msg.get_type() == "COMMAND_ACK" else None
+            out.append((msg._timestamp - t0, bytes(msg.get_msgbuf()), acked))
     finally:
         m.close()
     return out
@@ -53,23 +56,27 @@ class ReplaySource(mavutil.mavfile):
         self.sent: list[tuple[float, object]] = []
         self._decoder = mavlink.MAVLink(None)
         self._decoder.robust_parsing = True
+        self._asked: dict[int, int] = {}  # commands sent and not yet answered
+        self._held: dict[int, list[bytes]] = {}  # answers recorded before this replay asked
         self.closed = False
 
     # -- the clock the bridge runs on --
     def clock(self) -> float:
         return self.t_s
 
-    @property
-    def ended(self) -> bool:
-        return self._next >= len(self.frames) and not self._pending
-
     # -- mavfile --
     def recv(self, n=None) -> bytes:
         while self._next < len(self.frames) and self.frames[self._next][0] <= self.t_s:
-            self._pending += self.frames[self._next][1]
+            _, frame, acked = self.frames[self._next]
             self._next += 1
+            if acked is not None and not self._asked.get(acked):
+                self._held.setdefault(acked, []).append(frame)  # an answer waits for its question
+                continue
+            if acked is not None:
+                self._asked[acked] -= 1
+            self._pending += frame
         if not self._pending:
-            if self.ended:
+            if self._next >= len(self.frames):
                 raise ConnectionResetError("the recording ended")
             return b""
         n = len(self._pending) if n is None else max(int(n), 1)
@@ -85,6 +92,12 @@ class ReplaySource(mavutil.mavfile):
     def write(self, buf) -> None:
         for msg in self._decoder.parse_buffer(bytes(buf)) or []:
             self.sent.append((self.t_s, msg))
+            if msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
+                held = self._held.get(msg.command)
+                if held:
+                    self._pending += held.pop(0)
+                else:
+                    self._asked[msg.command] = self._asked.get(msg.command, 0) + 1
 
     def close(self) -> None:
         self.closed = True

@@ -171,9 +171,12 @@ class CycleInputs:
 class FailsafeMonitor:
     """Latching failsafe state machine: STARTING -> ACTIVE -> TRIPPED (never back).
 
-    A loop gap longer than ``stall_limit_s`` (default: the telemetry timeout) is a stalled process
-    (SIGSTOP, a frozen companion computer): the samples read on resuming are fresh, but the law's
-    state and the autopilot's (its GUIDED timeout) moved on without us, so the bridge hands back."""
+    A loop gap longer than ``stall_limit_s`` (default: twice the telemetry timeout) is a stalled
+    process (SIGSTOP, a frozen companion computer): the samples read on resuming are fresh, but the
+    law's state and the autopilot's (its GUIDED timeout) moved on without us, so the bridge hands
+    back. Twice: a gap of one telemetry timeout is a busy host's scheduling, which the stale check
+    already forgives (samples waiting in the socket are read first); a setpoint whose estimate is
+    older than the telemetry timeout at its send is never sent (``FlightCore.late``)."""
 
     telemetry_timeout_s: float = DEFAULT_TELEMETRY_TIMEOUT_S
     heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S
@@ -191,7 +194,7 @@ class FailsafeMonitor:
             self.state = State.ACTIVE
 
     def stall_limit(self) -> float:
-        return self.telemetry_timeout_s if self.stall_limit_s is None else self.stall_limit_s
+        return 2.0 * self.telemetry_timeout_s if self.stall_limit_s is None else self.stall_limit_s
 
     def trip(self, action: Action, reason: str, cause: Cause) -> Decision:
         if self.state is not State.TRIPPED:
