@@ -64,6 +64,7 @@ ARDUPILOT = (
     _p("SYSID_THISMAV", INT16, 1, 1, 255, doc="MAVLink system id"),
     _p("SYSID_MYGCS", INT16, 255, 1, 255, doc="GCS system id (failsafe, RC override)"),
     _p("FRAME_CLASS", INT8, 6, 0, 17, doc="6 = Heli"),
+    _p("SIM_SPEEDUP", REAL32, 1.0, 0.01, 1000.0, doc="as the firmware's SITL: exists only in a simulator"),
     _p("GUID_TIMEOUT", REAL32, 3.0, 0.1, 5.0, "s", "guided rate/attitude/velocity setpoint timeout"),
     _p("GUID_OPTIONS", INT32, 0, *_BITS32, doc="bitmask; bit 3 (8): thrust is thrust"),
     _p("FS_GCS_ENABLE", INT8, 0, 0, 7, doc="0 off, 1 RTL, 5 land, ..."),

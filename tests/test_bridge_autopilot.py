@@ -10,7 +10,7 @@ from heliflight.bridge.link import RcChannels, StatusText, SysStatus
 from heliflight.bridge.safety import Action, CycleInputs, FailsafeMonitor
 from heliflight.bridge.session import BridgeError
 from heliflight.bridge.vehicle import SENSOR_RC_RECEIVER, VehicleStatus, ekf_problems
-from heliflight.bridge.virtual_rc import VirtualRC, is_loopback
+from heliflight.bridge.virtual_rc import VirtualRC
 
 
 def test_ekf_flags_as_the_firmware_reports_them():
@@ -73,10 +73,11 @@ def test_virtual_rc_channels_and_rate():
     assert rev.interlock_us() == 2000  # reversed switch: high PWM = interlock off
 
 
-def test_virtual_rc_only_on_loopback():
-    assert is_loopback("tcp:127.0.0.1:5760") and is_loopback("udpin:127.0.0.1:14550") and is_loopback("tcp:localhost:5760")
-    assert not is_loopback("udpin:0.0.0.0:14550") and not is_loopback("tcp:192.168.1.7:5760")
-    assert not is_loopback("/dev/ttyACM0")
+def test_simulator_evidence_is_the_autopilot_s_own():
+    assert ardupilot.simulator_evidence({"SIM_SPEEDUP": 1.0}).startswith("it has SIM_SPEEDUP")
+    assert ardupilot.simulator_evidence({"SIM_SPEEDUP": None}) is None and ardupilot.simulator_evidence({}) is None
+    assert "SIM_SPEEDUP" in ardupilot.startup_params("rates", virtual_rc=True)
+    assert "SIM_SPEEDUP" not in ardupilot.startup_params("rates")  # a real aircraft would not answer: not asked
 
 
 def test_disarm_in_flight_is_its_own_failsafe_reason():

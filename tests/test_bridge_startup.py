@@ -144,12 +144,22 @@ def test_fly_over_udp_from_the_sitl_out_endpoint(capsys):
     assert rc == 0 and "outcome: complete" in capsys.readouterr().out
 
 
-def test_virtual_rc_refused_off_loopback_unless_confirmed():
-    """A serial link may be a real aircraft: the virtual RC would replace its pilot."""
-    with Simulator(PROFILE, scenario="hover", start="air", noise="none", serial_pty=True) as sim:
-        with pytest.raises(BridgeError, match="--virtual-rc refused on .*not a loopback link.*--confirm-virtual-rc"):
-            Bridge(PROFILE, cfg(sim.pty_path, virtual_rc=True), log=lambda s: None).run()
+def test_virtual_rc_only_on_an_autopilot_that_says_it_is_a_simulator():
+    """The autopilot decides, not the link: an ArduPilot without SIM_SPEEDUP (a real aircraft, here our
+    SITL with the parameter removed) refuses the virtual RC over loopback too, unless confirmed; the
+    SITL (it has SIM_SPEEDUP, as the firmware's) takes it."""
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none", lockstep=True) as sim:
+        sim.call(lambda: sim.engine.autopilot.params.pop("SIM_SPEEDUP"))
+        with pytest.raises(BridgeError, match="--virtual-rc refused: the autopilot does not say it is a simulator "
+                                              ".*--confirm-virtual-rc"):
+            Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", virtual_rc=True, lockstep=True),
+                   log=lambda s: None).run()
         assert sim.autopilot.rc.channels_us(sim.autopilot.t_us, 3.0)[7] == 1800  # nothing was overridden
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none", latency_s=0.0) as sim:
+        log: list[str] = []
+        res = Bridge(PROFILE, cfg(f"tcp:127.0.0.1:{sim.tcp_port}", virtual_rc=True, duration_s=1.0),
+                     log=log.append).run()
+        assert res.completed and any("the autopilot is a simulator: it has SIM_SPEEDUP" in m for m in log)
 
 
 def test_px4_take_off_height_is_sent_as_amsl():

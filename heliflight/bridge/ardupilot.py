@@ -30,8 +30,18 @@ EKF_REPORT_GRACE_S = 3.0  # an ArduPilot that sends no EKF_STATUS_REPORT by then
 STICKS = ("RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW")
 
 
-def startup_params(output: str) -> list[str]:
-    return ["H_RSC_RUNUP_TIME", "SYSID_MYGCS", *STICKS] + [f"RC{i}_OPTION" for i in range(1, 17)]
+SIMULATOR_PARAM = "SIM_SPEEDUP"  # exists only in a SITL build (libraries/SITL/SITL.cpp): a real aircraft has none
+
+
+def startup_params(output: str, virtual_rc: bool = False) -> list[str]:
+    return (["H_RSC_RUNUP_TIME", "SYSID_MYGCS", *STICKS] + [f"RC{i}_OPTION" for i in range(1, 17)]
+            + ([SIMULATOR_PARAM] if virtual_rc else []))
+
+
+def simulator_evidence(params: dict[str, float | None]) -> str | None:
+    """What says the autopilot is a simulator (None: a real aircraft, as far as it tells)."""
+    v = params.get(SIMULATOR_PARAM)
+    return None if v is None else f"it has {SIMULATOR_PARAM} ({v:g}), a SITL-only parameter"
 
 
 def param_problems(params: dict[str, float | None], output: str) -> list[str]:

@@ -51,7 +51,7 @@ class BridgeConfig:
     yaw: str = "auto"
     fallback_mode: str = "auto"  # auto | LOITER | LAND | HOLD (PX4); auto: LOITER only with a live pilot
     virtual_rc: bool = False  # the bridge plays the pilot's transmitter (interlock, centred sticks)
-    confirm_virtual_rc: bool = False  # allow the virtual RC on a non-loopback link
+    confirm_virtual_rc: bool = False  # allow the virtual RC on an autopilot that does not say it is a simulator
     telemetry_timeout_s: float = 0.1
     heartbeat_timeout_s: float = 1.5
     telemetry_rate_hz: float | None = None  # default: twice the loop rate, at most 400 Hz

@@ -16,8 +16,12 @@ TAKEOVER_MODE = "OFFBOARD"
 STATUS_STREAMS_HZ = {"GPS_RAW_INT": 1.0, "HOME_POSITION": 1.0, "EXTENDED_SYS_STATE": 4.0, "SYS_STATUS": 1.0}
 
 
-def startup_params(output: str) -> list[str]:
+def startup_params(output: str, virtual_rc: bool = False) -> list[str]:
     return []
+
+
+def simulator_evidence(params: dict[str, float | None]) -> str | None:
+    raise BridgeError("--virtual-rc is for ArduPilot's motor interlock and sticks; PX4 needs none")
 
 
 def param_problems(params: dict[str, float | None], output: str) -> list[str]:

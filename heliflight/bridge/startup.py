@@ -27,7 +27,6 @@ from heliflight.bridge import ardupilot, px4, setup
 from heliflight.bridge.link import mavlink
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
 from heliflight.bridge.session import BridgeError, Session
-from heliflight.bridge.virtual_rc import is_loopback
 
 TAKEOFF_TOL_M, TAKEOFF_CLIMB_TOL_M_S, TAKEOFF_SETTLE_S = 0.3, 0.3, 1.0
 # horizontal speed of a settled hover: ArduCopter-heli's own take-off leaves a 0.2-0.27 m/s sway for
@@ -42,7 +41,8 @@ class Autopilot(Protocol):
     TAKEOVER_MODE: str
     STATUS_STREAMS_HZ: dict[str, float]
 
-    def startup_params(self, output: str) -> list[str]: ...
+    def startup_params(self, output: str, virtual_rc: bool = False) -> list[str]: ...
+    def simulator_evidence(self, params: dict[str, float | None]) -> str | None: ...
     def param_problems(self, params: dict[str, float | None], output: str) -> list[str]: ...
     def estimate_problems(self, s: Session, since_request_s: float) -> list[str]: ...
     def pilot_for(self, s: Session, cfg, params: dict[str, float | None]): ...
@@ -118,6 +118,21 @@ def verify_rates(s: Session, cfg, rate_hz: float) -> None:
         s.log(f"{label}: {achieved:.1f} Hz (requested {rate_hz:g} Hz)")
 
 
+def check_virtual_rc(s: Session, cfg, ap: Autopilot, params: dict[str, float | None]) -> None:
+    """The virtual RC replaces the pilot's transmitter: the autopilot itself must say it is a simulator,
+    whatever the link (MAVProxy on loopback may forward a real aircraft); else --confirm-virtual-rc."""
+    evidence = ap.simulator_evidence(params)
+    if evidence is not None:
+        s.log(f"virtual RC: the autopilot is a simulator: {evidence}")
+        return
+    if not cfg.confirm_virtual_rc:
+        raise BridgeError("--virtual-rc refused: the autopilot does not say it is a simulator (no SIM_SPEEDUP "
+                          "parameter), so this is a real aircraft whose pilot the virtual RC would replace; add "
+                          "--confirm-virtual-rc only if there is really no transmitter (a bench with the rotor off)")
+    s.log("virtual RC on a real aircraft, confirmed by --confirm-virtual-rc")
+    s.event("info", "virtual RC confirmed on a real aircraft")
+
+
 def check_mission_from_takeoff(s: Session, cfg, envelope, g_m_s2: float) -> None:
     """The mission as it will start (at the take-off height above the current point) fits the envelope."""
     est = s.estimator.estimate()
@@ -142,12 +157,11 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
     """Steps 1-5, recording in ``state`` what was found and done; BridgeError on any failure.
     ``channels``: the profile's actuator channels (servo-level output: their SERVOn_FUNCTION is checked)."""
     ap = state.autopilot = connect(s, cfg)
-    if cfg.virtual_rc and not (is_loopback(cfg.connect) or cfg.confirm_virtual_rc):
-        raise BridgeError(f"--virtual-rc refused on {cfg.connect}: it is not a loopback link, so this may be a real "
-                          f"aircraft whose pilot the virtual RC would replace; add --confirm-virtual-rc if there is "
-                          f"really no transmitter (bench, SITL on another host)")
-    names = list(dict.fromkeys(ap.startup_params(cfg.output) + setup.required_params(s.flavour, cfg.output, channels)))
+    names = list(dict.fromkeys(ap.startup_params(cfg.output, cfg.virtual_rc)
+                               + setup.required_params(s.flavour, cfg.output, channels)))
     params = s.read_params(names, cfg.step_timeout_s) if names else {}
+    if cfg.virtual_rc:
+        check_virtual_rc(s, cfg, ap, params)
     known = {k: v for k, v in params.items() if v is not None}
     problems = ap.param_problems(params, cfg.output) + setup.setup_problems(s.flavour, cfg.output, known, channels)
     if problems:

@@ -3,16 +3,15 @@
 Sent as RC_CHANNELS_OVERRIDE from the pump at ``rate_hz`` (the firmware drops overrides after
 RC_OVERRIDE_TIME, 3 s by default, so >= 2 Hz keeps them): roll, pitch and yaw sticks at their trim, the
 collective stick centred (mid = hold height in LOITER / ALT_HOLD), the motor interlock low or high as
-the start-up asks. Released (value 0 per channel) on exit. Only on loopback links unless confirmed:
-on a real aircraft it would hide the absence of a pilot.
+the start-up asks. Released (value 0 per channel) on exit. Only on an autopilot that says it is a
+simulator (``ardupilot.simulator_evidence``) unless confirmed: on a real aircraft it would hide the
+absence of a pilot.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from urllib.parse import urlsplit
 
-LOOPBACK_HOSTS = ("localhost", "::1")
 INTERLOCK_OFF_US, INTERLOCK_ON_US = 1000, 2000
 
 
@@ -41,12 +40,3 @@ class VirtualRC:
 
     def sent(self, now_s: float) -> None:
         self._last_s = now_s
-
-
-def is_loopback(conn: str) -> bool:
-    """True for network links to 127.0.0.0/8, localhost or ::1; a serial device counts as a real aircraft."""
-    for prefix in ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:"):
-        if conn.startswith(prefix):
-            host = urlsplit("//" + conn[len(prefix):]).hostname or ""
-            return host.startswith("127.") or host in LOOPBACK_HOSTS
-    return False

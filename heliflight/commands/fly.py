@@ -31,9 +31,10 @@ def register(sub) -> None:
                         "pilot's RC is live with the collective centred, else LAND; PX4 HOLD (AUTO.LOITER)")
     p.add_argument("--virtual-rc", action="store_true",
                    help="no transmitter (SITL, bench): the bridge plays the pilot over RC_CHANNELS_OVERRIDE (motor "
-                        "interlock, sticks centred) and stays the pilot until the vehicle is disarmed; loopback only")
+                        "interlock, sticks centred) and stays the pilot until the vehicle is disarmed; only on an autopilot "
+                        "that says it is a simulator (ArduPilot's SIM_SPEEDUP)")
     p.add_argument("--confirm-virtual-rc", action="store_true",
-                   help="allow --virtual-rc on a link that is not loopback (there really is no transmitter)")
+                   help="allow --virtual-rc on a real aircraft (there really is no transmitter: a bench, rotor off)")
     p.add_argument("--estimate-timeout", type=float, default=120.0,
                    help="seconds to wait for a usable position estimate: EKF, GPS fix, home (default 120)")
     p.add_argument("--pilot-timeout", type=float, default=60.0,
