@@ -38,6 +38,14 @@ def test_serial_path_through_the_sitl_pseudo_terminal():
     assert np.max(np.abs(res.ref_pos_ned_m - res.x[:, :3])) < 0.05
 
 
+def test_a_serial_link_too_slow_for_the_loop_is_refused_before_anything_is_touched():
+    """TELEM2's default 57600 baud cannot carry 2 x 200 Hz of ATTITUDE and LOCAL_POSITION_NED: refused
+    before a stream is asked for, naming the baud, what it carries and the fix."""
+    with Simulator(PROFILE, scenario="hover", start="air", noise="none", serial_pty=True, lockstep=True) as sim:
+        with pytest.raises(BridgeError, match=r"57600 baud carries 5760 bytes/s.*>= 320000 baud.*SERIALn_BAUD"):
+            Bridge(PROFILE, cfg(f"{sim.pty_path},57600", lockstep=False), log=lambda s: None).run()
+
+
 def test_arm_and_take_off_from_the_ground_then_fly():
     """As on the firmware: EKF warm-up, virtual RC, interlock off to arm, on for the run-up, take-off,
     the mission, LAND (no live pilot), disarmed, RC released."""

@@ -84,6 +84,9 @@ def connect(s: Session, cfg) -> Autopilot:
 
 
 def wait_estimate(s: Session, cfg, ap: Autopilot, rate_hz: float) -> None:
+    why = baud_problem(serial_baud(cfg), rate_hz)
+    if why:
+        raise BridgeError(f"telemetry at {rate_hz:g} Hz refused before arming: {why}")
     streams = {"ATTITUDE": rate_hz, "LOCAL_POSITION_NED": rate_hz}
     s.request_streams(streams, cfg.step_timeout_s)
     s.keep_streams(streams)
@@ -102,6 +105,32 @@ def wait_estimate(s: Session, cfg, ap: Autopilot, rate_hz: float) -> None:
           + (f", GPS fix {s.vehicle.gps.fix_type} ({s.vehicle.gps.satellites} sats)" if s.vehicle.gps else ""))
 
 
+# MAVLink 2 frames of the two loop streams (12 bytes of header and CRC + payload): ATTITUDE 28, LOCAL_POSITION_NED 28
+LOOP_STREAM_BYTES = 40 + 40
+UART_BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
+BAUD_MARGIN = 2.0  # the status streams, our setpoints' echo, parameters and statustext share the link
+
+
+def serial_baud(cfg) -> int | None:
+    from heliflight.bridge.link import serial_device
+
+    dev = serial_device(cfg.connect)
+    return None if dev is None else (dev[1] or cfg.baud)
+
+
+def baud_problem(baud: int | None, rate_hz: float) -> str | None:
+    """Why a serial link at ``baud`` cannot carry the loop's telemetry at ``rate_hz`` (None: it can)."""
+    if baud is None:
+        return None
+    need_baud = LOOP_STREAM_BYTES * rate_hz * UART_BITS_PER_BYTE * BAUD_MARGIN
+    if baud >= need_baud:
+        return None
+    return (f"the serial link at {baud} baud carries {baud // UART_BITS_PER_BYTE} bytes/s; ATTITUDE and "
+            f"LOCAL_POSITION_NED at {rate_hz:g} Hz need {LOOP_STREAM_BYTES * rate_hz:.0f} bytes/s, twice that with "
+            f"the rest of the link: >= {need_baud:.0f} baud. Set the autopilot's SERIALn_BAUD for this port (921 = "
+            f"921600) and --connect DEVICE,921600, or lower --rate")
+
+
 def verify_rates(s: Session, cfg, rate_hz: float) -> None:
     for n in ("Attitude", "LocalPosition"):
         s.counts[n] = []
@@ -111,10 +140,13 @@ def verify_rates(s: Session, cfg, rate_hz: float) -> None:
         ts = s.counts[n]
         achieved = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 and ts[-1] > ts[0] else 0.0
         if achieved < 0.8 * rate_hz:
+            baud = serial_baud(cfg)
             raise BridgeError(f"{label} arrives at {achieved:.1f} Hz, requested {rate_hz:g} Hz (need >= 80 %): "
-                              f"link too slow, the autopilot ignores SET_MESSAGE_INTERVAL, or another ground station "
-                              f"keeps resetting the stream rates (REQUEST_DATA_STREAM; MAVProxy: --streamrate -1); "
-                              f"lower --rate")
+                              + (f"on {cfg.connect} at {baud} baud the link may be too slow (SERIALn_BAUD), "
+                                 if baud else "link too slow, ")
+                              + "the autopilot ignores SET_MESSAGE_INTERVAL, or another ground station "
+                              "keeps resetting the stream rates (REQUEST_DATA_STREAM; MAVProxy: --streamrate -1); "
+                              "lower --rate")
         s.log(f"{label}: {achieved:.1f} Hz (requested {rate_hz:g} Hz)")
 
 
