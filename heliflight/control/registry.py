@@ -146,6 +146,29 @@ LAWS: dict[str, Law] = {
     )),
 }
 
+ENTRY_POINT_GROUP = "heliflight.laws"
+
+
+def _plugin_laws() -> dict[str, Law]:
+    """Laws of other installed packages: an entry point ``NAME = "module:Class"`` in the group
+    ``heliflight.laws``, the class with ``from_profile(profile, name)`` and a ``GAINS`` schema
+    (``heliflight.schema.Map``) of its ``controllers.NAME`` section (docs/api.md)."""
+    from importlib.metadata import entry_points
+
+    out = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in LAWS:
+            raise ValueError(f"entry point {ep.value!r} ({ep.dist.name if ep.dist else '?'}): law name "
+                             f"{ep.name!r} is heliflight's own")
+        schema = getattr(ep.load(), "GAINS", None)
+        if not isinstance(schema, Map):
+            raise ValueError(f"entry point {ep.name} = {ep.value}: the class needs GAINS, a heliflight.schema.Map")
+        out[ep.name] = Law(ep.value, schema)
+    return out
+
+
+LAWS.update(_plugin_laws())
+
 CONTROLLER_SCHEMAS: dict[str, Map] = {name: law.schema for name, law in LAWS.items()}
 """Gain schema of every law (``heliflight.profile`` validates ``controllers.<law>`` with it)."""
 
