@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from bridge_helpers import profile_with
+from bridge_helpers import BlackholeRelay, profile_with
 from heliflight.bridge import Bridge, BridgeConfig
 from heliflight.bridge.link import mavutil
 from heliflight.profile import load_profile
@@ -273,6 +273,22 @@ def test_a_stalled_bridge_hands_back_without_sending_what_it_computed_before_the
         assert len(sim.autopilot._sp_times) == calls["sent_before"]  # nothing after the stall
     r = read_record(rec)
     assert r.complete and any("stalled" in e["message"] for e in r.events)
+
+
+def test_link_black_holed_for_a_second_then_back_the_fallback_is_confirmed():
+    """The radio goes silent both ways for 1 s mid-hover: stale telemetry trips at once, the LAND request
+    is lost in the silence and sent again until the autopilot confirms it once the link is back."""
+    relay = {}
+
+    def through_relay(sim):
+        relay["r"] = BlackholeRelay(sim.tcp_port)
+        return relay["r"].port
+
+    res, t_inj, facts = fly_with_injection(lambda sim: relay["r"].blackhole(1.0), connect_port=through_relay,
+                                           bridge_kwargs={"mode_timeout_s": 5.0})
+    assert res.cause is Cause.TELEMETRY_STALE
+    assert res.fallback_mode == "LAND" and res.fallback_confirmed, res.events[-3:]
+    assert facts["mode"] == "LAND" and not facts["setpoints_after_handback"]
 
 
 def test_autopilot_link_dies():

@@ -482,11 +482,15 @@ class Bridge:
             s.event("failsafe", reason, action="failsafe", fallback=fb)
         confirmed = False
         try:
-            s.request_mode(fb)
-            s.wait(f"the HEARTBEAT to confirm {fb}", lambda: s.mode_is(fb), self.cfg.mode_timeout_s)
-            confirmed = True
-            self.log(f"{canonical_mode(self.flavour, fb)} confirmed: the autopilot is in control")
-            s.event("mode", f"fallback {fb} confirmed")
+            ours = self.state.autopilot.TAKEOVER_MODE if self.state.autopilot else fb
+            if s.hand_mode(fb, ours, self.cfg.mode_timeout_s):
+                confirmed = True
+                self.log(f"{canonical_mode(self.flavour, fb)} confirmed: the autopilot is in control")
+                s.event("mode", f"fallback {fb} confirmed")
+            else:
+                self.log(f"the autopilot is in {s.ap_mode} (the pilot's or its own failsafe's choice): {fb} not "
+                         f"requested again")
+                s.event("mode", f"fallback {fb} overtaken by {s.ap_mode}")
         except (BridgeError, LinkError, OSError) as exc:
             self.log(f"could not confirm {fb}: {exc}; the autopilot's own offboard-loss failsafe applies")
             s.event("failsafe", f"fallback {fb} not confirmed: {exc}")

@@ -256,6 +256,27 @@ class Session:
 
         self.wait(f"the HEARTBEAT to confirm mode {name}", lambda: self.mode_is(name), timeout_s, progress)
 
+    def hand_mode(self, name: str, ours: str, timeout_s: float, resend_s: float = 0.5) -> bool:
+        """Request mode ``name`` and wait for the HEARTBEAT to confirm it, requesting again every
+        ``resend_s`` while the autopilot is still in our mode ``ours`` (a request lost on a lossy or
+        black-holed link). True when confirmed; False as soon as another mode than ours or ``name`` is
+        reported (a pilot's or the autopilot's own failsafe: accepted, never overridden). BridgeError
+        after ``timeout_s``."""
+        self.request_mode(name)
+        last = self.clock()
+
+        def settled() -> bool:
+            nonlocal last
+            if self.mode_is(name) or not self.mode_is(ours):
+                return True
+            if self.clock() - last >= resend_s:
+                self.request_mode(name)
+                last = self.clock()
+            return False
+
+        self.wait(f"the HEARTBEAT to confirm {name}", settled, timeout_s)
+        return self.mode_is(name)
+
     def request_streams(self, rates_hz: dict[str, float], timeout_s: float, optional: bool = False) -> None:
         """SET_MESSAGE_INTERVAL for each; ``optional``: a refusal is logged, not an error."""
         for name, hz in rates_hz.items():
