@@ -113,3 +113,16 @@ def test_envelope_trips_after_its_persistence_on_sample_time():
                             True, 0.01)) for k in range(12)]
     first = next(k for k, s in enumerate(steps) if s.decision is not None)
     assert 9 <= first <= 11 and steps[first].decision.cause is Cause.ENVELOPE
+
+
+def test_the_autopilot_reporting_its_estimate_degraded_for_a_second_hands_back():
+    core = core_for(duration_s=10.0)
+    core.take_over(core.mission, 0.0)
+    fly(core, 0.01, 3)
+    blip = core.step(tick(0.04, estimate_problem="GPS fix type 1 (0 satellites)"))
+    assert blip.decision is None and core.step(tick(0.05)).decision is None  # one report is not a trip
+    steps = [core.step(tick(0.06 + 0.01 * k, estimate_problem="EKF no absolute horizontal position"))
+             for k in range(120)]
+    first = next(k for k, s in enumerate(steps) if s.decision is not None)
+    assert 99 <= first <= 101 and steps[first].decision.cause is Cause.ESTIMATE_DEGRADED
+    assert "no absolute horizontal position" in steps[first].decision.reason

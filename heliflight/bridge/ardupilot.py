@@ -82,6 +82,15 @@ def takeoff_param_m(s: Session, height_m: float) -> float:
     return height_m
 
 
+def flight_estimate_problem(s: Session) -> str | None:
+    """In flight: what the EKF flags and the GPS fix say is wrong with the position estimate."""
+    v = s.vehicle
+    out = [f"EKF {p}" for p in ekf_problems(v.ekf_flags)] if v.ekf_flags is not None else []
+    if v.gps is not None and v.gps.fix_type < GPS_FIX_3D:
+        out.append(f"GPS fix type {v.gps.fix_type} ({v.gps.satellites} satellites)")
+    return "; ".join(out) or None
+
+
 class Pilot:
     """Motor interlock and sticks on ArduPilot: the real pilot (told what to do) or the virtual RC."""
 

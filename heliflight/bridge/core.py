@@ -3,7 +3,7 @@ autopilot in it. The loop (``flight``) reads the link and the clock into a ``Tic
 ``Step``'s setpoint and writes its row; replay tests feed it recorded ticks.
 
 Per tick: the failsafe monitor decides (``safety.FailsafeMonitor``: disarm, mode, loop stall,
-heartbeat, telemetry age, envelope on a new sample); on COMMAND the law steps on the estimate
+heartbeat, telemetry age, the autopilot's report on its estimate, envelope on a new sample); on COMMAND the law steps on the estimate
 against the mission's reference at mission time and the output limits and maps its command; on
 HOLD (no new sample) the previous setpoint goes again; a fault in the law or the output (a
 non-finite value) is a failsafe and nothing is sent. After the send, ``finish`` tells the law what
@@ -39,6 +39,7 @@ class Tick:
     force_new: bool = False  # step the law even without a newer sample (lockstep's first tick)
     world_waits: bool = False  # lockstep: the simulated world waits for the setpoint (no stall possible)
     stream_note: str | None = None
+    estimate_problem: str | None = None  # the autopilot's own report (EKF flags, GPS fix) on its estimate
 
 
 @dataclass
@@ -89,7 +90,7 @@ class FlightCore:
         violation = self.envelope.violation(est) if self.active and new else None
         d = self.monitor.evaluate(CycleInputs(tick.now_s, tick.telemetry_age_s, tick.heartbeat_age_s, tick.mode_ok,
                                               tick.mode, new, violation, t_tel, tick.armed, tick.stream_note,
-                                              tick.loop_gap_s))
+                                              tick.loop_gap_s, tick.estimate_problem))
         if d.action in (Action.STOP, Action.FAILSAFE):
             return Step(d)
         period = tick.now_s - self._prev_now_s if self._prev_now_s is not None else math.nan

@@ -374,7 +374,7 @@ class Bridge:
         tick = Tick(now, est, self.estimator.age_s(now),
                     sched.heartbeat_age_s(now - s.hb_rx_s, est.t_s - s.hb_rx_tel_s),
                     s.mode_is(f.target_mode), s.ap_mode, s.ap_armed, sched.gap_s, sched.force_new,
-                    sched.world_waits, s.stream_note(now))
+                    sched.world_waits, s.stream_note(now), self.state.autopilot.flight_estimate_problem(s))
         step = core.step(tick, overrun=sched.stats.overruns > f.overruns_seen)
         f.overruns_seen = sched.stats.overruns
         if step.decision is not None:
@@ -473,6 +473,9 @@ class Bridge:
             self._hold_virtual_rc_until_disarmed("another pilot or GCS has the vehicle in " + s.ap_mode)
             return d
         fb = self.state.fallback_mode or self.cfg.fallback_mode
+        if d.cause is Cause.ESTIMATE_DEGRADED and fb != "LAND":  # LOITER / HOLD hold a position it no longer has
+            self.log(f"no usable position: LAND instead of {fb}")
+            fb = "LAND"
         if d.action is Action.COMPLETE:
             self.log(f"mission complete: handing back in {fb}")
             s.event("info", "mission complete", fallback=fb)

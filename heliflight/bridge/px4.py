@@ -38,6 +38,12 @@ def estimate_problems(s: Session, since_request_s: float) -> list[str]:
     return out
 
 
+def flight_estimate_problem(s: Session) -> str | None:
+    """In flight: the GPS fix (PX4 sends no EKF_STATUS_REPORT)."""
+    g = s.vehicle.gps
+    return f"GPS fix type {g.fix_type} ({g.satellites} satellites)" if g is not None and g.fix_type < GPS_FIX_3D else None
+
+
 def takeoff_param_m(s: Session, height_m: float) -> float:
     """AMSL altitude of ``height_m`` above home (PX4 reads NAV_TAKEOFF param7 as AMSL)."""
     if s.vehicle.home is None:

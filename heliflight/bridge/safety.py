@@ -19,6 +19,8 @@ from heliflight.types import StateEstimate
 DEFAULT_TELEMETRY_TIMEOUT_S = 0.1
 DEFAULT_HEARTBEAT_TIMEOUT_S = 1.5
 DEFAULT_ENVELOPE_PERSIST_S = 0.1  # an envelope excursion must last this long (one noisy sample is not a trip)
+# a degraded estimate (EKF flags at 2 Hz, GPS fix at 1 Hz) must be reported this long: one report more
+DEFAULT_ESTIMATE_PERSIST_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,7 @@ class Cause(Enum):
     TELEMETRY_STALE = "telemetry stale"
     LOOP_STALLED = "bridge loop stalled"
     ENVELOPE = "envelope"
+    ESTIMATE_DEGRADED = "estimate degraded"
     CONTROLLER_FAULT = "controller fault"
     LINK_LOST = "link lost"
     LOCKSTEP_TIMEOUT = "lockstep timeout"
@@ -165,6 +168,7 @@ class CycleInputs:
     armed: bool = True  # HEARTBEAT's armed flag
     telemetry_note: str | None = None  # what the session saw of the streams (why telemetry may be stale)
     loop_gap_s: float = 0.0  # since the previous tick, on the loop's clock (a stalled process: large)
+    estimate_problem: str | None = None  # what the autopilot reports wrong with its position estimate
 
 
 @dataclass
@@ -182,12 +186,14 @@ class FailsafeMonitor:
     heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S
     envelope_persist_s: float = DEFAULT_ENVELOPE_PERSIST_S
     stall_limit_s: float | None = None
+    estimate_persist_s: float = DEFAULT_ESTIMATE_PERSIST_S
     state: State = State.STARTING
     reason: str | None = None
     action: Action | None = None
     cause: Cause | None = None
     trips: list = field(default_factory=list)
     _outside_since_s: float | None = None
+    _degraded_since_s: float | None = None
 
     def activate(self) -> None:
         if self.state is State.STARTING:
@@ -226,6 +232,15 @@ class FailsafeMonitor:
                                               f"(limit {self.telemetry_timeout_s * 1e3:.0f} ms)"
                                               + (f"; {c.telemetry_note}" if c.telemetry_note else ""),
                              Cause.TELEMETRY_STALE)
+        if c.estimate_problem:
+            if self._degraded_since_s is None:
+                self._degraded_since_s = c.now_s
+            degraded_s = c.now_s - self._degraded_since_s
+            if degraded_s >= self.estimate_persist_s:
+                return self.trip(Action.FAILSAFE, f"the autopilot's position estimate degraded: {c.estimate_problem} "
+                                                  f"(for {degraded_s:.1f} s)", Cause.ESTIMATE_DEGRADED)
+        else:
+            self._degraded_since_s = None
         if c.envelope_violation:
             if self._outside_since_s is None:
                 self._outside_since_s = c.telemetry_time_s
