@@ -3,7 +3,7 @@ fly a 20 s figure-eight section without failsafe, and BBS+GPIO beats the SITL au
 position controller (SET_POSITION_TARGET_LOCAL_NED, same trajectory and disturbances) >= 2x.
 
 Scenario wang2019-early: the paper's disturbances from 8 s so that a short run sees them. Runs
-are separate processes (``heliflight demo``, its SITL in a process of its own), two at a time.
+are separate processes (``heliflight demo``, its SITL in a process of its own), one at a time.
 """
 from __future__ import annotations
 
@@ -51,8 +51,10 @@ def runs(tmp_path_factory):
             assert js.exists(), log[-2000:]
             out[key] = (json.loads(js.read_text()), rec, p.returncode, log)
 
-    # two at a time: each run is two processes (the SITL in its own), beside another test worker
-    for batch in ([("rates", 100), ("actuators", 100)], [("position", 100), ("rates", 200)], [("actuators", 200)]):
+    # one at a time: each run is two processes (the SITL in its own), beside the firmware tests' worker;
+    # the paper's velocity step at 7 s takes the roll rate close to the envelope's 3 rad/s, and
+    # two runs side by side with the firmware's on two cores have tripped it (3.01 rad/s)
+    for batch in ([("rates", 100)], [("actuators", 100)], [("position", 100)], [("rates", 200)], [("actuators", 200)]):
         run_batch(batch)
     # a host stall (2 shared cores) can starve a run of telemetry for > 100 ms: the failsafe is then
     # right, but says nothing about the law; such a run is repeated once, alone (staleness itself is

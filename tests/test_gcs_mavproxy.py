@@ -230,7 +230,9 @@ def test_mavproxy_stream_reset_in_flight_fails_safe_and_says_why(tmp_path: Path)
         mp = MavProxy(sim.tcp_port, tmp_path, streamrate=-1, out=f"udp:127.0.0.1:{port}")
         try:
             mp.expect(r"Detected vehicle 1:1", 20)
-            res, lines = _fly_through(port, tmp_path / "r.hfr", 6.0, on_takeover=lambda: mp.send("set streamrate 4"))
+            # a hover long enough for MAVProxy to act on its console command on a loaded host; the
+            # failsafe ends it when the reset lands
+            res, lines = _fly_through(port, tmp_path / "r.hfr", 30.0, on_takeover=lambda: mp.send("set streamrate 4"))
         finally:
             mp.close()
     assert not res.completed and "telemetry stale" in (res.failsafe or ""), "\n".join(lines[-20:])
