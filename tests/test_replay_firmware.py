@@ -19,7 +19,7 @@ DATA = Path(__file__).resolve().parent / "data" / "firmware_tlogs"
 PROFILE = load_profile("xcell60_wang2019")
 
 
-def replay(name: str, **cfg):
+def replay(name: str, end: str = "silence", **cfg):
     """Replay ``name``.tlog with the flags it was recorded with; (result or error, source, log lines)."""
     meta = json.loads((DATA / f"{name}.json").read_text())
     args = meta["command"].split()
@@ -29,7 +29,7 @@ def replay(name: str, **cfg):
                 virtual_rc="--virtual-rc" in args, confirm_virtual_rc=True,
                 duration_s=float(flag("--duration")) if "--duration" in args else None)
     base.update(cfg)
-    src = ReplaySource(DATA / f"{name}.tlog", OUR_SYSID, OUR_COMPID)
+    src = ReplaySource(DATA / f"{name}.tlog", OUR_SYSID, OUR_COMPID, end=end)
     logs: list[str] = []
     bridge = Bridge(PROFILE, BridgeConfig(**base), log=logs.append, source=src)
     try:
@@ -83,8 +83,8 @@ def test_disarm_in_flight_by_another_gcs_stops():
 
 
 def test_firmware_gone_mid_flight_is_link_lost_and_nothing_more_is_sent():
-    res, src, logs = replay("link")
-    assert res.cause in (Cause.LINK_LOST, Cause.HEARTBEAT_LOST, Cause.TELEMETRY_STALE), res.failsafe
+    res, src, logs = replay("link", end="close")  # the firmware's process ended: its socket closed
+    assert res.cause is Cause.LINK_LOST, res.failsafe
     t_last_sp = src.sent_of("SET_POSITION_TARGET_LOCAL_NED")[-1][0]
     t_end = src.frames[-1][0]
     assert t_last_sp <= t_end + 0.2  # the stream stopped within the telemetry timeout of the silence

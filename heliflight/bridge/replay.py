@@ -7,7 +7,8 @@ first), a wait on the link (``select``) moves the clock on, and what the bridge 
 and kept in ``sent`` (time, message) instead of reaching an autopilot. The bridge runs on
 ``source.clock``, so a recorded start-up, flight or hand-back replays in milliseconds and the same
 way every time. A recorded COMMAND_ACK waits for the command it answers (the replayed bridge may
-ask a little later than the recorded one did). When the recording ends the link reads as closed.
+ask a little later than the recorded one did). After the last message the link is silent, or
+closed by the autopilot (``end="close"``).
 
 Record one with ``heliflight fly --tlog F`` (the autopilot's messages as received, pymavlink's tlog:
 8-byte big-endian microseconds then the frame).
@@ -45,7 +46,13 @@ def read_tlog(path: str | Path) -> list[tuple[float, bytes, int | None]]:
 class ReplaySource(mavutil.mavfile):
     """A pymavlink ``mavfile`` over a recording (see the module docstring)."""
 
-    def __init__(self, path: str | Path, source_system: int, source_component: int, start_s: float = 0.0):
+    def __init__(self, path: str | Path, source_system: int, source_component: int, start_s: float = 0.0,
+                 end: str = "silence"):
+        """``end``: what the link does after the last message: "silence" (nothing more arrives: the
+        recording stopped with the bridge that made it) or "close" (the autopilot closed it)."""
+        if end not in ("silence", "close"):
+            raise ValueError(f"end must be 'silence' or 'close', got {end!r}")
+        self.end = end
         self.frames = read_tlog(path)
         if not self.frames:
             raise ValueError(f"{path}: no MAVLink messages")
@@ -76,7 +83,7 @@ class ReplaySource(mavutil.mavfile):
                 self._asked[acked] -= 1
             self._pending += frame
         if not self._pending:
-            if self._next >= len(self.frames):
+            if self._next >= len(self.frames) and self.end == "close":
                 raise ConnectionResetError("the recording ended")
             return b""
         n = len(self._pending) if n is None else max(int(n), 1)
