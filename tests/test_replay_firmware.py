@@ -96,3 +96,12 @@ def test_replay_is_deterministic(name):
     b, sb, _ = replay(name)
     assert a.cause is b.cause and len(a.t_s) == len(b.t_s)
     assert [t for t, _ in sa.sent] == [t for t, _ in sb.sent]
+
+
+def test_gps_lost_in_flight_hands_back_in_land():
+    """SIM_GPS_DISABLE 1 mid-hover on the firmware: its GPS_RAW_INT loses the fix; the bridge hands back
+    in LAND (LOITER would hold a position the autopilot no longer has) and waits until it is disarmed."""
+    res, src, logs = replay("gps_loss")
+    assert res.cause is Cause.ESTIMATE_DEGRADED and "GPS fix type" in res.failsafe, res.failsafe
+    assert (res.fallback_mode, res.fallback_confirmed) == ("LAND", True)
+    assert modes_requested(src)[-1] == 9 and any("vehicle disarmed" in ln for ln in logs)

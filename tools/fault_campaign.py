@@ -86,15 +86,15 @@ FAULTS = [
 ]
 
 
-def _mode_after(fw, wait_s: float = 3.0) -> str:
-    try:
-        gcs = fw.client()
-    except Exception as exc:  # the firmware rebooted or died
-        return f"no heartbeat ({type(exc).__name__})"
+def _mode_after(gcs, wait_s: float = 3.0) -> str:
+    """The firmware's mode and armed state, read on the other GCS's link (SERIAL1 takes one client)."""
     hb, armed = None, None
     t_end = time.monotonic() + wait_s
     while time.monotonic() < t_end:
-        m = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+        try:
+            m = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+        except OSError:  # the firmware rebooted: its socket went away
+            return "link to the firmware closed (rebooted)"
         if m is not None and m.get_srcSystem() == 1:
             hb, armed = m.custom_mode, bool(m.base_mode & 128)
     return "?" if hb is None else f"{MODES.get(hb, hb)}{'' if armed else ', disarmed'}"
@@ -110,6 +110,7 @@ def run(fault: Fault, tmp: Path) -> dict:
                        timeout_s=180)
         if r.returncode != 0:
             return {**row, "outcome": f"setup failed: {(r.stdout + r.stderr)[-300:]}", "ok": False}
+        gcs = fw.client()  # the other GCS, connected before the flight (its connection is not the fault)
         relay = BlackholeRelay(fw.port)
         log, rec, js = tmp / f"{fault.name}.log", tmp / f"{fault.name}.hfr", tmp / f"{fault.name}.json"
         proc = spawn_heliflight("fly", "--profile", PROFILE, "--connect", f"tcp:127.0.0.1:{relay.port}",
@@ -118,7 +119,7 @@ def run(fault: Fault, tmp: Path) -> dict:
                                 log_path=log)
         wait_for_text(log, "confirmed: flying", 300, proc)
         time.sleep(3.0)
-        ctx = {"proc": proc, "relay": relay, "gcs": fw.client(), "fw": fw}
+        ctx = {"proc": proc, "relay": relay, "gcs": gcs, "fw": fw}
         t_inj = time.monotonic()
         fault.inject(ctx)
         try:
@@ -133,7 +134,7 @@ def run(fault: Fault, tmp: Path) -> dict:
         text = log.read_text()
         outcome = next((ln for ln in text.splitlines() if ln.startswith("outcome:")), text.strip().splitlines()[-1][:200])
         cause = json.loads(js.read_text()).get("cause") if js.exists() else None
-        mode = _mode_after(fw)
+        mode = _mode_after(gcs)
         try:
             rr = read_record(rec)
             record = "closed" if rr.complete else f"NOT closed ({rr.problem})"

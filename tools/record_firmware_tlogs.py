@@ -11,6 +11,7 @@ replays them through the bridge in milliseconds. Scenarios, in parallel:
   mode      as flight; another GCS switches to LOITER 2 s after the take-over
   disarm    as flight; another GCS force-disarms 2 s after the take-over
   link      as flight; the firmware is killed 2 s after the take-over
+  gps_loss  as flight; another GCS sets SIM_GPS_DISABLE 1 2 s after the take-over
 
     python tools/record_firmware_tlogs.py [--only NAME ...]
 """
@@ -119,6 +120,11 @@ def _gcs_mode_loiter(fw) -> None:
     gcs.mav.command_long_send(1, 1, 176, 0, 1, 5, 0, 0, 0, 0, 0)  # MAV_CMD_DO_SET_MODE LOITER
 
 
+def _gcs_gps_off(fw) -> None:
+    gcs = fw.client()
+    gcs.mav.param_set_send(1, 1, b"SIM_GPS_DISABLE", 1.0, 9)  # the GPS stops: the fix is lost
+
+
 def _gcs_force_disarm(fw) -> None:
     gcs = fw.client()
     gcs.mav.command_long_send(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)
@@ -130,7 +136,8 @@ def scenario(name: str, tmp: Path) -> dict:
         if name == "refused":
             return _fly(fw, tmp, name, ["--mission", "hover", "--output", "rates"])
         _setup(fw)
-        hook = {"mode": _gcs_mode_loiter, "disarm": _gcs_force_disarm, "link": lambda f: f.kill()}.get(name)
+        hook = {"mode": _gcs_mode_loiter, "disarm": _gcs_force_disarm, "link": lambda f: f.kill(),
+                "gps_loss": _gcs_gps_off}.get(name)
         return _fly(fw, tmp, name, [*FLIGHT, "--duration", "8" if name == "flight" else "60"], hook)
     finally:
         fw.stop()
@@ -138,7 +145,7 @@ def scenario(name: str, tmp: Path) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--only", nargs="+", default=["refused", "flight", "mode", "disarm", "link"])
+    ap.add_argument("--only", nargs="+", default=["refused", "flight", "mode", "disarm", "link", "gps_loss"])
     a = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as d, ThreadPoolExecutor(len(a.only)) as pool:

@@ -7,8 +7,9 @@ first), a wait on the link (``select``) moves the clock on, and what the bridge 
 and kept in ``sent`` (time, message) instead of reaching an autopilot. The bridge runs on
 ``source.clock``, so a recorded start-up, flight or hand-back replays in milliseconds and the same
 way every time. A recorded COMMAND_ACK waits for the command it answers (the replayed bridge may
-ask a little later than the recorded one did). After the last message the link is silent, or
-closed by the autopilot (``end="close"``).
+ask a little later than the recorded one did); after the answer to a decision (a mode change, arming,
+take-off) nothing passes until the replay has made it too, since what follows is its consequence.
+After the last message the link is silent, or closed by the autopilot (``end="close"``).
 
 Record one with ``heliflight fly --tlog F`` (the autopilot's messages as received, pymavlink's tlog:
 8-byte big-endian microseconds then the frame).
@@ -20,6 +21,10 @@ from pathlib import Path
 from pymavlink import mavutil
 
 mavlink = mavutil.mavlink
+# commands the bridge sends on a decision (mode, arm/disarm, take-off): the recording after their
+# answer is their consequence (a HEARTBEAT in the new mode), so it waits until the replay asks too
+BARRIER_COMMANDS = frozenset({mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+                              mavlink.MAV_CMD_NAV_TAKEOFF})
 
 
 def read_tlog(path: str | Path) -> list[tuple[float, bytes, int | None]]:
@@ -65,6 +70,7 @@ class ReplaySource(mavutil.mavfile):
         self._decoder.robust_parsing = True
         self._asked: dict[int, int] = {}  # commands sent and not yet answered
         self._held: dict[int, list[bytes]] = {}  # answers recorded before this replay asked
+        self._barrier: tuple[int, bytes] | None = None  # a decision's answer not yet asked: nothing passes it
         self.closed = False
 
     # -- the clock the bridge runs on --
@@ -73,10 +79,13 @@ class ReplaySource(mavutil.mavfile):
 
     # -- mavfile --
     def recv(self, n=None) -> bytes:
-        while self._next < len(self.frames) and self.frames[self._next][0] <= self.t_s:
+        while self._barrier is None and self._next < len(self.frames) and self.frames[self._next][0] <= self.t_s:
             _, frame, acked = self.frames[self._next]
             self._next += 1
             if acked is not None and not self._asked.get(acked):
+                if acked in BARRIER_COMMANDS:  # what follows is the command's consequence: all of it waits
+                    self._barrier = (acked, frame)
+                    break
                 self._held.setdefault(acked, []).append(frame)  # an answer waits for its question
                 continue
             if acked is not None:
@@ -92,7 +101,7 @@ class ReplaySource(mavutil.mavfile):
 
     def select(self, timeout: float) -> bool:
         """Move the clock on by ``timeout``, or to the next message if it comes sooner."""
-        nxt = self.frames[self._next][0] if self._next < len(self.frames) else float("inf")
+        nxt = self.frames[self._next][0] if self._next < len(self.frames) and self._barrier is None else float("inf")
         self.t_s = max(self.t_s, min(self.t_s + max(timeout, 0.0), nxt))
         return nxt <= self.t_s
 
@@ -101,7 +110,10 @@ class ReplaySource(mavutil.mavfile):
             self.sent.append((self.t_s, msg))
             if msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
                 held = self._held.get(msg.command)
-                if held:
+                if self._barrier is not None and self._barrier[0] == msg.command:
+                    self._pending += self._barrier[1]
+                    self._barrier = None
+                elif held:
                     self._pending += held.pop(0)
                 else:
                     self._asked[msg.command] = self._asked.get(msg.command, 0) + 1
