@@ -88,6 +88,11 @@ FAULTS = [
 
 def _mode_after(gcs, wait_s: float = 3.0) -> str:
     """The firmware's mode and armed state, read on the other GCS's link (SERIAL1 takes one client)."""
+
+    def closed():
+        raise OSError("the firmware closed the link")
+
+    gcs.handle_eof = gcs.handle_disconnect = closed  # pymavlink would print "EOF on TCP socket" and go on
     hb, armed = None, None
     t_end = time.monotonic() + wait_s
     while time.monotonic() < t_end:
