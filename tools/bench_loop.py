@@ -28,8 +28,9 @@ telemetry no other process on this computer delays.
 
 ``--json`` (no FILE or ``-``: stdout, the table then goes to stderr) writes one object per rate
 with rate_hz, achieved_rate_hz, period_p50_ms, period_p99_ms, jitter_p50_ms, jitter_p99_ms,
-overruns, cycles, latency_p50_ms, latency_p99_ms, failsafe, scheduler, sitl, realtime_priority,
-poll_us, sitl_pacing, sitl_cpu.
+overruns, cycles, latency_p50_ms, latency_p99_ms, cpu_per_cycle_us (the bridge process's CPU time from
+its first tick to the hand-back over the cycles: start-up excluded), failsafe, scheduler, sitl,
+realtime_priority, poll_us, sitl_pacing, sitl_cpu.
 """
 from __future__ import annotations
 
@@ -162,13 +163,13 @@ def main(argv=None) -> int:
     rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, a.realtime_priority, a.poll_us * 1e-6,
                   a.sitl_pacing, None if sitl_cpu < 0 else sitl_cpu) for r in a.rates]
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
-           f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8}  failsafe"
+           f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8} {'CPU us':>7}  failsafe"
     out = sys.stderr if a.json == "-" else sys.stdout
     print(head, file=out)
     for r in rows:
         print(f"{r['rate_hz']:9.0f} {r['achieved_rate_hz']:9.1f} {r['period_p50_ms']:9.3f} {r['period_p99_ms']:9.3f} "
               f"{r['jitter_p50_ms']:8.3f} {r['jitter_p99_ms']:8.3f} {r['overruns']:8d} {r['latency_p50_ms']:8.3f} "
-              f"{r['latency_p99_ms']:8.3f}  {r['failsafe']}", file=out)
+              f"{r['latency_p99_ms']:8.3f} {r['cpu_per_cycle_us']:7.0f}  {r['failsafe']}", file=out)
     if a.json == "-":
         print(json.dumps(rows, indent=2))
     elif a.json:

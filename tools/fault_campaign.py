@@ -83,6 +83,8 @@ FAULTS = [
           lambda c: _stream_10hz(c["gcs"])),
     Fault("reboot", "MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (forced) in flight", "link lost: nothing to send",
           lambda c: c["gcs"].mav.command_long_send(1, 1, 246, 0, 1, 0, 0, 0, 0, 20190226, 0)),
+    *(Fault(f"signal_{sig.name}", f"{sig.name} to the bridge", "the failsafe hand-back, exit 128 + signal",
+            lambda c, sig=sig: c["proc"].send_signal(sig)) for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)),
 ]
 
 

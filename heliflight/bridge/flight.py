@@ -325,6 +325,7 @@ class Bridge:
                  + (f"{f.target_mode} after {f.prestream_s:.1f} s" if f.prestream_s > 0 else f"switching to {f.target_mode}"))
         with collector_in_slack():
             sched.start()
+            cpu0 = time.process_time()
             while True:
                 try:
                     tick = sched.wait_next(s.pump)
@@ -340,6 +341,7 @@ class Bridge:
                     d = core.fail(f"link lost: {exc}", Cause.LINK_LOST)
                 if d is not None:
                     break
+            sched.stats.cpu_s = time.process_time() - cpu0
         return self._handback(d), sched.stats
 
     def verify_actuator_path(self) -> None:

@@ -27,9 +27,10 @@ class LoopStats:
     latencies_s: list[float] = field(default_factory=list)
     overruns: int = 0
     cycles: int = 0
+    cpu_s: float = math.nan  # the process's CPU time from the first tick to the hand-back (start-up excluded)
 
     def summary(self) -> dict:
-        """Achieved rate, period p50/p99 and jitter, overruns, latency p50/p99 (ms)."""
+        """Achieved rate, period p50/p99 and jitter, overruns, latency p50/p99 (ms), CPU per cycle (us)."""
         per = np.asarray(self.periods_s) * 1e3
         lat = np.asarray([v for v in self.latencies_s if math.isfinite(v)]) * 1e3
 
@@ -48,6 +49,7 @@ class LoopStats:
             "cycles": int(self.cycles),
             "latency_p50_ms": pct(lat, 50),
             "latency_p99_ms": pct(lat, 99),
+            "cpu_per_cycle_us": self.cpu_s / self.cycles * 1e6 if self.cycles else math.nan,
         }
 
 
