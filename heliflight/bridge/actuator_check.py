@@ -3,7 +3,7 @@
 While the firmware flies (GUIDED hover, before take-over) or on the ground armed with the interlock
 low: command one channel's current output plus a small offset for ~0.3 s through
 SET_ACTUATOR_CONTROL_TARGET, verify SERVO_OUTPUT_RAW follows within ``follow_cycles`` setpoint cycles
-plus one period of the SERVO_OUTPUT_RAW stream (the median measured during the check: the output is
+(at least ``MIN_FOLLOW_S``) plus one period of the SERVO_OUTPUT_RAW stream (the median measured during the check: the output is
 seen only when the stream next reports it), stop, and verify the firmware's mixer has the channel back within HFA_TIMEOUT_MS + a margin.
 
 Driven by small callables (``ActuatorOps``) so it runs over a live link or a test double; the delays
@@ -18,6 +18,10 @@ from dataclasses import dataclass
 from typing import Callable
 
 READY_TEXT = "heliflight_act: ready"
+# the follow is measured through the link both ways and the host's scheduling: below this a limit of
+# setpoint cycles (10 ms at 200 Hz) measures them, not the servo path (measured on our SITL under
+# load: 21 ms at 200 Hz; on the firmware alone: 8 ms)
+MIN_FOLLOW_S = 0.02
 PWM_MIN_US, PWM_MAX_US = 800, 2200  # the script's accepted range
 
 
@@ -104,7 +108,7 @@ def verify_actuator_path(ops: ActuatorOps, channel: int = 4, offset_us: int = 30
     follow = None if t_follow is None else t_follow - t_first_send
     gaps = sorted(b - a for a, b in zip(arrivals, arrivals[1:]))
     stream_s = gaps[len(gaps) // 2] if gaps else period  # the follow is seen through this stream: up to a period late
-    limit = follow_cycles * period + stream_s
+    limit = max(follow_cycles * period, MIN_FOLLOW_S) + stream_s
     if follow is None:
         return CheckResult(False, f"SERVO_OUTPUT_RAW did not follow: channel {channel} stayed near {base} us while "
                                   f"{target} us was commanded for {hold_s:g} s (script not receiving "
@@ -125,8 +129,8 @@ def verify_actuator_path(ops: ActuatorOps, channel: int = 4, offset_us: int = 30
                release_delay_s=release, samples_held=held)
     if follow > limit:
         return CheckResult(False, f"SERVO_OUTPUT_RAW followed too late: {follow * 1e3:.0f} ms > {follow_cycles} "
-                                  f"cycles at {rate_hz:g} Hz + one SERVO_OUTPUT_RAW period "
-                                  f"({stream_s * 1e3:.0f} ms) = {limit * 1e3:.0f} ms", **res)
+                                  f"cycles at {rate_hz:g} Hz (at least {MIN_FOLLOW_S * 1e3:.0f} ms) + one "
+                                  f"SERVO_OUTPUT_RAW period ({stream_s * 1e3:.0f} ms) = {limit * 1e3:.0f} ms", **res)
     if release is None:
         return CheckResult(False, f"the autopilot's mixer did not take channel {channel} back within "
                                   f"{timeout_ms:g} ms + {margin_s * 1e3:.0f} ms after the stream stopped "
