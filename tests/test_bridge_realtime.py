@@ -59,9 +59,18 @@ def runs(tmp_path_factory):
     # a host stall (2 shared cores) can starve a run of telemetry for > 100 ms: the failsafe is then
     # right, but says nothing about the law; such a run is repeated once, alone (staleness itself is
     # tested in test_bridge_failsafe.py)
-    stalled = [k for k, v in out.items() if v[0]["failsafe"] and any(w in v[0]["failsafe"] for w in ("stale", "heartbeat", "stalled"))]
-    for key in stalled:
-        print(f"repeating {key} after a host stall: {out[key][0]['failsafe']}")
+    # so is a failsafe of a run whose own loop could not keep its period (p99 over twice the period:
+    # the other test worker's CPU-bound tests took the cores; measured 30.7 ms at 100 Hz, quiet 11-14 ms)
+    def starved(key, m) -> bool:
+        fs = m["failsafe"]
+        if not fs:
+            return False
+        return (any(w in fs for w in ("stale", "heartbeat", "stalled"))
+                or m["loop"]["period_p99_ms"] > 2.0 * 1e3 / key[1])
+
+    for key in [k for k, v in out.items() if starved(k, v[0])]:
+        print(f"repeating {key} after a host stall: {out[key][0]['failsafe']}, period p99 "
+              f"{out[key][0]['loop']['period_p99_ms']:.1f} ms")
         run_batch([key])
     return out
 
