@@ -108,8 +108,8 @@ def test_fly_command_end_to_end(tmp_path, capsys):
     with Simulator(PROFILE, scenario="hover", start="air", noise="none", latency_s=0.0) as sim:
         rc = main(["fly", "--profile", "xcell60_wang2019", "--connect", f"tcp:127.0.0.1:{sim.tcp_port}",
                    "--mission", "hover", "--duration", "2", "--output", "actuators", "--record", str(rec)])
-    out = capsys.readouterr().out
-    assert rc == 0 and "outcome: complete" in out and "fallback LAND confirmed" in out
+    cap = capsys.readouterr()
+    assert rc == 0 and "outcome: complete" in cap.out and "fallback LAND confirmed" in cap.out, cap.out + cap.err
     assert read_record(rec).complete
 
 

@@ -132,23 +132,41 @@ def baud_problem(baud: int | None, rate_hz: float) -> str | None:
             f"921600) and --connect DEVICE,921600, or lower --rate")
 
 
-def verify_rates(s: Session, cfg, rate_hz: float) -> None:
+RATE_CHECK_WINDOWS = 2  # a window short of the rate is measured again: one host stall is not a slow link
+
+
+def _measure_rates(s: Session, window_s: float) -> dict[str, float]:
+    """Messages per second of the two loop streams over ``window_s``, on the autopilot's own
+    timestamps (time_boot_ms): what the autopilot sent and the link carried."""
     for n in ("Attitude", "LocalPosition"):
         s.counts[n] = []
-    t_end = s.clock() + cfg.rate_check_s
-    s.wait("telemetry for the rate check", lambda: s.clock() >= t_end, cfg.rate_check_s + 1.0)
-    for n, label in (("Attitude", "ATTITUDE"), ("LocalPosition", "LOCAL_POSITION_NED")):
+    t_end = s.clock() + window_s
+    s.wait("telemetry for the rate check", lambda: s.clock() >= t_end, window_s + 1.0)
+    out = {}
+    for n in ("Attitude", "LocalPosition"):
         ts = s.counts[n]
-        achieved = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 and ts[-1] > ts[0] else 0.0
-        if achieved < 0.8 * rate_hz:
+        out[n] = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 and ts[-1] > ts[0] else 0.0
+    return out
+
+
+def verify_rates(s: Session, cfg, rate_hz: float) -> None:
+    for attempt in range(RATE_CHECK_WINDOWS):
+        achieved = _measure_rates(s, cfg.rate_check_s)
+        if min(achieved.values()) >= 0.8 * rate_hz:
+            break
+        if attempt + 1 < RATE_CHECK_WINDOWS:
+            s.log("telemetry short of the rate in one window (" + ", ".join(f"{v:.1f} Hz" for v in achieved.values())
+                  + "): measuring again")
+    for n, label in (("Attitude", "ATTITUDE"), ("LocalPosition", "LOCAL_POSITION_NED")):
+        if achieved[n] < 0.8 * rate_hz:
             baud = serial_baud(cfg)
-            raise BridgeError(f"{label} arrives at {achieved:.1f} Hz, requested {rate_hz:g} Hz (need >= 80 %): "
+            raise BridgeError(f"{label} arrives at {achieved[n]:.1f} Hz, requested {rate_hz:g} Hz (need >= 80 %): "
                               + (f"on {cfg.connect} at {baud} baud the link may be too slow (SERIALn_BAUD), "
                                  if baud else "link too slow, ")
                               + "the autopilot ignores SET_MESSAGE_INTERVAL, or another ground station "
                               "keeps resetting the stream rates (REQUEST_DATA_STREAM; MAVProxy: --streamrate -1); "
                               "lower --rate")
-        s.log(f"{label}: {achieved:.1f} Hz (requested {rate_hz:g} Hz)")
+        s.log(f"{label}: {achieved[n]:.1f} Hz (requested {rate_hz:g} Hz)")
 
 
 def check_virtual_rc(s: Session, cfg, ap: Autopilot, params: dict[str, float | None]) -> None:
