@@ -80,3 +80,61 @@ def test_firmware_flies_the_xcell_on_our_physics_after_refusing_a_wrong_profile(
         if phys is not None and phys.poll() is None:
             phys.kill()
         fw.stop()
+
+
+PIPELINE_AIRFRAME = "trex250_ppc"
+
+
+def _rms_3d(rec) -> float:
+    a = heliflight("analyze", str(rec), timeout_s=120)
+    rms = [float(re.search(rf"RMS error {ax} \[m\]\s*\|\s*([0-9.]+)", a.stdout).group(1)) for ax in "xyz"]
+    return sum(v * v for v in rms) ** 0.5
+
+
+def test_owner_pipeline_flies_the_trex_on_our_physics_with_nothing_tuned(tmp_path):
+    """docs/own_helicopter.md on one cold boot of the firmware flying our T-REX 250: the generated
+    parameter file, the first-flight profile predicted from the model and the firmware's own
+    parameters, the identification flight with the law in rates output, `identify` on its record, and
+    a hover with the identified profile. Each step's output is the next one's input, unedited."""
+    from firmware import FIRMWARE_DIR
+
+    parm, first, ident = tmp_path / "trex.parm", tmp_path / "first.yaml", tmp_path / "ident.yaml"
+    r = heliflight("setup", "--profile", PIPELINE_AIRFRAME, "--write-parm", str(parm), timeout_s=60)
+    assert r.returncode == 0, r.stderr
+    r = heliflight("identify", "--predict", "--base", PIPELINE_AIRFRAME, "--autopilot-params",
+                   str(FIRMWARE_DIR / "copter-heli.parm"), "--autopilot-params", str(parm), "--out", str(first),
+                   timeout_s=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    # --speedup 2: the bridge's 100 Hz loop then runs at 200 Hz of wall clock, which a busy 2-core
+    # host keeps (at 4 it fell to 58 Hz of simulated time beside the other tests and the T-REX tripped
+    # the tilt failsafe in its identification flight)
+    fw = start_firmware(tmp_path, JSON_SITL_OVERLAY, parm_files=(parm,), model="json:127.0.0.1", args=("--speedup", "2"))
+    phys = None
+    try:
+        plog = tmp_path / "physics.log"
+        phys = _physics(fw, PIPELINE_AIRFRAME, plog)
+        wait_for_text(plog, "mixing parameters match", 60, phys)
+
+        def fly(profile, rec, *mission: str) -> str:
+            r = heliflight("setup", "--connect", fw.conn(), "--profile", str(profile), "--output", "rates", "--apply",
+                           "--yes", timeout_s=180)
+            assert r.returncode == 0, r.stdout + r.stderr
+            r = heliflight("fly", "--profile", str(profile), "--connect", fw.conn(), *mission, "--output", "rates",
+                           "--arm", "--takeoff-alt", "5", "--virtual-rc", "--record", str(rec), timeout_s=400)
+            out = r.stdout + r.stderr
+            assert r.returncode == 0 and "outcome: complete; fallback LAND confirmed" in out, out[-4000:] + "\n" + fw.tail()
+            return out
+
+        fly(first, tmp_path / "identify.hfr", "--mission", "identify", "--controller", "rateloop")
+        r = heliflight("identify", str(tmp_path / "identify.hfr"), "--base", str(first), "--out", str(ident),
+                       timeout_s=300)
+        assert r.returncode == 0, r.stdout + r.stderr
+        for axis in ("roll  rate loop:", "pitch rate loop:", "yaw   rate loop:", "heave:"):  # every axis from this flight
+            assert axis in r.stdout, r.stdout
+        fly(ident, tmp_path / "hover.hfr", "--mission", "hover", "--duration", "20")
+        # measured 0.015-0.017 m over 60 s (docs/own_helicopter.md); the issue's bound for a calm hover
+        assert _rms_3d(tmp_path / "hover.hfr") <= 0.03
+    finally:
+        if phys is not None and phys.poll() is None:
+            phys.kill()
+        fw.stop()

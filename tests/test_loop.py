@@ -242,3 +242,33 @@ def test_poll_window_sleeps_until_poll_s_before_the_sample_due_then_polls_to_the
             assert now >= last + T - poll - 1e-12
     with pytest.raises(ValueError):
         TelemetryDrivenScheduler(400.0, tel.sample_time, clk, poll_s=-1.0)
+
+
+class SpedUpTelemetry(FakeTelemetry):
+    """A SITL at SIM_SPEEDUP 4: stamped on its own clock, four times the wall's."""
+
+    def sample_time(self):
+        return 4.0 * self.newest
+
+
+@pytest.mark.parametrize("work_s, rate_autopilot_hz", [(0.0002, 100.0), (0.006, 1.0 / (4 * 0.006))])
+def test_the_rate_in_the_autopilots_clock_shows_a_host_behind_a_sped_up_sitl(work_s, rate_autopilot_hz):
+    """200 Hz of stamps (1.25 ms apart on the wall), a 100 Hz loop: with a short cycle every other
+    sample is taken (100 Hz of the autopilot's clock); a 6 ms cycle cannot keep the wall's 2.5 ms
+    period, and the law runs at 42 Hz of the autopilot's time, which fly says."""
+    from heliflight.bridge.loop import TelemetryDrivenScheduler
+    from heliflight.commands.fly import loop_behind_autopilot
+
+    clk = FakeClock(0.0)
+    tel = SpedUpTelemetry(clk, [0.0003 + k * 0.00125 for k in range(2000)])
+    s = TelemetryDrivenScheduler(100.0, tel.sample_time, clk)
+    s.start()
+    while clk.t < 2.0:
+        s.wait_next(tel.service)
+        clk.t += work_s
+    loop = s.stats.summary()
+    assert loop["rate_autopilot_clock_hz"] == pytest.approx(rate_autopilot_hz, rel=0.05)
+    why = loop_behind_autopilot(loop)
+    assert (why is None) == (rate_autopilot_hz > 80.0)
+    if why:
+        assert "41.7 Hz of the autopilot's clock, not 100 Hz" in why and "--speedup" in why

@@ -340,3 +340,36 @@ def test_take_over_starts_the_observers_at_the_trim(law):
     d = trim_disturbance(est.euler_rad, 9.81)
     assert d[3] == pytest.approx(-9.81 * math.tan(roll), rel=1e-9)  # d4 (NED y): the wind's push
     assert np.count_nonzero(d) == 1
+
+
+def test_predictor_hands_the_law_the_smoothed_reference_one_horizon_ahead():
+    """With the Smith predictor the law is handed the smoothed reference T ahead: the smoother's
+    own output T later (not a Taylor series of it, whose 4th-derivative term asked 1.7 g of climb
+    at the figure eight's take-over on the firmware). The climb's 1.2 m/s step at 0 s, the vertical
+    smoother at 17 rad/s as `identify` derives it for a 30 ms heave delay."""
+    from heliflight.bridge.missions import make_mission
+
+    mission = make_mission("figure8", (0.0, 0.0, -5.0), 0.0)
+    delay = 0.04
+    steps = {"none": 0.0005, "smith": 0.005}  # the smoother's own output on a fine step, the law's cycle
+    seen: dict[str, list] = {"none": [], "smith": []}
+    for predict, dt in steps.items():
+        class Keep(Seen):
+            def update(self, est, ref, dt_s, _out=seen[predict]):
+                _out.append(ref)
+                return super().update(est, ref, dt_s)
+
+        rl = RateLoopController(Keep(-G), [1.0, 1.0, 1.0], [20.0, 20.0, 12.0], [0.45, 0.45, 0.45],
+                                [delay, delay, delay], predict=predict, ref_smooth_rad_s=3.4, ref_smooth_z_rad_s=17.45)
+        for k in range(int(1.5 / dt)):
+            t = k * dt
+            est = StateEstimate(t, np.array([0.0, 0.0, -5.0]), np.zeros(3), np.zeros(3), np.zeros(3))
+            rl.update(est, mission.trajectory(t), dt)
+    ratio, n = int(round(steps["smith"] / steps["none"])), int(round(delay / steps["none"]))
+    ahead = np.array([r.pos_ned_m[:, 2] for r in seen["smith"]])[: -(n // ratio + 1)]  # z: position .. snap
+    later = np.array([r.pos_ned_m[:, 2] for r in seen["none"][n::ratio]])[: len(ahead)]
+    assert np.abs(ahead[:, 0] - later[:, 0]).max() < 5e-3  # m (the law's 5 ms integration of the smoother: 4 mm)
+    assert np.abs(ahead[:, 1] - later[:, 1]).max() < 0.04  # m/s
+    peak = np.abs(later[:, 2]).max()
+    assert np.abs(ahead[:, 2] - later[:, 2]).max() < 0.1 * peak
+    assert np.abs(ahead[:, 2]).max() < 1.1 * peak  # the take-over asks no more than the smoothed climb

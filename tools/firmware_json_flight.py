@@ -105,11 +105,15 @@ def fly(a, work: Path) -> dict:
                "--takeoff-alt", "5", "--virtual-rc", "--record", str(rec)]
         cmd += ["--duration", str(a.duration)] if a.duration else []
         cmd += ["--controller", a.controller] if a.controller else []
+        cmd += ["--json", str(work / "fly.json")]
         r = _hf(*cmd, timeout_s=900, log=work / "fly.log")
         out = r.stdout + r.stderr
         res = {"airframe": a.airframe, "profile": profile, "mission": a.mission, "output": a.output,
                "controller": a.controller, "wind_m_s": a.wind_m_s, "fly_rc": r.returncode,
                "outcome": (re.findall(r"^outcome: (.*)$", out, re.M) or [out.strip().splitlines()[-1] if out.strip() else ""])[-1]}
+        if (work / "fly.json").exists():  # the law's rate in the firmware's clock (at --speedup the host may lag)
+            loop = json.loads((work / "fly.json").read_text()).get("loop") or {}
+            res["loop_rate_autopilot_clock_hz"] = loop.get("rate_autopilot_clock_hz")
         if rec.exists():
             m = work / "metrics.json"
             _hf("analyze", str(rec), "--json", str(m), timeout_s=300)
@@ -137,7 +141,8 @@ def main() -> int:
     ap.add_argument("--wind-m-s", type=float, default=0.0)
     ap.add_argument("--wind-from-deg", type=float, default=90.0)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--speedup", type=float, default=4.0)
+    ap.add_argument("--speedup", type=float, default=1.0,
+                    help="the firmware's SIM_SPEEDUP (default 1: the law at its rate; at 4 this 2-core host kept it at 25-45 Hz)")
     ap.add_argument("--instance", type=int, default=30)
     ap.add_argument("--param", action="append", default=[], metavar="'NAME VALUE'",
                     help="more SITL parameters for the boot (repeatable)")

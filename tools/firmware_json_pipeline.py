@@ -47,7 +47,8 @@ def main() -> int:
     ap.add_argument("--wind-from-deg", type=float, default=90.0)
     ap.add_argument("--mass-kg", type=float, default=None, help="given to identify (default: the profile's)")
     ap.add_argument("--instance", type=int, default=30)
-    ap.add_argument("--speedup", type=float, default=4.0)
+    ap.add_argument("--speedup", type=float, default=1.0,
+                    help="the firmware's SIM_SPEEDUP (default 1: the law at its rate; at 4 this 2-core host kept it at 25-45 Hz)")
     ap.add_argument("--out", default=None, metavar="DIR")
     ap.add_argument("--json", default=None, metavar="F")
     a = ap.parse_args()
@@ -77,7 +78,7 @@ def main() -> int:
         d.update(kw)
         (out / name).mkdir(parents=True, exist_ok=True)
         res = fly(SimpleNamespace(**d), (out / name).resolve())
-        print(json.dumps({name: {k: res.get(k) for k in ("outcome", "metrics")}}), flush=True)
+        print(json.dumps({name: {k: res.get(k) for k in ("outcome", "metrics", "loop_rate_autopilot_clock_hz")}}), flush=True)
         if res["fly_rc"] != 0:
             raise RuntimeError(f"{name}: {res['outcome']}")
         return res

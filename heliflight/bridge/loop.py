@@ -28,6 +28,10 @@ class LoopStats:
     overruns: int = 0
     cycles: int = 0
     cpu_s: float = math.nan  # the process's CPU time from the first tick to the hand-back (start-up excluded)
+    # the samples' own stamps (the autopilot's clock) at the first and the last tick: the rate the
+    # law ran at in the autopilot's time, which a SITL at SIM_SPEEDUP > 1 runs faster than the wall's
+    first_sample_s: float = math.nan
+    last_sample_s: float = math.nan
 
     def summary(self) -> dict:
         """Achieved rate, period p50/p99 and jitter, overruns, latency p50/p99 (ms), CPU per cycle (us)."""
@@ -50,7 +54,19 @@ class LoopStats:
             "latency_p50_ms": pct(lat, 50),
             "latency_p99_ms": pct(lat, 99),
             "cpu_per_cycle_us": self.cpu_s / self.cycles * 1e6 if self.cycles else math.nan,
+            "rate_autopilot_clock_hz": self.rate_autopilot_clock_hz(),
         }
+
+    def rate_autopilot_clock_hz(self) -> float:
+        """Ticks per second of the samples' own clock (NaN without two stamped ticks)."""
+        span = self.last_sample_s - self.first_sample_s
+        return (self.cycles - 1) / span if self.cycles > 1 and span > 0 else math.nan
+
+    def sample_used(self, stamp_s: float) -> None:
+        if stamp_s == stamp_s:
+            if self.first_sample_s != self.first_sample_s:
+                self.first_sample_s = stamp_s
+            self.last_sample_s = stamp_s
 
 
 class FixedRateScheduler:
@@ -219,6 +235,7 @@ class TelemetryDrivenScheduler:
             now = self.clock()
         if last is not None:
             self.stats.periods_s.append(now - last)
+        self.stats.sample_used(self._used)
         self.gap_s = now - last if last is not None else 0.0
         self._last_tick = now
         self.stats.cycles += 1

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 
@@ -185,11 +186,26 @@ def run(args) -> int:
     if loop:
         print(f"loop: {loop['achieved_rate_hz']:.1f} Hz, period p50 {loop['period_p50_ms']:.2f} ms p99 "
               f"{loop['period_p99_ms']:.2f} ms, overruns {loop['overruns']}, latency p99 {loop['latency_p99_ms']:.2f} ms")
+        slow = loop_behind_autopilot(loop)
+        if slow:
+            print(f"heliflight fly: warning: {slow}", file=sys.stderr)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"outcome": res.action, "cause": res.cause.name.lower() if res.cause else None,
                        "failsafe": res.failsafe, "loop": loop}, fh, indent=2)
     return 0 if res.completed else 1
+
+
+def loop_behind_autopilot(loop: dict) -> str | None:
+    """Why the law ran slower than asked in the autopilot's own time (None: it did not). On hardware
+    that clock is the wall's and the overruns say it; a SITL at SIM_SPEEDUP > 1 needs the bridge's loop
+    that many times faster on the wall, and a host that cannot keep it flies the law at a lower rate."""
+    rate = loop.get("rate_autopilot_clock_hz", math.nan)
+    if not rate < 0.8 * loop["rate_hz"]:
+        return None
+    return (f"the law ran at {rate:.1f} Hz of the autopilot's clock, not {loop['rate_hz']:g} Hz (the loop kept "
+            f"{loop['achieved_rate_hz']:.1f} Hz of the wall's): a SITL sped up beyond what this host keeps "
+            "(lower --speedup) or a loop this machine cannot hold (lower --rate)")
 
 
 def rate_loop_check(profile, controller: str, output: str) -> str | None:

@@ -17,8 +17,8 @@ the law sends and sees of the rate loop, 3-6 on the state and reference it is ha
 2. Smith predictor for the delay (Smith 1957; Astrom & Hagglund, *Advanced PID Control*, sec. 7.5):
    the model of 1. runs without delay on the law's commands (y0); the law is handed the state
    predicted T ahead: body rates Omega + y0(t) - y0(t - T), attitude + H(Theta) int_{t-T}^{t} y0
-   (the rotation already commanded but not yet seen), velocity and position advanced over T with
-   the last thrust direction. The law's observers then see no input-to-output lag, so they do not
+   (the rotation already commanded but not yet seen), velocity and position advanced over T by
+   the thrust commands of the last T, each over its own cycle (``_thrust_effect``). The law's observers then see no input-to-output lag, so they do not
    read it as a disturbance (the GPIO's d-hat-dot terms in p*, q* are what diverged).
 3. Bias-free velocity (complementary filter, e.g. Higgins 1975): the law's velocity is the
    telemetry's with its low-frequency disagreement with the position's derivative removed,
@@ -30,8 +30,9 @@ the law sends and sees of the rate loop, 3-6 on the state and reference it is ha
    (``acc_bias_tau_s``) of its disagreement with the measured acceleration added; in hover the tail
    rotor's side force (the firmware hovers at 3.3 deg roll) is not in it and read as 0.046 m/s of
    predicted lateral velocity.
-5. The reference advanced by the same horizon T (Taylor series on its derivatives 0..4), to go
-   with the state predicted T ahead (otherwise a lag of T on every moving reference).
+5. The reference advanced by the same horizon T, to go with the state predicted T ahead
+   (otherwise a lag of T on every moving reference): with the smoother of 6., the smoother run on
+   over T; without it, the Taylor series on the reference's derivatives 0..4.
 6. A limit of the law's rate command (``rate_max_rad_s``), applied before 1. and 2. so the model
    integrates what is sent, an optional slope limit (``accel_max_rad_s2``), and a reference
    smoother (``ref_smooth_rad_s``): a 4th-order filter with full feed-forward whose error decays
@@ -159,6 +160,39 @@ class _Axis:
     model_x: np.ndarray
 
 
+def _taylor_shift(d: np.ndarray, tau) -> np.ndarray:
+    """Derivatives 0..m-1 per row of ``d`` (axes x derivatives) moved ``tau`` ahead (per axis) on
+    their Taylor series: out_k = sum_{j >= k} d_j tau^(j-k) / (j-k)!."""
+    tau = np.broadcast_to(np.asarray(tau, float), d.shape[:1])
+    out = np.array(d, float, copy=True)
+    m = d.shape[1]
+    for k in range(m):
+        acc, f = np.zeros(d.shape[0]), np.ones(d.shape[0])
+        for j in range(k, m):
+            acc = acc + d[:, j] * f
+            f = f * tau / (j - k + 1)
+        out[:, k] = acc
+    return out
+
+
+def _smoother_transition(a: float, tau_s: float) -> np.ndarray:
+    """expm(M tau) of the smoother's chain x0..x3 (x3' = r4 + sum_k c_k (r_k - x_k), c from (s + a)^4)
+    driven by a reference on its Taylor series r0..r4 (r_k' = r_k+1, r4 constant): 9 x 9."""
+    from scipy.linalg import expm
+
+    c = (a ** 4, 4 * a ** 3, 6 * a * a, 4 * a)
+    m = np.zeros((9, 9))
+    for k in range(3):
+        m[k, k + 1] = 1.0
+        m[4 + k, 5 + k] = 1.0
+    m[7, 8] = 1.0
+    m[3, 8] = 1.0
+    for k in range(4):
+        m[3, k] -= c[k]
+        m[3, 4 + k] += c[k]
+    return expm(m * tau_s)
+
+
 class RateLoopController:
     """Wraps a rates-output law with the damping prefilter and Smith predictor described above."""
 
@@ -226,6 +260,7 @@ class RateLoopController:
         self.inner.reset()
         self.axes = [_Axis(np.zeros(2), np.zeros(2)) for _ in range(3)]
         self._hist: list[tuple[float, np.ndarray]] = []  # (t_s, delay-free model output y0)
+        self._thrust_hist: list[tuple[float, float]] = []  # (t_s, thrust command m/s^2) of the cycles sent
         self._t_prev: float | None = None
         self._thrust = -self.g
         self._started = False
@@ -236,6 +271,8 @@ class RateLoopController:
         self._v_prev: tuple[float, np.ndarray] | None = None
         self._ref_x: np.ndarray | None = None  # smoothed reference: 4 derivatives x 4 axes (n, e, d, yaw)
         self._ref_t: float | None = None
+        self._ahead_key: tuple | None = None  # horizon of the cached transition matrices (_smoother_ahead)
+        self._ahead = np.zeros((4, 9, 9))
         self._inner_u: np.ndarray | None = None
 
     def set_measurement_delay(self, delay_s: float) -> None:
@@ -282,6 +319,36 @@ class RateLoopController:
         """Specific force of the last thrust command in NED plus gravity (the prediction's model)."""
         return np.array([0.0, 0.0, self.g]) + rotation_body_to_ned(*euler_rad) @ np.array([0.0, 0.0, self._thrust])
 
+    def _thrust_effect(self, euler_rad: np.ndarray, t: float, horizon_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity and position the thrust commands of the last ``horizon_s`` add before the
+        telemetry shows them: int a ds and int a (t - s) ds over [t - T, t], each command held
+        from its cycle to the next (a = the model of ``_acc_model_ned`` + its bias). The newest
+        command counts for its one cycle, not for the whole horizon: held over T, its weight in
+        the predicted velocity makes the heave loop's gain per cycle (k_w + DO) T, above 1 for the
+        VARIO (17.5 + 8.7 1/s, T 45 ms), which then alternated cycle by cycle (on the firmware)."""
+        rot = rotation_body_to_ned(*euler_rad)
+        start = t - horizon_s
+
+        def acc(thrust: float) -> np.ndarray:
+            return np.array([0.0, 0.0, self.g]) + rot @ np.array([0.0, 0.0, thrust]) + self.acc_bias_ned_m_s2
+
+        dv, dp = np.zeros(3), np.zeros(3)
+        t_end = t
+        for t_j, thrust in reversed(self._thrust_hist):
+            s0 = max(t_j, start)
+            if t_end > s0:
+                a = acc(thrust)
+                dv += a * (t_end - s0)
+                dp += a * ((t - s0) ** 2 - (t - t_end) ** 2) / 2.0
+            t_end = min(t_end, t_j)
+            if t_j <= start:
+                break
+        if t_end > start:  # before the first command: the thrust the wrapper started with
+            a = acc(self._thrust_hist[0][1] if self._thrust_hist else self._thrust)
+            dv += a * (t_end - start)
+            dp += a * ((t - start) ** 2 - (t - t_end) ** 2) / 2.0
+        return dv, dp
+
     def _debiased(self, est: StateEstimate) -> StateEstimate:
         """Velocity without its low-frequency disagreement with the position (3. above); the
         acceleration model's bias updated from the measured velocity's change."""
@@ -327,66 +394,91 @@ class RateLoopController:
         H = np.array([[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / math.cos(th_), cf / math.cos(th_)]])
         euler = est.euler_rad + H @ d_body
         T = float(np.mean(horizon[:2]))
-        acc_ned = self._acc_model_ned(est.euler_rad) + self.acc_bias_ned_m_s2
-        vel = est.vel_ned_m_s + acc_ned * T
-        pos = est.pos_ned_m + est.vel_ned_m_s * T + 0.5 * acc_ned * T * T
+        dv, dp = self._thrust_effect(est.euler_rad, t, T)
+        vel = est.vel_ned_m_s + dv
+        pos = est.pos_ned_m + est.vel_ned_m_s * T + dp
         return replace(est, pos_ned_m=pos, vel_ned_m_s=vel, euler_rad=euler,
                        rates_frd_rad_s=est.rates_frd_rad_s + d_rates)
 
-    def _smoothed(self, est: StateEstimate, ref: Reference) -> Reference:
+    def _smoothed(self, est: StateEstimate, ref: Reference, horizon_s: np.ndarray | None = None) -> Reference:
         """The reference through x = r + sum_k c_k (r^(k) - x^(k)), c from (s + a)^4: the
         error r - x decays without overshoot (a = ``ref_smooth_rad_s``; the vertical axis at
         ``ref_smooth_z_rad_s``, the heave loop's own), and a jump in a derivative
         of r (the figure eight's lateral velocity step at 7 s, the climb's at 0 s) becomes a smooth
-        catch-up instead of a rate-command spike. Starts at the vehicle's position, velocity, yaw."""
+        catch-up instead of a rate-command spike. Starts at the vehicle's position, velocity, yaw.
+
+        ``horizon_s`` (per axis n, e, d, yaw): the smoothed reference that far ahead, the smoother
+        run on over it with the reference on its Taylor series (5. above). Not a Taylor series of
+        the smoothed reference: its 4th derivative is the filter's input, which a velocity step
+        makes jump by 4 a^3 dV (25000 m/s^4 for the climb's 1.2 m/s at a = 17 rad/s); its term
+        x^(4) T^2 / 2 alone asked 1.7 g of climb at the take-over (measured on the firmware)."""
         r = np.vstack([ref.pos_ned_m.T, ref.yaw_rad[None, :]])  # (4 axes, 5 derivatives)
         if self._ref_x is None:
             self._ref_x = np.zeros((4, 4))
             self._ref_x[:3, 0], self._ref_x[:3, 1] = est.pos_ned_m, est.vel_ned_m_s
             self._ref_x[3, 0] = r[3, 0] - _wrap(r[3, 0] - est.euler_rad[2])
             self._ref_t = ref.t_s
-        a = self._smooth_a
-        c = np.column_stack([a ** 4, 4 * a ** 3, 6 * a * a, 4 * a])  # per axis (x, y, z, yaw)
         h_total = min(max(ref.t_s - self._ref_t, 0.0), 0.1)
         self._ref_t = ref.t_s
-        n = max(1, int(math.ceil(h_total * float(a.max()) / 0.05)))
+        self._smoother_run(self._ref_x, r, np.full(4, h_total))
         x = self._ref_x
-        for _ in range(n):  # semi-implicit Euler, a h <= 0.05
-            h = h_total / n
-            e = r[:, :4] - x
-            e[3, 0] = _wrap(e[3, 0])
-            x4 = r[:, 4] + (e * c).sum(axis=1)
+        if horizon_s is not None:
+            x, r = self._smoother_ahead(x, r, np.asarray(horizon_s, float))
+        out = np.hstack([x, self._smoother_input(x, r)[:, None]])
+        return replace(ref, pos_ned_m=out[:3].T.copy(), yaw_rad=out[3].copy())
+
+    def _smoother_input(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """The chain's 4th derivative r^(4) + sum_k c_k (r^(k) - x^(k)) per axis, c from (s + a)^4."""
+        a = self._smooth_a
+        c = np.column_stack([a ** 4, 4 * a ** 3, 6 * a * a, 4 * a])
+        e = r[:, :4] - x
+        e[3, 0] = _wrap(e[3, 0])
+        return r[:, 4] + (e * c).sum(axis=1)
+
+    def _smoother_run(self, x: np.ndarray, r: np.ndarray, span_s: np.ndarray) -> None:
+        """Integrate the smoother's chain ``x`` in place over ``span_s`` (per axis) with the
+        reference held at ``r`` (semi-implicit Euler, a h <= 0.05)."""
+        n = max(1, int(math.ceil(float(np.max(span_s * self._smooth_a)) / 0.05)))
+        h = span_s / n
+        for _ in range(n):
+            x4 = self._smoother_input(x, r)
             x[:, 3] += h * x4
             x[:, 2] += h * x[:, 3]
             x[:, 1] += h * x[:, 2]
             x[:, 0] += h * x[:, 1]
-        e = r[:, :4] - x
-        e[3, 0] = _wrap(e[3, 0])
-        out = np.hstack([x, (r[:, 4] + (e * c).sum(axis=1))[:, None]])
-        return replace(ref, pos_ned_m=out[:3].T.copy(), yaw_rad=out[3].copy())
+
+    def _smoother_ahead(self, x: np.ndarray, r: np.ndarray, tau_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The smoother's chain and the reference ``tau_s`` ahead (per axis), exactly: the chain and
+        the reference's Taylor series are one linear system z' = M z (z = x0..x3, r0..r4), so
+        z(t + tau) = expm(M tau) z(t) (computed once per horizon)."""
+        key = tuple(np.round(tau_s, 6))
+        if self._ahead_key != key:
+            self._ahead = np.stack([_smoother_transition(float(a), float(t)) for a, t in zip(self._smooth_a, tau_s)])
+            self._ahead_key = key
+        rr = np.array(r, float, copy=True)
+        rr[3, 0] = x[3, 0] + _wrap(rr[3, 0] - x[3, 0])  # yaw: the reference on the chain's side of +-pi
+        z = np.einsum("aij,aj->ai", self._ahead, np.hstack([x, rr]))
+        return z[:, :4], z[:, 4:]
+
+    def _horizon_s(self) -> tuple[float, float]:
+        """The prediction horizon (delay + measurement delay): roll/pitch mean, yaw."""
+        horizon = self.delay_s + self.measurement_delay_s
+        return float(np.mean(horizon[:2])), float(horizon[2])
 
     def _advanced(self, ref: Reference) -> Reference:
         """The reference T ahead (Taylor series on its derivatives 0..4), to go with the state
         predicted T ahead: otherwise the law steers the state at t + T to the reference at t, a
         lag of T on every moving reference (measured: 5-8 cm on the figure eight's 1 m/s)."""
-        horizon = self.delay_s + self.measurement_delay_s
-        T, Ty = float(np.mean(horizon[:2])), float(horizon[2])
-        def shift(d, tau):
-            out = np.array(d, float, copy=True)
-            for k in range(len(d)):
-                acc, f = 0.0, 1.0
-                for j in range(k, len(d)):
-                    acc = acc + d[j] * f
-                    f *= tau / (j - k + 1)
-                out[k] = acc
-            return out
-        return replace(ref, pos_ned_m=shift(ref.pos_ned_m, T), yaw_rad=shift(ref.yaw_rad, Ty))
+        T, Ty = self._horizon_s()
+        r = _taylor_shift(np.vstack([ref.pos_ned_m.T, ref.yaw_rad[None, :]]), np.array([T, T, T, Ty]))
+        return replace(ref, pos_ned_m=r[:3].T.copy(), yaw_rad=r[3].copy())
 
     def update(self, est: StateEstimate, ref: Reference, dt_s: float) -> ControlCommand:
         est = self._debiased(est)
-        if self.ref_smooth > 0.0:
-            ref = self._smoothed(est, ref)
-        if self.predict == "smith":
+        if self.ref_smooth > 0.0:  # smoothed, and advanced by the smoother itself (see _smoothed)
+            T, Ty = self._horizon_s()
+            ref = self._smoothed(est, ref, np.array([T, T, T, Ty]) if self.predict == "smith" else None)
+        elif self.predict == "smith":
             ref = self._advanced(ref)
         # predicted from the first step on (empty history: no rotation in flight yet), so the law's
         # measurement does not jump by v T at its second step (a step an ESO differentiates)
@@ -426,6 +518,9 @@ class RateLoopController:
             self._hist.pop(0)
         if math.isfinite(cmd.thrust_per_mass_m_s2):
             self._thrust = float(cmd.thrust_per_mass_m_s2)
+        self._thrust_hist.append((est.t_s, self._thrust))
+        while len(self._thrust_hist) > 2 and self._thrust_hist[1][0] < keep:
+            self._thrust_hist.pop(0)
         if self.servo_k is None:
             return replace(cmd, rates_sp_frd_rad_s=sent)
         self._inner_u = np.array(cmd.u_rad, float)
