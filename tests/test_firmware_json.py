@@ -105,10 +105,9 @@ def test_owner_pipeline_flies_the_trex_on_our_physics_with_nothing_tuned(tmp_pat
                    str(FIRMWARE_DIR / "copter-heli.parm"), "--autopilot-params", str(parm), "--out", str(first),
                    timeout_s=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    # --speedup 2: the bridge's 100 Hz loop then runs at 200 Hz of wall clock, which a busy 2-core
-    # host keeps (at 4 it fell to 58 Hz of simulated time beside the other tests and the T-REX tripped
-    # the tilt failsafe in its identification flight)
-    fw = start_firmware(tmp_path, JSON_SITL_OVERLAY, parm_files=(parm,), model="json:127.0.0.1", args=("--speedup", "2"))
+    # real time: a SITL sped up N times needs the bridge's loop N times faster on the wall, which a
+    # busy 2-core host does not give it (fly then warns that the law ran slower in the firmware's clock)
+    fw = start_firmware(tmp_path, JSON_SITL_OVERLAY, parm_files=(parm,), model="json:127.0.0.1", args=("--speedup", "1"))
     phys = None
     try:
         plog = tmp_path / "physics.log"
@@ -131,7 +130,8 @@ def test_owner_pipeline_flies_the_trex_on_our_physics_with_nothing_tuned(tmp_pat
         assert r.returncode == 0, r.stdout + r.stderr
         for axis in ("roll  rate loop:", "pitch rate loop:", "yaw   rate loop:", "heave:"):  # every axis from this flight
             assert axis in r.stdout, r.stdout
-        fly(ident, tmp_path / "hover.hfr", "--mission", "hover", "--duration", "20")
+        out = fly(ident, tmp_path / "hover.hfr", "--mission", "hover", "--duration", "20")
+        assert "of the autopilot's clock" not in out  # the law ran at its rate
         # measured 0.015-0.017 m over 60 s (docs/own_helicopter.md); the bound for a calm hover
         assert _rms_3d(tmp_path / "hover.hfr") <= 0.03
     finally:

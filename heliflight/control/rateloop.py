@@ -95,6 +95,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.linalg import expm  # at import, not in the first cycle (a cold import takes ~0.7 s)
 
 from heliflight.control.registry import WRAPPABLE
 from heliflight.frames import rotation_body_to_ned
@@ -178,8 +179,6 @@ def _taylor_shift(d: np.ndarray, tau) -> np.ndarray:
 def _smoother_transition(a: float, tau_s: float) -> np.ndarray:
     """expm(M tau) of the smoother's chain x0..x3 (x3' = r4 + sum_k c_k (r_k - x_k), c from (s + a)^4)
     driven by a reference on its Taylor series r0..r4 (r_k' = r_k+1, r4 constant): 9 x 9."""
-    from scipy.linalg import expm
-
     c = (a ** 4, 4 * a ** 3, 6 * a * a, 4 * a)
     m = np.zeros((9, 9))
     for k in range(3):
@@ -222,6 +221,9 @@ class RateLoopController:
         self.servo_k = None if servo_gain_rad_s_per_rad is None else np.asarray(servo_gain_rad_s_per_rad, float)
         self.servo_bias = np.asarray(servo_bias_rad_s, float)
         self.warm_start = bool(warm_start)
+        self._ahead_key: tuple | None = None  # horizon of the cached transition matrices (_smoother_ahead)
+        self._ahead = np.zeros((4, 9, 9))
+        self._prepare_ahead()
         if hasattr(inner, "set_rate_loop_tau"):  # 8. above: the law's lead is for the loop it now drives
             inner.set_rate_loop_tau(2.0 * self.zeta_d / self.wn + (0.0 if predict == "smith" else self.delay_s))
         self.reset()
@@ -271,12 +273,11 @@ class RateLoopController:
         self._v_prev: tuple[float, np.ndarray] | None = None
         self._ref_x: np.ndarray | None = None  # smoothed reference: 4 derivatives x 4 axes (n, e, d, yaw)
         self._ref_t: float | None = None
-        self._ahead_key: tuple | None = None  # horizon of the cached transition matrices (_smoother_ahead)
-        self._ahead = np.zeros((4, 9, 9))
         self._inner_u: np.ndarray | None = None
 
     def set_measurement_delay(self, delay_s: float) -> None:
         self.measurement_delay_s = float(delay_s)
+        self._prepare_ahead()
         if hasattr(self.inner, "set_measurement_delay"):
             self.inner.set_measurement_delay(delay_s)
 
@@ -451,14 +452,24 @@ class RateLoopController:
         """The smoother's chain and the reference ``tau_s`` ahead (per axis), exactly: the chain and
         the reference's Taylor series are one linear system z' = M z (z = x0..x3, r0..r4), so
         z(t + tau) = expm(M tau) z(t) (computed once per horizon)."""
-        key = tuple(np.round(tau_s, 6))
-        if self._ahead_key != key:
-            self._ahead = np.stack([_smoother_transition(float(a), float(t)) for a, t in zip(self._smooth_a, tau_s)])
-            self._ahead_key = key
+        self._prepare_ahead(tau_s)
         rr = np.array(r, float, copy=True)
         rr[3, 0] = x[3, 0] + _wrap(rr[3, 0] - x[3, 0])  # yaw: the reference on the chain's side of +-pi
         z = np.einsum("aij,aj->ai", self._ahead, np.hstack([x, rr]))
         return z[:, :4], z[:, 4:]
+
+    def _prepare_ahead(self, tau_s: np.ndarray | None = None) -> None:
+        """The transition matrices of ``_smoother_ahead`` for the horizon (computed when it changes:
+        at construction and when the measurement delay is set, not in a cycle)."""
+        if self.ref_smooth <= 0.0 or self.predict != "smith":
+            return
+        if tau_s is None:
+            T, Ty = self._horizon_s()
+            tau_s = np.array([T, T, T, Ty])
+        key = tuple(np.round(tau_s, 6))
+        if self._ahead_key != key:
+            self._ahead = np.stack([_smoother_transition(float(a), float(t)) for a, t in zip(self._smooth_a, tau_s)])
+            self._ahead_key = key
 
     def _horizon_s(self) -> tuple[float, float]:
         """The prediction horizon (delay + measurement delay): roll/pitch mean, yaw."""
