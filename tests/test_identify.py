@@ -43,6 +43,17 @@ def test_rate_loop_fit_recovers_known_second_order_with_delay():
         assert getattr(f, k) == pytest.approx(v, rel=0.10), k
     assert f.vaf_pct > 95.0
     assert 0 < f.stderr["wn_rad_s"] < 0.1 * f.wn_rad_s
+    assert f.at_bound == ()
+
+
+def test_rate_loop_fit_says_which_parameter_it_holds_on_a_bound():
+    """A loop damped below the search's zeta bound (0.05) is fitted at the bound, and says so:
+    servo-level identify then takes the next manoeuvre (its A = -wn / (2 zeta) would be the bound's)."""
+    t_cmd, cmd, t_end = _doublet_3211(0.0, 0.4)
+    t_meas = np.arange(0.0, t_end, 0.01)
+    y = simulate_rate_loop(t_cmd, cmd, t_meas, order=2, gain=1.0, wn_rad_s=30.0, zeta=0.01, delay_s=0.05)
+    f = fit_rate_loop(t_cmd, cmd, t_meas, y, axis="roll", order=2)
+    assert "zeta" in f.at_bound and f.zeta == pytest.approx(0.05)
 
 
 def test_rate_loop_first_order_and_window():

@@ -59,6 +59,7 @@ class RateLoopFit:
     stderr: dict = field(default_factory=dict)
     window_s: tuple[float, float] = (0.0, 0.0)
     n_samples: int = 0
+    at_bound: tuple[str, ...] = ()  # parameters the optimum holds on a bound of the search (not a minimum)
 
     @property
     def lag_s(self) -> float:
@@ -200,11 +201,12 @@ def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 
     err = _stderr(res, names)
     err["delay_s"] = _profile_stderr(np.array(profile_d), np.array(profile_s), len(meas) - len(x) - 1)
     win = (float(t_meas_s[0]), float(t_meas_s[-1]))
+    bound = tuple(n for n, a in zip(names, res.active_mask) if a != 0)
     if order == 1:
         return RateLoopFit(axis, 1, float(x[0]), 1.0 / float(x[1]), 1.0, float(x[1]), float(delay), float(x[2]),
-                           vaf_pct(meas, y_hat), err, win, len(meas))
+                           vaf_pct(meas, y_hat), err, win, len(meas), bound)
     return RateLoopFit(axis, 2, float(x[0]), float(x[1]), float(x[2]), 2.0 * float(x[2]) / float(x[1]),
-                       float(delay), float(x[3]), vaf_pct(meas, y_hat), err, win, len(meas))
+                       float(delay), float(x[3]), vaf_pct(meas, y_hat), err, win, len(meas), bound)
 
 
 def predict_rate_loop(fit: RateLoopFit, t_cmd_s, cmd, t_out_s, bias: float | None = None) -> np.ndarray:

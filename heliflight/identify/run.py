@@ -4,8 +4,9 @@ Rate loops: each manoeuvre of an axis is fitted, and the fit kept is the one tha
 the axis' other manoeuvres (any log), which it did not see (validation VAF; with one manoeuvre,
 that one); of fits that predict equally well, the one whose delay is nearest the prior's (the base
 profile's loop, predicted or identified before): the same response is fitted by a faster loop
-behind a longer delay, and the Smith predictor would then look too far ahead. Other models: the manoeuvre with the largest excursion is the fit window, the rest
-validate it. Pure: LogData in, ``Identification`` out (no files written here).
+behind a longer delay, and the Smith predictor would then look too far ahead. Other models: the
+manoeuvre with the largest excursion is the fit window (servo -> rate: the largest whose fit is not
+held on a bound of the search), the rest validate it. Pure: LogData in, ``Identification`` out (no files written here).
 """
 from __future__ import annotations
 
@@ -129,7 +130,12 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
             continue
         channels = lambda dv, i=i: (dv.rate_cmd_rad_s.col(i), dv.rate_meas_rad_s.col(i))  # noqa: E731
         prior = None if prior_delay_s is None else float(prior_delay_s[i])
-        best, problem = _best_rate_fit(ar, wins, channels, axis, order, prior, min_delay_s)
+
+        def fit_one(cmd: Channel, meas: Channel, m: Manoeuvre, axis=axis) -> RateLoopFit:
+            return fit_rate_loop(cmd.t_s, cmd.values, meas.t_s, meas.values, axis=axis, order=order,
+                                 window_s=(m.start_s, m.end_s), min_delay_s=min_delay_s)
+
+        best, problem = _best_fit(ar, wins, channels, fit_one, prior)
         if best is None:
             ar.problem = problem
             continue
@@ -142,12 +148,12 @@ def identify_logs(data: list[IdentData], output: str = "rates", axes: tuple[str,
     return res
 
 
-def _best_rate_fit(ar: AxisResult, wins, channels, axis: str, order: int,
-                   prior_delay_s: float | None = None, min_delay_s: float = 0.0) -> tuple[int | None, str | None]:
-    """Fit each manoeuvre; keep the fit that best predicts the manoeuvres it did not see (the largest
-    of their smallest validation VAF; with one manoeuvre, that one), and of fits within
-    ``EQUAL_VAF_PCT`` of it the one with the delay nearest ``prior_delay_s``; delays are searched
-    from ``min_delay_s``, the hardware's own. Sets ``ar.fit``."""
+def _best_fit(ar: AxisResult, wins, channels, fit_one,
+              prior_delay_s: float | None = None) -> tuple[int | None, str | None]:
+    """Fit each manoeuvre (``fit_one(input, measured, window)``); keep the fit that best predicts the
+    manoeuvres it did not see (the largest of their smallest validation VAF; with one manoeuvre, that
+    one), and of fits within ``EQUAL_VAF_PCT`` of it the one with the delay nearest ``prior_delay_s``.
+    Sets ``ar.fit``."""
     order_k = sorted(range(len(wins)), key=lambda k: -wins[k][2])  # largest excursion first
     fits: dict[int, RateLoopFit] = {}
     problem = None
@@ -155,8 +161,7 @@ def _best_rate_fit(ar: AxisResult, wins, channels, axis: str, order: int,
         d, m, _ = wins[k]
         cmd, meas = channels(d)
         try:
-            fits[k] = fit_rate_loop(cmd.t_s, cmd.values, meas.t_s, meas.values, axis=axis, order=order,
-                                    window_s=(m.start_s, m.end_s), min_delay_s=min_delay_s)
+            fits[k] = fit_one(cmd, meas, m)
         except ValueError as exc:
             problem = str(exc)
     if not fits:
@@ -183,6 +188,12 @@ def _best_rate_fit(ar: AxisResult, wins, channels, axis: str, order: int,
         best = min(near, key=lambda k: abs(fits[k].delay_s - prior_delay_s))  # ties: the largest excursion
     ar.fit = fits[best]
     return best, None
+
+
+def _servo_fit_trusted(f: RateLoopFit) -> bool:
+    """A servo -> rate fit whose damping or frequency the optimum holds on the search's bound is not
+    a minimum: its first-order equivalent (A = -wn / (2 zeta)) is then set by the bound, not the data."""
+    return not {"wn_rad_s", "zeta", "tau_s"} & set(f.at_bound)
 
 
 def _heave(data: list[IdentData]) -> HeaveResult:
@@ -228,8 +239,8 @@ def _add_traces(res, wins, best: int, channels, suffix: str = "") -> None:
 
 
 def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> AngularResult:
-    """Per axis: servo U[SERVO_OF_AXIS] -> body rate, fitted on the largest manoeuvre, validated on
-    the others. Manoeuvres: an identify mission's schedule, else where the rate command (a rates
+    """Per axis: servo U[SERVO_OF_AXIS] -> body rate, fitted on the largest manoeuvre (the next
+    largest when that fit's dynamics sit on a bound of the search), validated on the others. Manoeuvres: an identify mission's schedule, else where the rate command (a rates
     flight's excitation: the firmware's own servos then move) or, without one, the servo leaves
     its hold."""
     ar = AngularResult()
@@ -261,18 +272,26 @@ def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> Angula
         if not ranked:
             res.problem = f"no {axis} manoeuvre with servo outputs in the logs"
             continue
-        best = max(range(len(ranked)), key=lambda k: ranked[k][2])
-        d, m, _ = ranked[best]
-        u, meas = d.servo_u_rad.col(j), d.servo_rates_rad_s.col(i)
-        try:
-            res.fit = fit_servo_axis(u.t_s, u.values, meas.t_s, meas.values, axis=axis, order=order,
-                                     window_s=(m.start_s, m.end_s))
-        except ValueError as exc:
-            res.problem = str(exc)
+        channels = lambda dv, i=i, j=j: (dv.servo_u_rad.col(j), dv.servo_rates_rad_s.col(i))  # noqa: E731
+        best = None
+        for k in sorted(range(len(ranked)), key=lambda k: -ranked[k][2]):  # the largest excursion first
+            d, m, _ = ranked[k]
+            u, meas = channels(d)
+            try:
+                f = fit_servo_axis(u.t_s, u.values, meas.t_s, meas.values, axis=axis, order=order,
+                                   window_s=(m.start_s, m.end_s))
+            except ValueError as exc:
+                res.problem = str(exc)
+                continue
+            if res.fit is None or (not _servo_fit_trusted(res.fit) and _servo_fit_trusted(f)):
+                res.fit, best = f, k
+            if _servo_fit_trusted(f):
+                break
+        if res.fit is None:
             continue
-        res.source = d.label
-        _add_traces(res, ranked, best, lambda dv, i=i, j=j: (dv.servo_u_rad.col(j), dv.servo_rates_rad_s.col(i)),
-                    " (servo)")
+        res.problem = None
+        res.source = ranked[best][0].label
+        _add_traces(res, ranked, best, channels, " (servo)")
     if ar.fit is None:
         ar.problem = "; ".join(filter(None, (r.problem for r in ar.axes.values()))) or "no axis requested"
     return ar
