@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from heliflight.jit import njit
 
 from heliflight.control.observers import _dt_key, _gpio_design
 

@@ -18,7 +18,7 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from numba import njit
+from heliflight.jit import njit
 
 
 @lru_cache(maxsize=256)

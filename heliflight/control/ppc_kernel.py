@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from heliflight.jit import njit
 
 XI_MAX = 0.995  # |e/rho| is clamped here (atanh = 3.0) if the envelope is ever left
 N_ST = 26

@@ -38,7 +38,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from heliflight.jit import njit
 
 from heliflight.control.allocation import LinearAllocation
 from heliflight.control.command_filter import CommandFilter

@@ -153,7 +153,8 @@ def _best_fit(ar: AxisResult, wins, channels, fit_one,
     """Fit each manoeuvre (``fit_one(input, measured, window)``); keep the fit that best predicts the
     manoeuvres it did not see (the largest of their smallest validation VAF; with one manoeuvre, that
     one), and of fits within ``EQUAL_VAF_PCT`` of it the one with the delay nearest ``prior_delay_s``.
-    Sets ``ar.fit``."""
+    Fits whose dynamics sit on a bound of the search (not a minimum: the bound set them) compete only
+    when no other is left. Sets ``ar.fit``."""
     order_k = sorted(range(len(wins)), key=lambda k: -wins[k][2])  # largest excursion first
     fits: dict[int, RateLoopFit] = {}
     problem = None
@@ -166,6 +167,8 @@ def _best_fit(ar: AxisResult, wins, channels, fit_one,
             problem = str(exc)
     if not fits:
         return None, problem
+    if any(_fit_trusted(f) for f in fits.values()):
+        fits = {k: f for k, f in fits.items() if _fit_trusted(f)}
 
     def score(k: int) -> float:
         vafs = []
@@ -190,9 +193,9 @@ def _best_fit(ar: AxisResult, wins, channels, fit_one,
     return best, None
 
 
-def _servo_fit_trusted(f: RateLoopFit) -> bool:
-    """A servo -> rate fit whose damping or frequency the optimum holds on the search's bound is not
-    a minimum: its first-order equivalent (A = -wn / (2 zeta)) is then set by the bound, not the data."""
+def _fit_trusted(f: RateLoopFit) -> bool:
+    """A fit whose damping, frequency or time constant the optimum holds on the search's bound is not
+    a minimum: the bound set them, not the data (servo level: A = -wn / (2 zeta) would be the bound's)."""
     return not {"wn_rad_s", "zeta", "tau_s"} & set(f.at_bound)
 
 
@@ -283,9 +286,9 @@ def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> Angula
             except ValueError as exc:
                 res.problem = str(exc)
                 continue
-            if res.fit is None or (not _servo_fit_trusted(res.fit) and _servo_fit_trusted(f)):
+            if res.fit is None or (not _fit_trusted(res.fit) and _fit_trusted(f)):
                 res.fit, best = f, k
-            if _servo_fit_trusted(f):
+            if _fit_trusted(f):
                 break
         if res.fit is None:
             continue

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from heliflight.jit import njit
 
 DIST_NONE, DIST_WANG2019, DIST_TABLE = 0, 1, 2
 N_PARAMS = 28
