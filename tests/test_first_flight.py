@@ -153,3 +153,30 @@ def test_predicted_loop_of_the_firmwares_own_helicopter_from_its_servo_level_ide
         f = predict(p, params, axis)
         assert f.wn_rad_s == pytest.approx(wn, rel=0.25) and f.zeta == pytest.approx(zeta, abs=0.2)
         assert delay <= f.delay_s <= delay + 0.04
+
+
+def test_every_laws_attitude_gain_is_held_to_the_phase_margin_of_the_identified_loop():
+    """bbs k_r1, zouhuo c_r and ppc k_zeta (each the law's rate command per rad of attitude error) are
+    capped by the same rule: the largest gain with 60 deg of phase margin around the identified
+    roll/pitch loop; a base gain below it stays. AFLC/AADRC's poles have no validated rule: their
+    provenance says so."""
+    import yaml
+
+    from heliflight.control.rateloop import max_attitude_gain
+    from heliflight.identify.profile_out import build_profile
+
+    base_raw = yaml.safe_load(open(load_profile("xcell60_wang2019").source_path))
+    roll = RateLoopFit("roll", 2, 1.0, 28.0, 0.2, 2 * 0.2 / 28.0, 0.075, 0.0, 95.0)
+    pitch = RateLoopFit("pitch", 2, 1.1, 22.0, 0.25, 2 * 0.25 / 22.0, 0.12, 0.0, 95.0)
+    ident = Identification("rates", {"roll": AxisResult("roll", fit=roll, source="a"),
+                                     "pitch": AxisResult("pitch", fit=pitch, source="a")})
+    new, prov = build_profile(ident, base_raw, "xcell60_wang2019", name="x")
+    per_axis = [math.floor(10 * max_attitude_gain(f.wn_rad_s, f.zeta, f.delay_s)) / 10 for f in (roll, pitch)]
+    k_max = min(per_axis)
+    assert 2.0 < k_max < 4.0  # below the paper's c_r 4.0 and k_zeta 6.0
+    c = new["controllers"]
+    assert c["zouhuo"]["c_r"] == k_max and c["ppc"]["k_zeta_1_s"] == [k_max, k_max]
+    assert c["bbs-do"]["k_r1"] == per_axis  # bbs: per axis (its k_r1 is per axis)
+    status = {p["key"]: p["status"] for p in prov}
+    assert status["controllers.zouhuo.c_r"] == status["controllers.ppc.k_zeta_1_s"] == "derived"
+    assert status["controllers.aadrc.translation_poles_1_s"] == "from base (no rule)"

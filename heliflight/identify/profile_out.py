@@ -124,6 +124,23 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
                 prov.append({"key": f"controllers.{law}.k_r1", "value": k, "status": "derived",
                              "derived_from": f"<= the largest attitude gain with {PROFILE_PHASE_MARGIN_DEG:g} deg "
                                              "phase margin around the identified roll/pitch rate loop"})
+        k_rp = [math.floor(10 * max_attitude_gain(fits[ax].wn_rad_s, fits[ax].zeta, fits[ax].delay_s)) / 10
+                for ax in AXES[:2] if ax in fits]
+        if k_rp:  # the other laws' attitude gain (rate command per rad of attitude error), the same rule
+            for law, key in (("zouhuo", "c_r"), ("ppc", "k_zeta_1_s")):
+                if law not in ctrl or key not in ctrl[law]:
+                    continue
+                v, k_max = ctrl[law][key], min(k_rp)  # one limit: the laws mix roll and pitch in their errors
+                ctrl[law][key] = [min(float(x), k_max) for x in v] if isinstance(v, list) else min(float(v), k_max)
+                prov.append({"key": f"controllers.{law}.{key}", "value": ctrl[law][key], "status": "derived",
+                             "derived_from": f"the attitude gain <= the largest with {PROFILE_PHASE_MARGIN_DEG:g} deg "
+                                             "phase margin around the identified roll/pitch rate loop (as k_r1)"})
+            for law in ("aflc", "aadrc"):
+                if law in ctrl and "translation_poles_1_s" in ctrl[law]:
+                    prov.append({"key": f"controllers.{law}.translation_poles_1_s", "status": "from base (no rule)",
+                                 "why": "the chain's attitude gain (about -sum of the poles) is not the whole story: "
+                                        "AFLC hovered the firmware at 20 1/s, AADRC oscillated at 16 (its ESO's lag); "
+                                        "no rule from the identified loop is validated (docs/identify.md)"})
         for law in ("aflc", "aadrc"):
             if law in ctrl:
                 taus = list(ctrl[law].get("rate_loop_tau_s", [0.04, 0.04, 0.08]))
