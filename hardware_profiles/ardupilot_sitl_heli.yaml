@@ -1,46 +1,55 @@
-# Identified profile, written by: heliflight identify tests/data/ardupilot_heli_sitl_flight.bin --base xcell60_wang2019 --out hardware_profiles/ardupilot_sitl_heli.yaml --name ardupilot_sitl_heli --mass-kg 4.54
+# Identified profile, written by: heliflight identify RUNDIR/identify_flight/identify.hfr --base RUNDIR/first.yaml --out hardware_profiles/ardupilot_sitl_heli.yaml --name ardupilot_sitl_heli --mass-kg 4.54
+#   RUNDIR: python tools/firmware_json_pipeline.py --airframe builtin --base hardware_profiles/start/ardupilot_sitl_heli.yaml --mass-kg 4.54 --out RUNDIR (cold boots of the firmware, 2026-12-22; RUNDIR/first.yaml: its identify --predict)
 # Provenance of every model value (machine-readable: the .provenance.json beside this file):
 #   physics.mass_kg: given (--mass-kg)
-#   physics.z_w_1_s = -2.1936: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.0054, confidence high
-#   physics.z_col_m_rad_s2 = -102.124: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.229, confidence high
-#   actuators.collective_deg.trim = 4.54: ardupilot_heli_sitl_flight.bin window 29.767-37.068 s, VAF 100.0 %, 1-sigma 0.0012, confidence high
-#   controllers.rateloop.vel_bias_bw_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
-#   controllers.rateloop.acc_bias_tau_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
-#   controllers.rateloop.rate_max_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
-#   controllers.rateloop.ref_smooth_rad_s: design (heliflight/control/rateloop.py parts 3-6, measured on the firmware (docs/identify.md))
+#   physics.z_w_1_s = -2.2995: identify.hfr window 28.7-38.49 s, VAF 100.0 %, 1-sigma 0.001, confidence high
+#   physics.z_col_m_rad_s2 = -105.924: identify.hfr window 28.7-38.49 s, VAF 100.0 %, 1-sigma 0.029, confidence high
+#   actuators.collective_deg.trim = 4.523: identify.hfr window 28.7-38.49 s, VAF 100.0 %, 1-sigma 0.0001, confidence high
+#   controllers.rateloop.rate_max_rad_s: derived (envelope.max_rate_rad_s 3 / (3, 3, 2) (heliflight/identify/design.py))
+#   controllers.rateloop.ref_smooth_rad_s: derived (0.2 x the slower roll/pitch wn_rad_s (heliflight/identify/design.py))
+#   controllers.rateloop.acc_bias_tau_s: derived (4 / ref_smooth_rad_s (heliflight/identify/design.py))
+#   controllers.rateloop.vel_bias_bw_rad_s: derived (min(controllers.bbs-do.k_p1) / 12 (heliflight/identify/design.py))
 #   default_controller: derived (a rate loop was identified: rates output flies the rateloop wrapper)
-#   controllers.rateloop.gain[0] = 1.0188: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.0227, confidence high
-#   controllers.rateloop.wn_rad_s[0] = 29.9807: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.7505, confidence high
-#   controllers.rateloop.zeta[0] = 0.2504: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.0239, confidence medium
-#   controllers.rateloop.delay_s[0] = 0.071: ardupilot_heli_sitl_flight.bin window 19.667-23.627 s, VAF 95.77 %, 1-sigma 0.004, confidence high
-#   controllers.rateloop.gain[1] = 1.068: ardupilot_heli_sitl_flight.bin window 22.668-26.628 s, VAF 98.8 %, 1-sigma 0.0126, confidence high
-#   controllers.rateloop.wn_rad_s[1] = 22.4037: ardupilot_heli_sitl_flight.bin window 22.668-26.628 s, VAF 98.8 %, 1-sigma 0.2182, confidence high
-#   controllers.rateloop.zeta[1] = 0.2266: ardupilot_heli_sitl_flight.bin window 22.668-26.628 s, VAF 98.8 %, 1-sigma 0.0096, confidence high
-#   controllers.rateloop.delay_s[1] = 0.095: ardupilot_heli_sitl_flight.bin window 22.668-26.628 s, VAF 98.8 %, 1-sigma 0.0022, confidence high
-#   controllers.rateloop.*[2]: default (not identified) (no yaw-rate manoeuvre (command excursion > 0.05 rad/s) in the logs)
+#   controllers.rateloop.gain[0] = 1.0521: identify.hfr window 7.51-10.89 s, VAF 87.36 %, 1-sigma 0.0271, confidence medium
+#   controllers.rateloop.wn_rad_s[0] = 39.9674: identify.hfr window 7.51-10.89 s, VAF 87.36 %, 1-sigma 3.3402, confidence medium
+#   controllers.rateloop.zeta[0] = 0.4811: identify.hfr window 7.51-10.89 s, VAF 87.36 %, 1-sigma 0.0608, confidence medium
+#   controllers.rateloop.delay_s[0] = 0.0865: identify.hfr window 7.51-10.89 s, VAF 87.36 %, 1-sigma 0.0047, confidence medium, validation VAF 72.94 %
+#   controllers.rateloop.gain[1] = 1.2678: identify.hfr window 15.9-19.3 s, VAF 93.55 %, 1-sigma 0.0247, confidence high
+#   controllers.rateloop.wn_rad_s[1] = 28.8805: identify.hfr window 15.9-19.3 s, VAF 93.55 %, 1-sigma 1.2534, confidence high
+#   controllers.rateloop.zeta[1] = 0.5186: identify.hfr window 15.9-19.3 s, VAF 93.55 %, 1-sigma 0.0361, confidence medium
+#   controllers.rateloop.delay_s[1] = 0.0975: identify.hfr window 15.9-19.3 s, VAF 93.55 %, 1-sigma 0.004, confidence high, validation VAF 89.18 %
+#   controllers.rateloop.gain[2] = 0.9728: identify.hfr window 20.31-23.295 s, VAF 98.84 %, 1-sigma 0.0073, confidence high
+#   controllers.rateloop.wn_rad_s[2] = 19.3109: identify.hfr window 20.31-23.295 s, VAF 98.84 %, 1-sigma 0.1347, confidence high
+#   controllers.rateloop.zeta[2] = 0.3367: identify.hfr window 20.31-23.295 s, VAF 98.84 %, 1-sigma 0.0069, confidence high
+#   controllers.rateloop.delay_s[2] = 0.0735: identify.hfr window 20.31-23.295 s, VAF 98.84 %, 1-sigma 0.0015, confidence high, validation VAF 96.72 %
 #   controllers.bbs-do.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified roll/pitch rate loop)
 #   controllers.bbs-gpio.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified roll/pitch rate loop)
-#   controllers.aflc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
-#   controllers.aadrc.rate_loop_tau_s: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
-#   controllers.bbs-do.k_z, k_w, do_lambda[0] = 4.0, 5.0, 5.0: tuned after identify (base 2.6, 3.1, 2.1: the heave loop lost to ArduPilot in SIM_WIND turbulence; docs/identify.md)
-#   controllers.zouhuo.c_r = 2.0: tuned after identify (base 4.0: 1-2 Hz limit cycle on the firmware; docs/identify.md)
-#   controllers.ppc.k_zeta_1_s = [3.0, 3.0]: tuned after identify (base 6.0: rate commands chatter at the limit on the firmware; docs/identify.md)
-#   controllers.aadrc.translation_poles_1_s = [-3.0, -3.0, -3.0, -3.0]: tuned after identify (base -4: its attitude gain 4 a = 16 1/s oscillated at 2.8 Hz into the 1.0 rad/s rate limit, 0.069 m; -3: 0.019 m hover on the firmware; docs/identify.md)
-#   controllers.aadrc.eso_bandwidth_pos_rad_s, eso_bandwidth_yaw_rad_s = 10.0, 10.0: tuned after identify (base 50, 25: above 0.5 x the rate loop's wn, tilt failsafe at 0.9 s on the firmware; 10/10 hovers; docs/identify.md)
-#   physics.gravity_m_s2: from base xcell60_wang2019 (not identified)
-#   physics.inertia_kg_m2: from base xcell60_wang2019 (not identified)
-#   physics.a_matrix_1_s: from base xcell60_wang2019 (not identified)
-#   physics.b_matrix_1_s2: from base xcell60_wang2019 (not identified)
+#   controllers.zouhuo.c_r: derived (the attitude gain <= the largest with 60 deg phase margin around the identified roll/pitch rate loop (as k_r1))
+#   controllers.ppc.k_zeta_1_s: derived (the attitude gain <= the largest with 60 deg phase margin around the identified roll/pitch rate loop (as k_r1))
+#   controllers.aflc.translation_poles_1_s: from base (no rule) (the chain's attitude gain (about -sum of the poles) is not the whole story: AFLC hovered the firmware at 20 1/s, AADRC oscillated at 16 (its ESO's lag); no rule from the identified loop is validated (docs/identify.md))
+#   controllers.aadrc.translation_poles_1_s: from base (no rule) (the chain's attitude gain (about -sum of the poles) is not the whole story: AFLC hovered the firmware at 20 1/s, AADRC oscillated at 16 (its ESO's lag); no rule from the identified loop is validated (docs/identify.md))
+#   controllers.aflc.rate_loop_tau_s = [0.1106, 0.1334, 0.1084]: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
+#   controllers.aadrc.rate_loop_tau_s = [0.1106, 0.1334, 0.1084]: identified (controllers.rateloop: delay_s + 2 zeta / wn per axis)
+#   controllers.rateloop.ref_smooth_z_rad_s: derived (= controllers.bbs-do.k_w: the vertical reference smoothed at the heave loop's inner bandwidth (heliflight/identify/design.py))
+#   controllers.bbs-do.k_z: derived (heave delay 60 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   controllers.bbs-do.k_w: derived (heave delay 60 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   controllers.bbs-do.do_lambda[0]: derived (heave delay 60 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   controllers.bbs-gpio.k_z: derived (heave delay 60 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   controllers.bbs-gpio.k_w: derived (heave delay 60 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   physics.gravity_m_s2: from base first (not identified) (a constant of the site, not fitted)
+#   physics.inertia_kg_m2: from base first (not identified) (not observable from these logs: the fits see rate per unit of input (B = torque / inertia), never torque and inertia apart)
+#   physics.a_matrix_1_s: from base first (not identified) (rates output: the logs measure the autopilot's closed rate loop, not the airframe's own A, B (identify --output actuators on servo-level data, e.g. the same flight's DataFlash RCOU))
+#   physics.b_matrix_1_s2: from base first (not identified) (rates output: the logs measure the autopilot's closed rate loop, not the airframe's own A, B (identify --output actuators on servo-level data, e.g. the same flight's DataFlash RCOU))
 schema_version: 1
 name: ardupilot_sitl_heli
-description: identified by `heliflight identify` from ardupilot_heli_sitl_flight.bin (base xcell60_wang2019)
+description: identified by `heliflight identify` from identify.hfr (base first)
 model: wang2019
 physics:
   gravity_m_s2: 9.81
   mass_kg: 4.54
   inertia_kg_m2: [0.18, 0.34, 0.28]
-  z_w_1_s: -2.1936
-  z_col_m_rad_s2: -102.124
+  z_w_1_s: -2.2995
+  z_col_m_rad_s2: -105.924
   a_matrix_1_s:
   - [-48.1757, 0.0, 0.0]
   - [0.0, -25.5048, 0.0]
@@ -61,7 +70,7 @@ envelope:
   altitude_m: [-1.0, 40.0]
 actuators:
   swashplate: H3-120
-  collective_deg: {min: -3.0, max: 12.0, trim: 4.54}
+  collective_deg: {min: -3.0, max: 12.0, trim: 4.523}
   cyclic_max_deg: 8.0
   tail_deg: {min: -20.0, max: 20.0, trim: 4.0}
   servo_pwm_us: {min: 1000, max: 2000, trim: 1500}
@@ -69,13 +78,13 @@ actuators:
   reversed: {swash1: false, swash2: false, swash3: false, tail: false}
 controllers:
   bbs-gpio:
-    k_z: 2.5
-    k_w: 3.0
+    k_z: 4.36
+    k_w: 8.73
     k_psi: 2.0
     k_r: 2.0
     k_p1: [3.8, 3.9]
     k_v1: [1.3, 1.2]
-    k_r1: [5.7, 4.3]
+    k_r1: [4.6, 3.8]
     k_omega1: [13.0, 14.0]
     gpio_gains:
       d1: [10, 49, 118, 159, 114, 34]
@@ -85,32 +94,32 @@ controllers:
       d5: [11, 40, 48]
       d6: [10, 33, 36]
   bbs-do:
-    k_z: 4.0
-    k_w: 5.0
+    k_z: 4.36
+    k_w: 8.73
     k_psi: 3.0
     k_r: 3.0
     k_p1: [3.9, 4.0]
     k_v1: [1.4, 1.3]
-    k_r1: [5.7, 4.3]
+    k_r1: [4.6, 3.8]
     k_omega1: [13.2, 14.2]
-    do_lambda: [5.0, 2.0, 2.0, 2.5, 4.0, 3.0]
+    do_lambda: [4.37, 2.0, 2.0, 2.5, 4.0, 3.0]
   aflc:
     translation_poles_1_s: [-5.0, -5.0, -5.0, -5.0]
     yaw_poles_1_s: [-5.0, -5.0]
-    rate_loop_tau_s: [0.0877, 0.1152, 0.08]
+    rate_loop_tau_s: [0.1106, 0.1334, 0.1084]
   aadrc:
-    translation_poles_1_s: [-3.0, -3.0, -3.0, -3.0]
+    translation_poles_1_s: [-4.0, -4.0, -4.0, -4.0]
     yaw_poles_1_s: [-5.0, -5.0]
-    eso_bandwidth_pos_rad_s: 10.0
-    eso_bandwidth_yaw_rad_s: 10.0
+    eso_bandwidth_pos_rad_s: 8
+    eso_bandwidth_yaw_rad_s: 5
     eso_alpha: 0.5
     eso_delta_pos_m: 0.1
     eso_delta_yaw_rad: 0.02
-    rate_loop_tau_s: [0.0877, 0.1152, 0.08]
+    rate_loop_tau_s: [0.1106, 0.1334, 0.1084]
   zouhuo:
     c_p: 0.5
     c_v: 0.5
-    c_r: 2.0
+    c_r: 3.8
     b_r: 0.2
     c_psi: 1.0
     c_omega: 15.0
@@ -131,7 +140,7 @@ controllers:
     rho_inf_yaw_rad: 0.15
     k_p_1_s: [1.0, 1.0, 1.2]
     k_v_1_s: [2.0, 2.0, 3.0]
-    k_zeta_1_s: [3.0, 3.0]
+    k_zeta_1_s: [3.8, 3.8]
     k_psi_1_s: 1.5
     k_omega_1_s: [15.0, 15.0, 8.0]
     rbf_nodes: 7
@@ -148,14 +157,15 @@ controllers:
     max_rate_rad_s: 2.0
   rateloop:
     law: bbs-do
-    gain: [1.0188, 1.068, 1.0]
-    wn_rad_s: [29.9807, 22.4037, 30.0]
-    zeta: [0.2504, 0.2266, 0.7]
-    delay_s: [0.071, 0.095, 0.05]
-    vel_bias_bw_rad_s: 0.3
-    acc_bias_tau_s: 1.0
+    gain: [1.0521, 1.2678, 0.9728]
+    wn_rad_s: [39.9674, 28.8805, 19.3109]
+    zeta: [0.4811, 0.5186, 0.3367]
+    delay_s: [0.0865, 0.0975, 0.0735]
     rate_max_rad_s: [1.0, 1.0, 1.5]
-    ref_smooth_rad_s: 4.0
+    ref_smooth_rad_s: 5.78
+    acc_bias_tau_s: 0.692
+    vel_bias_bw_rad_s: 0.325
+    ref_smooth_z_rad_s: 8.73
 sitl: {servo_delay_s: 0.005, servo_lag_s: 0.015, servo_rate_norm_s: 10.0, gyro_noise_rad_s: 0.015, att_noise_rad: 0.002,
   pos_noise_m: 0.02, pos_noise_gnss_m: 0.5, pos_noise_tau_s: 2.0, vel_noise_m_s: 0.02, vel_noise_gnss_m_s: 0.1,
   accel_noise_m_s2: 0.05, latency_s: 0.03, rate_kp_rp_1_s: 25.0, rate_ki_rp_1_s2: 100.0, rate_kp_yaw_1_s: 12.0,

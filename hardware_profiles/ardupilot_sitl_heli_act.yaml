@@ -1,44 +1,50 @@
-# Identified profile, written by: heliflight identify RUNDIR/logs/00000001.BIN (fw_identify_rates.bin, see docs/identify.md) --base ardupilot_sitl_heli --out hardware_profiles/ardupilot_sitl_heli_act.yaml --output actuators --name ardupilot_sitl_heli_act --mass-kg 4.54
+# Identified profile, written by: heliflight identify RUNDIR/identify_flight/run/logs/00000001.BIN --base ardupilot_sitl_heli --out hardware_profiles/ardupilot_sitl_heli_act.yaml --output actuators --name ardupilot_sitl_heli_act --mass-kg 4.54
 # Provenance of every model value (machine-readable: the .provenance.json beside this file):
 #   physics.mass_kg: given (--mass-kg)
-#   physics.z_w_1_s = -2.5344: fw_identify_rates.bin window 46.697-56.198 s, VAF 99.0 %, 1-sigma 0.0543, confidence high
-#   physics.z_col_m_rad_s2 = -378.589: fw_identify_rates.bin window 46.697-56.198 s, VAF 99.0 %, 1-sigma 5.057, confidence high
-#   actuators.collective_deg.trim = 6.003: fw_identify_rates.bin window 46.697-56.198 s, VAF 99.0 %, 1-sigma 0.0012, confidence high
-#   physics.a_matrix_1_s[0][0] = -116.784: fw_identify_rates.bin window 26.09-29.337 s, VAF 91.05 %, 1-sigma 15.524, confidence medium, validation VAF 85.94 %
-#   physics.b_matrix_1_s2[0][2] = 3171.15: fw_identify_rates.bin window 26.09-29.337 s, VAF 91.05 %, 1-sigma 422.52, confidence medium, validation VAF 85.94 %
-#   physics.a_matrix_1_s[1][1] = -67.036: fw_identify_rates.bin window 34.887-37.682 s, VAF 97.78 %, 1-sigma 2.163, confidence high, validation VAF 92.56 %
-#   physics.b_matrix_1_s2[1][1] = 1884.91: fw_identify_rates.bin window 34.887-37.682 s, VAF 97.78 %, 1-sigma 61.6, confidence high, validation VAF 92.56 %
-#   physics.a_matrix_1_s[2][2] = -3.09: fw_identify_rates.bin window 42.285-45.67 s, VAF 98.95 %, 1-sigma 0.084, confidence high, validation VAF 98.32 %
-#   physics.b_matrix_1_s2[2][3] = 208.49: fw_identify_rates.bin window 42.285-45.67 s, VAF 98.95 %, 1-sigma 5.96, confidence high, validation VAF 98.32 %
-#   actuators.tail_deg.trim = 3.277: fw_identify_rates.bin window 42.285-45.67 s, VAF 98.95 %, 1-sigma 0.007, confidence high
-#   controllers.rateloop.wn_rad_s = [71.5572, 29.7949, 18.5379]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
-#   controllers.rateloop.zeta = [0.3064, 0.2222, 3.0]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
-#   controllers.rateloop.delay_s = [0.071, 0.087, 0.049]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
-#   controllers.rateloop.servo_gain_rad_s_per_rad = [27.154, 28.118, 67.48]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
-#   controllers.rateloop.servo_bias_rad_s = [0.0023, 0.005, 0.0]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   physics.z_w_1_s = -2.2453: 00000001.BIN window 50.095-58.495 s, VAF 99.01 %, 1-sigma 0.0496, confidence high
+#   physics.z_col_m_rad_s2 = -418.696: 00000001.BIN window 50.095-58.495 s, VAF 99.01 %, 1-sigma 5.976, confidence high
+#   actuators.collective_deg.trim = 6.004: 00000001.BIN window 50.095-58.495 s, VAF 99.01 %, 1-sigma 0.0016, confidence high
+#   physics.a_matrix_1_s[0][0] = -61.866: 00000001.BIN window 28.414-31.655 s, VAF 90.7 %, 1-sigma 17.09, confidence low, validation VAF 77.99 %
+#   physics.b_matrix_1_s2[0][2] = 1739.2: 00000001.BIN window 28.414-31.655 s, VAF 90.7 %, 1-sigma 485.48, confidence low, validation VAF 77.99 %
+#   physics.a_matrix_1_s[1][1] = -103.126: 00000001.BIN window 36.814-41.174 s, VAF 96.18 %, 1-sigma 9.673, confidence medium, validation VAF 87.34 %
+#   physics.b_matrix_1_s2[1][1] = 2817.08: 00000001.BIN window 36.814-41.174 s, VAF 96.18 %, 1-sigma 270.55, confidence medium, validation VAF 87.34 %
+#   physics.a_matrix_1_s[2][2] = -3.277: 00000001.BIN window 44.615-47.975 s, VAF 98.8 %, 1-sigma 0.41, confidence medium, validation VAF 99.17 %
+#   physics.b_matrix_1_s2[2][3] = 205.91: 00000001.BIN window 44.615-47.975 s, VAF 98.8 %, 1-sigma 26.93, confidence medium, validation VAF 99.17 %
+#   actuators.tail_deg.trim = 3.291: 00000001.BIN window 44.615-47.975 s, VAF 98.8 %, 1-sigma 0.027, confidence medium
+#   controllers.rateloop.wn_rad_s = [44.9738, 25.4147, 19.6645]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   controllers.rateloop.zeta = [0.3635, 0.1232, 3.0]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   controllers.rateloop.delay_s = [0.065, 0.084, 0.052]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   controllers.rateloop.servo_gain_rad_s_per_rad = [28.113, 27.317, 62.826]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   controllers.rateloop.servo_bias_rad_s = [0.0039, 0.0087, 0.0]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
 #   controllers.bbs-do.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified servo -> rate loop)
 #   controllers.bbs-gpio.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified servo -> rate loop)
-#   servo_delay_s = 0.087: identified (not a profile key) (the largest per-axis delay of the servo -> rate fits)
-#   physics.gravity_m_s2: from base ardupilot_sitl_heli (not identified)
-#   physics.inertia_kg_m2: from base ardupilot_sitl_heli (not identified)
+#   servo_delay_s = 0.084: identified (not a profile key) (the largest per-axis delay of the servo -> rate fits)
+#   controllers.rateloop.ref_smooth_z_rad_s: derived (= controllers.bbs-do.k_w: the vertical reference smoothed at the heave loop's inner bandwidth (heliflight/identify/design.py))
+#   controllers.bbs-do.k_z: derived (heave delay 20 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   controllers.bbs-do.k_w: derived (heave delay 20 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   controllers.bbs-do.do_lambda[0]: derived (heave delay 20 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   controllers.bbs-gpio.k_z: derived (heave delay 20 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   controllers.bbs-gpio.k_w: derived (heave delay 20 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
+#   physics.gravity_m_s2: from base ardupilot_sitl_heli (not identified) (a constant of the site, not fitted)
+#   physics.inertia_kg_m2: from base ardupilot_sitl_heli (not identified) (not observable from these logs: the fits see rate per unit of input (B = torque / inertia), never torque and inertia apart)
 schema_version: 1
 name: ardupilot_sitl_heli_act
-description: identified by `heliflight identify` from fw_identify_rates.bin (base ardupilot_sitl_heli)
+description: identified by `heliflight identify` from 00000001.BIN (base ardupilot_sitl_heli)
 model: wang2019
 physics:
   gravity_m_s2: 9.81
   mass_kg: 4.54
   inertia_kg_m2: [0.18, 0.34, 0.28]
-  z_w_1_s: -2.5344
-  z_col_m_rad_s2: -378.589
+  z_w_1_s: -2.2453
+  z_col_m_rad_s2: -418.696
   a_matrix_1_s:
-  - [-116.784, 0.0, 0.0]
-  - [0.0, -67.036, 0.0]
-  - [0.0, 0.0, -3.09]
+  - [-61.866, 0.0, 0.0]
+  - [0.0, -103.126, 0.0]
+  - [0.0, 0.0, -3.277]
   b_matrix_1_s2:
-  - [0.0, 0.0, 3171.15, 0.0]
-  - [0.0, 1884.91, 0.0, 0.0]
-  - [-0.3705, 0.0, 0.0, 208.49]
+  - [0.0, 0.0, 1739.2, 0.0]
+  - [0.0, 2817.08, 0.0, 0.0]
+  - [-0.3705, 0.0, 0.0, 205.91]
 limits:
   input_min_rad: [-0.14, -0.14, -0.14, -0.35]
   input_max_rad: [0.12, 0.14, 0.14, 0.35]
@@ -51,21 +57,21 @@ envelope:
   altitude_m: [-1.0, 40.0]
 actuators:
   swashplate: H3-120
-  collective_deg: {min: -3.0, max: 12.0, trim: 6.003}
+  collective_deg: {min: -3.0, max: 12.0, trim: 6.004}
   cyclic_max_deg: 8.0
-  tail_deg: {min: -20.0, max: 20.0, trim: 3.277}
+  tail_deg: {min: -20.0, max: 20.0, trim: 3.291}
   servo_pwm_us: {min: 1000, max: 2000, trim: 1500}
   channels: {swash1: 1, swash2: 2, swash3: 3, tail: 4}
   reversed: {swash1: false, swash2: false, swash3: false, tail: false}
 controllers:
   bbs-gpio:
-    k_z: 2.5
-    k_w: 3.0
+    k_z: 8.73
+    k_w: 17.45
     k_psi: 2.0
     k_r: 2.0
     k_p1: [3.8, 3.9]
     k_v1: [1.3, 1.2]
-    k_r1: [5.7, 4.3]
+    k_r1: [4.6, 3.8]
     k_omega1: [13.0, 14.0]
     gpio_gains:
       d1: [10, 49, 118, 159, 114, 34]
@@ -75,32 +81,32 @@ controllers:
       d5: [11, 40, 48]
       d6: [10, 33, 36]
   bbs-do:
-    k_z: 4.0
-    k_w: 5.0
+    k_z: 8.73
+    k_w: 17.45
     k_psi: 3.0
     k_r: 3.0
     k_p1: [3.9, 4.0]
     k_v1: [1.4, 1.3]
-    k_r1: [5.7, 4.3]
+    k_r1: [4.6, 3.8]
     k_omega1: [13.2, 14.2]
-    do_lambda: [5.0, 2.0, 2.0, 2.5, 4.0, 3.0]
+    do_lambda: [8.72, 2.0, 2.0, 2.5, 4.0, 3.0]
   aflc:
     translation_poles_1_s: [-5.0, -5.0, -5.0, -5.0]
     yaw_poles_1_s: [-5.0, -5.0]
-    rate_loop_tau_s: [0.0877, 0.1152, 0.08]
+    rate_loop_tau_s: [0.1106, 0.1334, 0.1084]
   aadrc:
     translation_poles_1_s: [-4.0, -4.0, -4.0, -4.0]
     yaw_poles_1_s: [-5.0, -5.0]
-    eso_bandwidth_pos_rad_s: 50.0
-    eso_bandwidth_yaw_rad_s: 25.0
+    eso_bandwidth_pos_rad_s: 8
+    eso_bandwidth_yaw_rad_s: 5
     eso_alpha: 0.5
     eso_delta_pos_m: 0.1
     eso_delta_yaw_rad: 0.02
-    rate_loop_tau_s: [0.0877, 0.1152, 0.08]
+    rate_loop_tau_s: [0.1106, 0.1334, 0.1084]
   zouhuo:
     c_p: 0.5
     c_v: 0.5
-    c_r: 2.0
+    c_r: 3.8
     b_r: 0.2
     c_psi: 1.0
     c_omega: 15.0
@@ -121,7 +127,7 @@ controllers:
     rho_inf_yaw_rad: 0.15
     k_p_1_s: [1.0, 1.0, 1.2]
     k_v_1_s: [2.0, 2.0, 3.0]
-    k_zeta_1_s: [3.0, 3.0]
+    k_zeta_1_s: [3.8, 3.8]
     k_psi_1_s: 1.5
     k_omega_1_s: [15.0, 15.0, 8.0]
     rbf_nodes: 7
@@ -139,15 +145,16 @@ controllers:
   rateloop:
     law: bbs-do
     gain: [1.0, 1.0, 1.0]
-    wn_rad_s: [71.5572, 29.7949, 18.5379]
-    zeta: [0.3064, 0.2222, 3.0]
-    delay_s: [0.071, 0.087, 0.049]
-    vel_bias_bw_rad_s: 0.3
-    acc_bias_tau_s: 1.0
-    rate_max_rad_s: [1.5, 1.5, 1.5]
-    ref_smooth_rad_s: 5.0
-    servo_gain_rad_s_per_rad: [27.154, 28.118, 67.48]
-    servo_bias_rad_s: [0.0023, 0.005, 0.0]
+    wn_rad_s: [44.9738, 25.4147, 19.6645]
+    zeta: [0.3635, 0.1232, 3.0]
+    delay_s: [0.065, 0.084, 0.052]
+    rate_max_rad_s: [1.0, 1.0, 1.5]
+    ref_smooth_rad_s: 5.78
+    acc_bias_tau_s: 0.692
+    vel_bias_bw_rad_s: 0.325
+    ref_smooth_z_rad_s: 17.45
+    servo_gain_rad_s_per_rad: [28.113, 27.317, 62.826]
+    servo_bias_rad_s: [0.0039, 0.0087, 0.0]
 sitl: {servo_delay_s: 0.005, servo_lag_s: 0.015, servo_rate_norm_s: 10.0, gyro_noise_rad_s: 0.015, att_noise_rad: 0.002,
   pos_noise_m: 0.02, pos_noise_gnss_m: 0.5, pos_noise_tau_s: 2.0, vel_noise_m_s: 0.02, vel_noise_gnss_m_s: 0.1,
   accel_noise_m_s2: 0.05, latency_s: 0.03, rate_kp_rp_1_s: 25.0, rate_ki_rp_1_s2: 100.0, rate_kp_yaw_1_s: 12.0,

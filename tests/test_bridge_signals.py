@@ -1,8 +1,10 @@
 """SIGTERM, SIGHUP and SIGINT to a flying ``heliflight fly`` process (against ``heliflight sitl`` in
 its own process): each runs the failsafe hand-back (LAND requested and confirmed), the record is
-closed with the signal and the hand-back in it, and the exit code is 128 + the signal number."""
+closed with the signal and the hand-back in it, the exit code is 128 + the signal number, and
+``--json`` says so."""
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -25,7 +27,8 @@ def _fly_and_signal(tmp_path: Path, sig: signal.Signals) -> tuple[int, str, obje
         with open(log, "w") as fh:
             p = subprocess.Popen([sys.executable, "-u", "-m", "heliflight", "fly", "--profile", "xcell60_wang2019",
                                   "--connect", f"tcp:127.0.0.1:{sim.tcp_port}", "--mission", "hover", "--duration", "60",
-                                  "--output", "position", "--record", str(rec)], stdout=fh, stderr=subprocess.STDOUT,
+                                  "--output", "position", "--record", str(rec), "--json", str(rec.with_suffix(".json"))],
+                                 stdout=fh, stderr=subprocess.STDOUT,
                                  cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)}, start_new_session=True)
         try:
             deadline = time.monotonic() + 90
@@ -40,7 +43,8 @@ def _fly_and_signal(tmp_path: Path, sig: signal.Signals) -> tuple[int, str, obje
                 p.kill()
                 p.wait()
         mode = _mode(sim.tcp_port)
-    return rc, log.read_text(), read_record(rec), mode
+    summary = json.loads(rec.with_suffix(".json").read_text()) if rec.with_suffix(".json").exists() else None
+    return rc, log.read_text(), read_record(rec), mode, summary
 
 
 def _mode(port: int) -> str:
@@ -66,7 +70,7 @@ def flights(tmp_path_factory):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=lambda s: s.name)
 def test_a_signal_mid_hover_hands_back_and_closes_the_record(flights, sig):
-    rc, text, rec, mode = flights[sig]
+    rc, text, rec, mode, summary = flights[sig]
     assert rc == 128 + sig, text[-3000:]
     assert "Traceback" not in text
     msgs = [e["message"] for e in rec.events]
@@ -74,5 +78,7 @@ def test_a_signal_mid_hover_hands_back_and_closes_the_record(flights, sig):
     assert any("fallback LAND confirmed" in m for m in msgs), msgs
     assert rec.complete and rec.data.shape[0] > 50
     assert mode == "LAND"
+    assert summary is not None and summary["outcome"] == "interrupted" and summary["signal"] == sig.name, summary
+    assert summary["exit_code"] == rc
     if sig != signal.SIGHUP:  # after SIGHUP the terminal is gone: the output goes to /dev/null
         assert "LAND confirmed" in text

@@ -101,9 +101,12 @@ def test_refusals_name_the_axis_and_the_manoeuvre_to_fly_again():
 
 
 def test_fly_refuses_a_raw_law_too_stiff_for_the_identified_loop_and_warns_without_one(tmp_path, capsys):
-    src = load_profile("ardupilot_sitl_heli").source_path
+    import yaml
+
+    raw = yaml.safe_load(open(load_profile("ardupilot_sitl_heli").source_path))
+    raw["controllers"]["bbs-gpio"]["k_r1"] = [10.0, 9.5]  # the paper's, as a base profile has them
     stiff = tmp_path / "stiff.yaml"
-    stiff.write_text(open(src).read().replace("k_r1: [5.7, 4.3]", "k_r1: [10.0, 9.5]"))
+    stiff.write_text(yaml.safe_dump(raw, sort_keys=False))
     rc = main(["fly", "--profile", str(stiff), "--connect", "tcp:127.0.0.1:9", "--controller", "bbs-gpio",
                "--output", "rates"])
     err = capsys.readouterr().err
@@ -142,17 +145,25 @@ def test_shipped_parameter_files_are_what_setup_writes(name, tmp_path):
 
 
 def test_predicted_loop_of_the_firmwares_own_helicopter_from_its_servo_level_identification(tmp_path):
-    """From ardupilot_sitl_heli_act's servo -> rate loop and copter-heli.parm's gains: near the loop the
-    shipped ardupilot_sitl_heli identified from the firmware (roll wn 30.0 zeta 0.25 delay 71 ms,
-    pitch 22.4, 0.23, 95 ms), and with the longer delay (the conservative side)."""
+    """From ardupilot_sitl_heli_act's servo -> rate loop and copter-heli.parm's gains, the predicted
+    GUIDED rate loop is the one the shipped ardupilot_sitl_heli identified from a flight of the same
+    firmware where it matters to the law: its low-frequency lag (delay + 2 zeta / wn) and the largest
+    attitude gain it allows (60 deg phase margin) within 15 %, the allowed gain on the conservative
+    side. (wn, zeta and the delay apart trade against each other: two fits of the same loop, 40 rad/s
+    and 0.48 behind 87 ms or 30 and 0.25 behind 71 ms, have the same lag.)"""
+    from heliflight.control.rateloop import max_attitude_gain
+
     p = load_profile("ardupilot_sitl_heli_act")
+    flown = load_profile("ardupilot_sitl_heli").gains("rateloop")
     params = {"ATC_RAT_RLL_P": 0.06, "ATC_RAT_RLL_I": 0.105, "ATC_RAT_RLL_D": 0.0001, "ATC_RAT_RLL_FF": 0.21,
               "ATC_RAT_PIT_P": 0.024, "ATC_RAT_PIT_I": 0.095, "ATC_RAT_PIT_D": 0.002, "ATC_RAT_PIT_FF": 0.19,
               "ATC_ANG_RLL_P": 4.0, "ATC_ANG_PIT_P": 6.0, "ATC_ACCEL_R_MAX": 60000, "ATC_ACCEL_P_MAX": 60000}
-    for axis, (wn, zeta, delay) in (("roll", (30.0, 0.25, 0.071)), ("pitch", (22.4, 0.23, 0.095))):
+    for i, axis in enumerate(("roll", "pitch")):
         f = predict(p, params, axis)
-        assert f.wn_rad_s == pytest.approx(wn, rel=0.25) and f.zeta == pytest.approx(zeta, abs=0.2)
-        assert delay <= f.delay_s <= delay + 0.04
+        wn, zeta, delay = float(flown.wn_rad_s[i]), float(flown.zeta[i]), float(flown.delay_s[i])
+        assert f.lag_s == pytest.approx(delay + 2 * zeta / wn, rel=0.15), axis
+        k_pred, k_flown = max_attitude_gain(f.wn_rad_s, f.zeta, f.delay_s), max_attitude_gain(wn, zeta, delay)
+        assert 0.85 * k_flown <= k_pred <= 1.02 * k_flown, (axis, k_pred, k_flown)
 
 
 def test_every_laws_attitude_gain_is_held_to_the_phase_margin_of_the_identified_loop():

@@ -6,6 +6,7 @@ telemetry's steady velocity bias and the tail rotor's side force must not reach 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +18,8 @@ from heliflight.profile import ProfileError, load_profile
 from heliflight.types import ControlCommand, Reference, StateEstimate
 
 G = 9.81
+# the firmware profile the wrapper was measured with (its loop is our SITL's firmware-like one)
+LOOP_PROFILE = str(Path(__file__).resolve().parent / "data" / "firmware_loop_profile.yaml")
 ROLL_TRIM_RAD = 0.057  # the firmware's hover roll (tail rotor side force), measured
 REF = Reference(0.0, np.zeros((5, 3)), np.zeros(5))
 
@@ -180,11 +183,11 @@ def test_figure_eight_step_on_the_firmware_like_rate_loop(tmp_path):
     them with roll rates at most at the limit and roll <= 0.40 rad (measured 0.091 m 3-D RMS over
     30 s); without both the step drives the roll rate to 2.8 rad/s and the roll to 0.51 rad, at the
     envelope's edge (3 rad/s, 0.6 rad), where the firmware's flights tripped."""
-    res, rms = _f8_on_our_sitl("ardupilot_sitl_heli", 20.0)
+    res, rms = _f8_on_our_sitl(LOOP_PROFILE, 20.0)
     assert res.completed, res.failsafe
     assert rms < 0.12
     assert np.abs(res.x[:, 9]).max() < 1.1 and np.abs(res.x[:, 6]).max() < 0.42
-    src = open(load_profile("ardupilot_sitl_heli").source_path).read()
+    src = open(load_profile(LOOP_PROFILE).source_path).read()
     bare = tmp_path / "bare.yaml"
     bare.write_text(src.replace("    rate_max_rad_s: [1.0, 1.0, 1.5]", "").replace("    ref_smooth_rad_s: 4.0", ""))
     res, _ = _f8_on_our_sitl(bare, 20.0)
@@ -204,10 +207,10 @@ def test_figure_eight_tolerates_more_delay_than_identified(tmp_path, monkeypatch
     base = apc.FIRMWARE_RATE_RESPONSE
     monkeypatch.setattr(apc, "FIRMWARE_RATE_RESPONSE",
                         dataclasses.replace(base, delay_s=tuple(d + 0.025 for d in base.delay_s)))
-    res, rms = _f8_on_our_sitl("ardupilot_sitl_heli", 30.0)
+    res, rms = _f8_on_our_sitl(LOOP_PROFILE, 30.0)
     assert res.completed, res.failsafe
     assert rms < 0.12 and np.abs(res.x[:, 6]).max() < 0.45
-    src = open(load_profile("ardupilot_sitl_heli").source_path).read()
+    src = open(load_profile(LOOP_PROFILE).source_path).read()
     fast = tmp_path / "fast.yaml"
     fast.write_text(src.replace("    ref_smooth_rad_s: 4.0", "    ref_smooth_rad_s: 5.0"))
     res, _ = _f8_on_our_sitl(fast, 30.0)
@@ -251,7 +254,7 @@ def test_wrapped_law_is_told_the_shaped_rate_loop():
     so the delay is not compensated twice."""
     from heliflight.control.registry import make_controller
 
-    p = load_profile("ardupilot_sitl_heli")
+    p = load_profile(LOOP_PROFILE)
     wn = np.array([30.0, 22.4, 30.0])
     for law in ("aflc", "aadrc"):
         inner = make_controller(law, p)
@@ -265,7 +268,7 @@ def test_wrapped_law_is_told_the_shaped_rate_loop():
 
 def _aadrc_profile(tmp_path, eso_pos: float, eso_yaw: float):
     """The shipped firmware profile with AADRC inside the wrapper and the given ESO bandwidths."""
-    src = open(load_profile("ardupilot_sitl_heli").source_path).read()
+    src = open(load_profile(LOOP_PROFILE).source_path).read()
     src = src.replace("    law: bbs-do", "    law: aadrc", 1)
     src = src.replace("    eso_bandwidth_pos_rad_s: 10.0", f"    eso_bandwidth_pos_rad_s: {eso_pos}", 1)
     src = src.replace("    eso_bandwidth_yaw_rad_s: 10.0", f"    eso_bandwidth_yaw_rad_s: {eso_yaw}", 1)
@@ -324,7 +327,7 @@ def test_take_over_starts_the_observers_at_the_trim(law):
     trim's disturbance, it asks for less than a third of that and its estimate is the trim's."""
     from heliflight.control.rateloop import trim_disturbance
 
-    prof = load_profile("ardupilot_sitl_heli")
+    prof = load_profile(LOOP_PROFILE)
     roll = 0.09
     est = StateEstimate(0.0, np.array([0.0, 0.0, -5.0]), np.zeros(3), np.array([roll, 0.0, 0.0]), np.zeros(3))
     ref = Reference(0.0, np.vstack([[0.0, 0.0, -5.0], np.zeros((4, 3))]), np.zeros(5))

@@ -175,8 +175,15 @@ def run(args) -> int:
     try:
         res = Bridge(profile, cfg).run()
     except BridgeError as exc:
+        _write_json(args.json, {"outcome": "refused", "cause": "aborted", "failsafe": str(exc), "exit_code": 2,
+                                "loop": None})
         raise UserError(str(exc)) from None
-    except Interrupted as exc:
+    except (Interrupted, KeyboardInterrupt) as exc:
+        name, code = (exc.name, exc.exit_code) if isinstance(exc, Interrupted) else ("SIGINT", 130)
+        _write_json(args.json, {"outcome": "interrupted", "cause": "signal", "signal": name,
+                                "failsafe": f"interrupted by {name}: handed back", "exit_code": code, "loop": None})
+        if not isinstance(exc, Interrupted):
+            raise
         print(f"heliflight fly: {exc.name}: handed back (see the log above and the record)", file=sys.stderr)
         return exc.exit_code
     print(f"outcome: {res.action}" + (f" ({res.failsafe})" if res.failsafe else "")
@@ -189,11 +196,16 @@ def run(args) -> int:
         slow = loop_behind_autopilot(loop)
         if slow:
             print(f"heliflight fly: warning: {slow}", file=sys.stderr)
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"outcome": res.action, "cause": res.cause.name.lower() if res.cause else None,
-                       "failsafe": res.failsafe, "loop": loop}, fh, indent=2)
+    _write_json(args.json, {"outcome": res.action, "cause": res.cause.name.lower() if res.cause else None,
+                            "failsafe": res.failsafe, "exit_code": 0 if res.completed else 1, "loop": loop})
     return 0 if res.completed else 1
+
+
+def _write_json(path: str | None, summary: dict) -> None:
+    """``--json``: the outcome of every run that got as far as the link, refused and interrupted ones too."""
+    if path:
+        with open(path, "w") as fh:
+            json.dump(summary, fh, indent=2)
 
 
 def loop_behind_autopilot(loop: dict) -> str | None:

@@ -162,8 +162,24 @@ def build_profile(ident: Identification, base_raw: dict, base_name: str, *, name
     for sect in (phys_key,):
         for k in (new.get(sect) or {}):
             if f"{sect}.{k}" not in touched:
-                prov.append({"key": f"{sect}.{k}", "status": f"from base {base_name} (not identified)"})
+                prov.append({"key": f"{sect}.{k}", "status": f"from base {base_name} (not identified)",
+                             "why": _why_not_identified(k, ident)})
     return new, prov
+
+
+def _why_not_identified(key: str, ident) -> str:
+    """Why a physics value stays the base's (the provenance says it, not only that it does)."""
+    if key == "gravity_m_s2":
+        return "a constant of the site, not fitted"
+    if key == "inertia_kg_m2":
+        return ("not observable from these logs: the fits see rate per unit of input (B = torque / inertia), never "
+                "torque and inertia apart")
+    if key == "mass_kg":
+        return "not observable from these logs (heave gives Zcol = thrust per collective / mass): give --mass-kg"
+    if ident.output == "rates":
+        return ("rates output: the logs measure the autopilot's closed rate loop, not the airframe's own A, B "
+                "(identify --output actuators on servo-level data, e.g. the same flight's DataFlash RCOU)")
+    return "no manoeuvre of that axis with servo outputs in the logs"
 
 
 def _design_values(new: dict, rl: dict, prov: list[dict]) -> None:
