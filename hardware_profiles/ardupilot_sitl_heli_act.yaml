@@ -4,21 +4,21 @@
 #   physics.z_w_1_s = -2.2453: 00000001.BIN window 50.095-58.495 s, VAF 99.01 %, 1-sigma 0.0496, confidence high
 #   physics.z_col_m_rad_s2 = -418.696: 00000001.BIN window 50.095-58.495 s, VAF 99.01 %, 1-sigma 5.976, confidence high
 #   actuators.collective_deg.trim = 6.004: 00000001.BIN window 50.095-58.495 s, VAF 99.01 %, 1-sigma 0.0016, confidence high
-#   physics.a_matrix_1_s[0][0] = -61.866: 00000001.BIN window 28.414-31.655 s, VAF 90.7 %, 1-sigma 17.09, confidence low, validation VAF 77.99 %
-#   physics.b_matrix_1_s2[0][2] = 1739.2: 00000001.BIN window 28.414-31.655 s, VAF 90.7 %, 1-sigma 485.48, confidence low, validation VAF 77.99 %
-#   physics.a_matrix_1_s[1][1] = -103.126: 00000001.BIN window 36.814-41.174 s, VAF 96.18 %, 1-sigma 9.673, confidence medium, validation VAF 87.34 %
-#   physics.b_matrix_1_s2[1][1] = 2817.08: 00000001.BIN window 36.814-41.174 s, VAF 96.18 %, 1-sigma 270.55, confidence medium, validation VAF 87.34 %
-#   physics.a_matrix_1_s[2][2] = -3.277: 00000001.BIN window 44.615-47.975 s, VAF 98.8 %, 1-sigma 0.41, confidence medium, validation VAF 99.17 %
-#   physics.b_matrix_1_s2[2][3] = 205.91: 00000001.BIN window 44.615-47.975 s, VAF 98.8 %, 1-sigma 26.93, confidence medium, validation VAF 99.17 %
-#   actuators.tail_deg.trim = 3.291: 00000001.BIN window 44.615-47.975 s, VAF 98.8 %, 1-sigma 0.027, confidence medium
-#   controllers.rateloop.wn_rad_s = [44.9738, 25.4147, 19.6645]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
-#   controllers.rateloop.zeta = [0.3635, 0.1232, 3.0]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
-#   controllers.rateloop.delay_s = [0.065, 0.084, 0.052]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
-#   controllers.rateloop.servo_gain_rad_s_per_rad = [28.113, 27.317, 62.826]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
-#   controllers.rateloop.servo_bias_rad_s = [0.0039, 0.0087, 0.0]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   physics.a_matrix_1_s[0][0] = -79.65: 00000001.BIN window 24.334-41.134 s, VAF 85.21 %, 1-sigma 8.925, confidence medium, validation VAF 77.63 %
+#   physics.b_matrix_1_s2[0][2] = 2031.9: 00000001.BIN window 24.334-41.134 s, VAF 85.21 %, 1-sigma 234.2, confidence medium, validation VAF 77.63 %
+#   physics.a_matrix_1_s[1][1] = -128.55: 00000001.BIN window 24.775-41.174 s, VAF 94.84 %, 1-sigma 8.41, confidence medium, validation VAF 90.89 %
+#   physics.b_matrix_1_s2[1][1] = 3392.96: 00000001.BIN window 24.775-41.174 s, VAF 94.84 %, 1-sigma 227.23, confidence medium, validation VAF 90.89 %
+#   physics.a_matrix_1_s[2][2] = -3.271: 00000001.BIN window 40.615-47.975 s, VAF 98.97 %, 1-sigma 0.289, confidence medium, validation VAF 98.53 %
+#   physics.b_matrix_1_s2[2][3] = 208.26: 00000001.BIN window 40.615-47.975 s, VAF 98.97 %, 1-sigma 18.99, confidence medium, validation VAF 98.53 %
+#   actuators.tail_deg.trim = 3.282: 00000001.BIN window 40.615-47.975 s, VAF 98.97 %, 1-sigma 0.017, confidence medium
+#   controllers.rateloop.wn_rad_s = [29.3276, 24.9586, 19.6284]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   controllers.rateloop.zeta = [0.1841, 0.0971, 3.0]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   controllers.rateloop.delay_s = [0.065, 0.083, 0.051]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   controllers.rateloop.servo_gain_rad_s_per_rad = [25.51, 26.394, 63.661]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
+#   controllers.rateloop.servo_bias_rad_s = [-0.0, 0.0083, 0.0]: identified (the servo -> rate fits above (physics.b_matrix_1_s2 entries' servo_to_rate))
 #   controllers.bbs-do.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified servo -> rate loop)
 #   controllers.bbs-gpio.k_r1: derived (<= the largest attitude gain with 60 deg phase margin around the identified servo -> rate loop)
-#   servo_delay_s = 0.084: identified (not a profile key) (the largest per-axis delay of the servo -> rate fits)
+#   servo_delay_s = 0.083: identified (not a profile key) (the largest per-axis delay of the servo -> rate fits)
 #   controllers.rateloop.ref_smooth_z_rad_s: derived (= controllers.bbs-do.k_w: the vertical reference smoothed at the heave loop's inner bandwidth (heliflight/identify/design.py))
 #   controllers.bbs-do.k_z: derived (heave delay 20 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
 #   controllers.bbs-do.k_w: derived (heave delay 20 ms, 60 deg phase margin: k_w = (90 - PM) deg / T, k_z = k_w / 2, DO = k_w / 2 (heliflight/identify/design.py))
@@ -38,13 +38,13 @@ physics:
   z_w_1_s: -2.2453
   z_col_m_rad_s2: -418.696
   a_matrix_1_s:
-  - [-61.866, 0.0, 0.0]
-  - [0.0, -103.126, 0.0]
-  - [0.0, 0.0, -3.277]
+  - [-79.65, 0.0, 0.0]
+  - [0.0, -128.55, 0.0]
+  - [0.0, 0.0, -3.271]
   b_matrix_1_s2:
-  - [0.0, 0.0, 1739.2, 0.0]
-  - [0.0, 2817.08, 0.0, 0.0]
-  - [-0.3705, 0.0, 0.0, 205.91]
+  - [0.0, 0.0, 2031.9, 0.0]
+  - [0.0, 3392.96, 0.0, 0.0]
+  - [-0.3705, 0.0, 0.0, 208.26]
 limits:
   input_min_rad: [-0.14, -0.14, -0.14, -0.35]
   input_max_rad: [0.12, 0.14, 0.14, 0.35]
@@ -59,7 +59,7 @@ actuators:
   swashplate: H3-120
   collective_deg: {min: -3.0, max: 12.0, trim: 6.004}
   cyclic_max_deg: 8.0
-  tail_deg: {min: -20.0, max: 20.0, trim: 3.291}
+  tail_deg: {min: -20.0, max: 20.0, trim: 3.282}
   servo_pwm_us: {min: 1000, max: 2000, trim: 1500}
   channels: {swash1: 1, swash2: 2, swash3: 3, tail: 4}
   reversed: {swash1: false, swash2: false, swash3: false, tail: false}
@@ -145,16 +145,16 @@ controllers:
   rateloop:
     law: bbs-do
     gain: [1.0, 1.0, 1.0]
-    wn_rad_s: [44.9738, 25.4147, 19.6645]
-    zeta: [0.3635, 0.1232, 3.0]
-    delay_s: [0.065, 0.084, 0.052]
+    wn_rad_s: [29.3276, 24.9586, 19.6284]
+    zeta: [0.1841, 0.0971, 3.0]
+    delay_s: [0.065, 0.083, 0.051]
     rate_max_rad_s: [1.0, 1.0, 1.5]
     ref_smooth_rad_s: 5.78
     acc_bias_tau_s: 0.692
     vel_bias_bw_rad_s: 0.325
     ref_smooth_z_rad_s: 17.45
-    servo_gain_rad_s_per_rad: [28.113, 27.317, 62.826]
-    servo_bias_rad_s: [0.0039, 0.0087, 0.0]
+    servo_gain_rad_s_per_rad: [25.51, 26.394, 63.661]
+    servo_bias_rad_s: [-0.0, 0.0083, 0.0]
 sitl: {servo_delay_s: 0.005, servo_lag_s: 0.015, servo_rate_norm_s: 10.0, gyro_noise_rad_s: 0.015, att_noise_rad: 0.002,
   pos_noise_m: 0.02, pos_noise_gnss_m: 0.5, pos_noise_tau_s: 2.0, vel_noise_m_s: 0.02, vel_noise_gnss_m_s: 0.1,
   accel_noise_m_s2: 0.05, latency_s: 0.03, rate_kp_rp_1_s: 25.0, rate_ki_rp_1_s2: 100.0, rate_kp_yaw_1_s: 12.0,

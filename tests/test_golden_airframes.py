@@ -30,6 +30,9 @@ CASES = (("vario_martini2010", "aflc", "martini-gust-0.5"), ("vario_martini2010"
 DURATION_S = 8.0
 DT_S = 0.02
 TOL = 1e-9
+# and 1e-10 of the value: the same maths compiled by another numba/LLVM (or run as plain Python)
+# differs in the last digits of large values (measured: 1.2e-9 on 37.3, numba 0.68.1)
+RTOL = 1e-10
 
 
 def replay(profile: str, law: str, t_s, x, ref_pos, ref_yaw) -> np.ndarray:
@@ -72,7 +75,7 @@ def test_own_model_outputs_equal_recorded(golden, profile, law):
     key = f"{profile}/{law}"
     out = replay(profile, law, *(golden[f"{key}/{n}"] for n in ("t_s", "x", "ref_pos", "ref_yaw")))
     assert out.shape[0] == int(round(DURATION_S / DT_S)) + 1
-    np.testing.assert_allclose(out, golden[f"{key}/out"], rtol=0, atol=TOL, equal_nan=True, err_msg=key)
+    np.testing.assert_allclose(out, golden[f"{key}/out"], rtol=RTOL, atol=TOL, equal_nan=True, err_msg=key)
 
 
 if __name__ == "__main__":

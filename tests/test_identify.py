@@ -47,8 +47,8 @@ def test_rate_loop_fit_recovers_known_second_order_with_delay():
 
 
 def test_rate_loop_fit_says_which_parameter_it_holds_on_a_bound():
-    """A loop damped below the search's zeta bound (0.05) is fitted at the bound, and says so:
-    servo-level identify then takes the next manoeuvre (its A = -wn / (2 zeta) would be the bound's)."""
+    """A loop damped below the search's zeta bound (0.05) is fitted at the bound, and says so: identify
+    then prefers another manoeuvre's fit (the bound, not the data, set this one)."""
     t_cmd, cmd, t_end = _doublet_3211(0.0, 0.4)
     t_meas = np.arange(0.0, t_end, 0.01)
     y = simulate_rate_loop(t_cmd, cmd, t_meas, order=2, gain=1.0, wn_rad_s=30.0, zeta=0.01, delay_s=0.05)

@@ -136,16 +136,11 @@ def _profile_stderr(d: np.ndarray, sse: np.ndarray, dof: int) -> float:
     return math.sqrt(s2 / q) if q > 0 else math.inf
 
 
-def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 2,
-                  window_s: tuple[float, float] | None = None, max_delay_s: float = 0.3,
-                  grid_dt_s: float = GRID_DT_S, gain_bounds: tuple[float, float] = (0.05, 20.0),
-                  gain0: float = 1.0, bias_bound: float = 10.0, min_delay_s: float = 0.0) -> RateLoopFit:
-    """Fit the closed rate loop of one axis from commanded vs measured body rate (rad/s).
+Segment = tuple  # (t_cmd_s, cmd, t_meas_s, meas): one manoeuvre's input and measured rate
 
-    The delay is searched on a grid (10 ms, then 1 ms around the best) from ``min_delay_s`` (the
-    hardware's own transport: a fit may otherwise trade dead time for dynamics below it) because the
-    cost is not smooth in it; gain, dynamics and bias by least squares at each delay.
-    """
+
+def _segment(t_cmd_s, cmd, t_meas_s, meas, window_s, max_delay_s: float, axis: str) -> Segment:
+    """The finite samples of one window (the input from before it: the model starts at rest there)."""
     t_cmd_s, cmd = np.asarray(t_cmd_s, float), np.asarray(cmd, float)
     t_meas_s, meas = np.asarray(t_meas_s, float), np.asarray(meas, float)
     if window_s is not None:
@@ -160,25 +155,51 @@ def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 
     if len(t_meas_s) < 10 or len(t_cmd_s) < 2 or np.ptp(cmd) <= 0:
         raise ValueError(f"axis {axis or '?'}: not enough excitation to fit a rate loop "
                          f"({len(t_meas_s)} samples, command range {np.ptp(cmd) if len(cmd) else 0:.3g})")
-    names = ["gain", "tau_s", "bias"] if order == 1 else ["gain", "wn_rad_s", "zeta", "bias"]
-    x0 = [gain0, 0.1, 0.0] if order == 1 else [gain0, 15.0, 0.5, 0.0]
+    return t_cmd_s, cmd, t_meas_s, meas
+
+
+def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 2,
+                  window_s: tuple[float, float] | None = None, max_delay_s: float = 0.3,
+                  grid_dt_s: float = GRID_DT_S, gain_bounds: tuple[float, float] = (0.05, 20.0),
+                  gain0: float = 1.0, bias_bound: float = 10.0, min_delay_s: float = 0.0) -> RateLoopFit:
+    """Fit the closed rate loop of one axis from commanded vs measured body rate (rad/s).
+
+    The delay is searched on a grid (10 ms, then 1 ms around the best) from ``min_delay_s`` (the
+    hardware's own transport: a fit may otherwise trade dead time for dynamics below it) because the
+    cost is not smooth in it; gain, dynamics and bias by least squares at each delay.
+    """
+    seg = _segment(t_cmd_s, cmd, t_meas_s, meas, window_s, max_delay_s, axis)
+    return fit_segments([seg], axis=axis, order=order, max_delay_s=max_delay_s, grid_dt_s=grid_dt_s,
+                        gain_bounds=gain_bounds, gain0=gain0, bias_bound=bias_bound, min_delay_s=min_delay_s)
+
+
+def fit_segments(segments: list[Segment], *, axis: str = "", order: int = 2, max_delay_s: float = 0.3,
+                 grid_dt_s: float = GRID_DT_S, gain_bounds: tuple[float, float] = (0.05, 20.0),
+                 gain0: float = 1.0, bias_bound: float = 10.0, min_delay_s: float = 0.0) -> RateLoopFit:
+    """``fit_rate_loop`` on one or more manoeuvres at once: one gain, dynamics and delay, a bias per
+    manoeuvre (its trim), each simulated from rest at its own start; the fit's bias is their
+    sample-weighted mean. Several manoeuvres pin the delay that one alone trades for dynamics."""
+    n_seg = len(segments)
+    meas = np.concatenate([sg[3] for sg in segments])
+    dyn = ["gain", "tau_s"] if order == 1 else ["gain", "wn_rad_s", "zeta"]
+    names = dyn + ["bias"] + [f"bias{k}" for k in range(1, n_seg)]
+    x0 = ([gain0, 0.1] if order == 1 else [gain0, 15.0, 0.5]) + [0.0] * n_seg
     bb = bias_bound
-    lo = [gain_bounds[0], 0.002, -bb] if order == 1 else [gain_bounds[0], 1.0, 0.05, -bb]
-    hi = [gain_bounds[1], 5.0, bb] if order == 1 else [gain_bounds[1], 200.0, 3.0, bb]
+    lo = ([gain_bounds[0], 0.002] if order == 1 else [gain_bounds[0], 1.0, 0.05]) + [-bb] * n_seg
+    hi = ([gain_bounds[1], 5.0] if order == 1 else [gain_bounds[1], 200.0, 3.0]) + [bb] * n_seg
+    nd = len(dyn)
 
     def model(x, delay):
-        if order == 1:
-            return simulate_rate_loop(t_cmd_s, cmd, t_meas_s, order=1, gain=x[0], tau_s=x[1], delay_s=delay,
-                                      bias=x[2], grid_dt_s=grid_dt_s)
-        return simulate_rate_loop(t_cmd_s, cmd, t_meas_s, order=2, gain=x[0], wn_rad_s=x[1], zeta=x[2],
-                                  delay_s=delay, bias=x[3], grid_dt_s=grid_dt_s)
+        kw = dict(order=1, gain=x[0], tau_s=x[1]) if order == 1 else dict(order=2, gain=x[0], wn_rad_s=x[1], zeta=x[2])
+        return np.concatenate([simulate_rate_loop(tc, c, tm, delay_s=delay, bias=x[nd + k], grid_dt_s=grid_dt_s, **kw)
+                               for k, (tc, c, tm, _) in enumerate(segments)])
 
     def solve(delay, start):
         return least_squares(lambda x: model(x, delay) - meas, start, bounds=(lo, hi), method="trf",
                              x_scale="jac", max_nfev=200)
 
     # two starts (well damped; ringing near 5 Hz, as ArduPilot's heli loops) against local optima
-    starts = [x0] if order == 1 else [x0, [gain0, 30.0, 0.25, 0.0]]
+    starts = [x0] if order == 1 else [x0, [gain0, 30.0, 0.25] + [0.0] * n_seg]
     best = None
     for start in starts:
         prev = None
@@ -200,13 +221,15 @@ def fit_rate_loop(t_cmd_s, cmd, t_meas_s, meas, *, axis: str = "", order: int = 
     y_hat = model(x, delay)
     err = _stderr(res, names)
     err["delay_s"] = _profile_stderr(np.array(profile_d), np.array(profile_s), len(meas) - len(x) - 1)
-    win = (float(t_meas_s[0]), float(t_meas_s[-1]))
+    win = (float(min(sg[2][0] for sg in segments)), float(max(sg[2][-1] for sg in segments)))
     bound = tuple(n for n, a in zip(names, res.active_mask) if a != 0)
+    weights = np.array([len(sg[3]) for sg in segments], float)
+    bias = float(np.dot(weights, x[nd:]) / weights.sum())
     if order == 1:
-        return RateLoopFit(axis, 1, float(x[0]), 1.0 / float(x[1]), 1.0, float(x[1]), float(delay), float(x[2]),
+        return RateLoopFit(axis, 1, float(x[0]), 1.0 / float(x[1]), 1.0, float(x[1]), float(delay), bias,
                            vaf_pct(meas, y_hat), err, win, len(meas), bound)
     return RateLoopFit(axis, 2, float(x[0]), float(x[1]), float(x[2]), 2.0 * float(x[2]) / float(x[1]),
-                       float(delay), float(x[3]), vaf_pct(meas, y_hat), err, win, len(meas), bound)
+                       float(delay), bias, vaf_pct(meas, y_hat), err, win, len(meas), bound)
 
 
 def predict_rate_loop(fit: RateLoopFit, t_cmd_s, cmd, t_out_s, bias: float | None = None) -> np.ndarray:
@@ -350,7 +373,7 @@ class ServoAngularFit:
     """Seed-000 A, B (diagonal of eq. 6) and the servo delay from per-axis output-error fits.
 
     Each axis ``i`` is fitted as servo ``U[SERVO_OF_AXIS[i]]`` (rad) -> body rate (rad/s) with
-    ``fit_rate_loop`` (second order + delay, or first order). The seed-000 first-order row
+    ``fit_servo_segments`` (second order + delay, or first order). The seed-000 first-order row
     ``Omega_i' = A_ii Omega_i + B_ij U_j + c_i`` is its low-frequency equivalent: time constant
     ``tau = 2 zeta / wn`` (order 2) or ``tau`` (order 1), ``A_ii = -1 / tau``, ``B_ij = K / tau``,
     ``c_i = bias / tau`` (the rate bias is the hover trim's). ArduPilot's SIM_Helicopter.cpp
@@ -383,23 +406,21 @@ class ServoAngularFit:
         return max(d) if d else None
 
 
-def fit_servo_axis(t_u_s, u_rad, t_meas_s, meas_rad_s, *, axis: str, order: int = 2,
-                   window_s: tuple[float, float] | None = None, max_delay_s: float = 0.2,
-                   grid_dt_s: float = GRID_DT_S) -> RateLoopFit:
-    """One axis' servo (rad, held between its samples) -> body rate (rad/s), output error.
+def servo_segment(t_u_s, u_rad, t_meas_s, meas_rad_s, window_s, axis: str, max_delay_s: float = 0.2) -> Segment:
+    """One manoeuvre of servo (rad, held between its samples) -> body rate (rad/s) data."""
+    return _segment(t_u_s, u_rad, t_meas_s, meas_rad_s, window_s, max_delay_s, axis)
 
-    The same model and search as ``fit_rate_loop``; the input is the applied servo deviation
-    instead of a rate command, so the gain is rad/s per rad of blade pitch.
-    """
-    t_u_s, u_rad = np.asarray(t_u_s, float), np.asarray(u_rad, float)
-    t_meas_s, meas_rad_s = np.asarray(t_meas_s, float), np.asarray(meas_rad_s, float)
-    # start from the static gain (regression of rate on servo), either sign (servo direction)
-    m = np.isfinite(meas_rad_s) if window_s is None else \
-        np.isfinite(meas_rad_s) & (t_meas_s >= window_s[0]) & (t_meas_s <= window_s[1])
-    u_at = np.interp(t_meas_s[m], t_u_s, u_rad)
+
+def fit_servo_segments(segments: list[Segment], *, axis: str, order: int = 2, max_delay_s: float = 0.2,
+                       grid_dt_s: float = GRID_DT_S) -> RateLoopFit:
+    """Servo (rad) -> body rate (rad/s) of one axis, output error, on one or more manoeuvres at once:
+    the model and search of ``fit_rate_loop`` (``fit_segments``), the gain in rad/s per rad of blade
+    pitch, started from the static gain (regression of rate on servo), either sign (the servo's
+    direction)."""
+    u_at = np.concatenate([np.interp(tm, tc, c) for tc, c, tm, _ in segments])
+    y = np.concatenate([sg[3] for sg in segments])
     var = float(np.var(u_at))
-    k0 = float(np.cov(u_at, meas_rad_s[m])[0, 1] / var) if var > 0 and m.sum() > 2 else 1.0
+    k0 = float(np.cov(u_at, y)[0, 1] / var) if var > 0 and len(y) > 2 else 1.0
     k0 = k0 if abs(k0) > 0.5 else math.copysign(0.5, k0 or 1.0)
-    return fit_rate_loop(t_u_s, u_rad, t_meas_s, meas_rad_s, axis=axis, order=order, window_s=window_s,
-                         max_delay_s=max_delay_s, grid_dt_s=grid_dt_s, gain_bounds=(-2000.0, 2000.0), gain0=k0,
-                         bias_bound=100.0)
+    return fit_segments(segments, axis=axis, order=order, max_delay_s=max_delay_s, grid_dt_s=grid_dt_s,
+                        gain_bounds=(-2000.0, 2000.0), gain0=k0, bias_bound=100.0)

@@ -4,9 +4,9 @@ Rate loops: each manoeuvre of an axis is fitted, and the fit kept is the one tha
 the axis' other manoeuvres (any log), which it did not see (validation VAF; with one manoeuvre,
 that one); of fits that predict equally well, the one whose delay is nearest the prior's (the base
 profile's loop, predicted or identified before): the same response is fitted by a faster loop
-behind a longer delay, and the Smith predictor would then look too far ahead. Other models: the
-manoeuvre with the largest excursion is the fit window (servo -> rate: the largest whose fit is not
-held on a bound of the search), the rest validate it. Pure: LogData in, ``Identification`` out (no files written here).
+behind a longer delay, and the Smith predictor would then look too far ahead. Servo -> rate: one
+fit of every manoeuvre at once, cross-validated. Heave: the log with the largest collective
+excursion. Pure: LogData in, ``Identification`` out (no files written here).
 """
 from __future__ import annotations
 
@@ -15,12 +15,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from heliflight.identify.data import AXES, Channel, IdentData, Manoeuvre, find_manoeuvres
-from heliflight.identify.fit import (SERVO_OF_AXIS, HeaveFit, RateLoopFit, ServoAngularFit, fit_heave,
-                                     fit_rate_loop, fit_servo_axis, predict_rate_loop, simulate_heave, vaf_pct)
+from heliflight.identify.fit import (SERVO_OF_AXIS, HeaveFit, RateLoopFit, ServoAngularFit, fit_heave, fit_rate_loop,
+                                     fit_servo_segments, predict_rate_loop, servo_segment, simulate_heave, vaf_pct)
 
 RATE_THRESHOLD_RAD_S = 0.05  # a rate command this far from its hold is a manoeuvre
 COLLECTIVE_THRESHOLD = 0.02  # collective 0..1 excursion that is a heave manoeuvre
 SERVO_THRESHOLD_RAD = 0.005  # a servo this far (blade pitch) from its hold is a manoeuvre (no rate command)
+SERVO_HELD_OUT = 3  # servo level: so many of the largest manoeuvres are each left out once to validate
 EQUAL_VAF_PCT = 2.0  # validation VAFs this close predict equally well
 RELATIVE_THRESHOLD = 0.5  # ... and at least this fraction of the log's largest excursion on that input
 
@@ -195,7 +196,7 @@ def _best_fit(ar: AxisResult, wins, channels, fit_one,
 
 def _fit_trusted(f: RateLoopFit) -> bool:
     """A fit whose damping, frequency or time constant the optimum holds on the search's bound is not
-    a minimum: the bound set them, not the data (servo level: A = -wn / (2 zeta) would be the bound's)."""
+    a minimum: the bound set them, not the data."""
     return not {"wn_rad_s", "zeta", "tau_s"} & set(f.at_bound)
 
 
@@ -242,8 +243,10 @@ def _add_traces(res, wins, best: int, channels, suffix: str = "") -> None:
 
 
 def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> AngularResult:
-    """Per axis: servo U[SERVO_OF_AXIS] -> body rate, fitted on the largest manoeuvre (the next
-    largest when that fit's dynamics sit on a bound of the search), validated on the others. Manoeuvres: an identify mission's schedule, else where the rate command (a rates
+    """Per axis: servo U[SERVO_OF_AXIS] -> body rate, fitted on every manoeuvre at once (one manoeuvre
+    of closed-loop hover data trades the delay for dynamics: 0-84 ms fitted on the firmware's 50 ms
+    servo buffer, 50-60 ms by the joint fit), validated by leaving each of the
+    ``SERVO_HELD_OUT`` largest out in turn. Manoeuvres: an identify mission's schedule, else where the rate command (a rates
     flight's excitation: the firmware's own servos then move) or, without one, the servo leaves
     its hold."""
     ar = AngularResult()
@@ -276,25 +279,32 @@ def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> Angula
             res.problem = f"no {axis} manoeuvre with servo outputs in the logs"
             continue
         channels = lambda dv, i=i, j=j: (dv.servo_u_rad.col(j), dv.servo_rates_rad_s.col(i))  # noqa: E731
-        best = None
-        for k in sorted(range(len(ranked)), key=lambda k: -ranked[k][2]):  # the largest excursion first
-            d, m, _ = ranked[k]
+        segs = []
+        for d, m, _ in ranked:
             u, meas = channels(d)
             try:
-                f = fit_servo_axis(u.t_s, u.values, meas.t_s, meas.values, axis=axis, order=order,
-                                   window_s=(m.start_s, m.end_s))
+                segs.append(servo_segment(u.t_s, u.values, meas.t_s, meas.values, (m.start_s, m.end_s), axis))
             except ValueError as exc:
                 res.problem = str(exc)
-                continue
-            if res.fit is None or (not _fit_trusted(res.fit) and _fit_trusted(f)):
-                res.fit, best = f, k
-            if _fit_trusted(f):
-                break
-        if res.fit is None:
+                segs.append(None)
+        use = [k for k, sg in enumerate(segs) if sg is not None]
+        if not use:
             continue
+        res.fit = fit_servo_segments([segs[k] for k in use], axis=axis, order=order)
         res.problem = None
-        res.source = ranked[best][0].label
-        _add_traces(res, ranked, best, channels, " (servo)")
+        res.source = ", ".join(dict.fromkeys(ranked[k][0].label for k in use))
+        for k in use:
+            dv, mv, _ = ranked[k]
+            res.traces.append(_rate_trace(res.fit, *channels(dv), mv, f"{dv.label} {mv.start_s:.1f}-{mv.end_s:.1f} s"
+                                          " (servo)", "fit"))
+        # validation: each of the largest manoeuvres predicted by the joint fit of the others
+        for k in sorted(use, key=lambda k: -ranked[k][2])[:SERVO_HELD_OUT] if len(use) > 1 else []:
+            held = fit_servo_segments([segs[o] for o in use if o != k], axis=axis, order=order)
+            dv, mv, _ = ranked[k]
+            tr = _rate_trace(held, *channels(dv), mv, f"{dv.label} {mv.start_s:.1f}-{mv.end_s:.1f} s (servo, held out)",
+                             "validation")
+            res.validations.append(tr)
+            res.traces.append(tr)
     if ar.fit is None:
         ar.problem = "; ".join(filter(None, (r.problem for r in ar.axes.values()))) or "no axis requested"
     return ar
