@@ -4,6 +4,10 @@
 # wrote (its ident.yaml, --name ardupilot_sitl_heli). Physics, actuators and envelope are the ones
 # identified before from tests/data/ardupilot_heli_sitl_flight.bin (A, B and inertia: the X-Cell's,
 # not identified); controllers: xcell60_wang2019's, nothing tuned. Not globbed as a profile.
+# sitl.servo_delay_s is the helicopter's 50 ms servo buffer; the shipped profile was made when it
+# still said 0.005 (the X-Cell's): with the firmware's default rate gains the first flight's
+# predicted loop then had 25-32 ms of delay against ~85 ms flown, and the identification flight
+# tripped the tilt failsafe at 22 s; with 0.05 it completes (docs/own_helicopter.md).
 schema_version: 1
 name: ardupilot_sitl_heli_start
 description: 'the firmware''s built-in helicopter (SIM_Helicopter) as an owner describes
@@ -262,7 +266,7 @@ controllers:
     max_tilt_rad: 0.5
     max_rate_rad_s: 2.0
 sitl:
-  servo_delay_s: 0.005
+  servo_delay_s: 0.05  # SIM_Helicopter.cpp's servo buffer (50 ms), what --predict and identify's delay floor assume
   servo_lag_s: 0.015
   servo_rate_norm_s: 10.0
   gyro_noise_rad_s: 0.015
