@@ -113,9 +113,9 @@ def test_gcs_heartbeat_loss_failsafe_and_pilot_hooks(sitl_factory):
     assert hb.custom_mode == GUIDED and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     assert set_param(m, "FS_GCS_ENABLE", 5) == 5  # land on GCS loss
     gcs_heartbeat(m)
-    t_hb = sim.time_s
     wait_text(m, "GCS heartbeat lost", timeout_s=3.0)
-    dt = sim.time_s - t_hb
+    # from the SITL's own stamp of the heartbeat's arrival (the test's read after sending can be late)
+    dt = sim.time_s - sim.autopilot.last_gcs_heartbeat_us / 1e6
     assert 5.0 <= dt <= 6.0  # FS_GCS_TIMEOUT 5 s
     wait_for(m, "HEARTBEAT", lambda h: h.custom_mode == ARDUPILOT_MODES["LAND"])
     # the pilot takes over (mode switch) and the heartbeat can be silenced for link tests
