@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from heliflight.bridge.loop import FixedRateScheduler, LockstepScheduler
@@ -272,3 +273,27 @@ def test_the_rate_in_the_autopilots_clock_shows_a_host_behind_a_sped_up_sitl(wor
     assert (why is None) == (rate_autopilot_hz > 80.0)
     if why:
         assert "41.7 Hz of the autopilot's clock, not 100 Hz" in why and "--speedup" in why
+
+
+def test_loop_statistics_keep_bounded_memory_and_numpys_percentiles():
+    """A 30-minute flight at 400 Hz is 720,000 periods: kept as 1 us bins (with each bin's mean), the
+    percentiles are numpy's within 1 us, exact for repeated values; stalls beyond 50 ms are kept exactly."""
+    from heliflight.bridge.loop import Durations
+
+    rng = np.random.default_rng(1)
+    values = np.concatenate((rng.gamma(4.0, 6e-4, 20_000), [0.3, 1.2]))
+    d = Durations()
+    for v in values:
+        d.add(float(v))
+    d.add(math.nan)  # skipped
+    assert d.count == len(values) and d.mean() == pytest.approx(values.mean(), rel=1e-12)
+    for q in (0, 1, 50, 99, 99.99, 100):
+        assert d.percentile(q) == pytest.approx(np.percentile(values, q), abs=1e-6)
+    const = Durations()
+    for _ in range(1000):
+        const.add(0.0025)
+    assert const.percentile(99) == pytest.approx(0.0025, abs=1e-15)
+    size = len(d._n) + len(d._other)
+    for v in rng.gamma(4.0, 6e-4, 50_000):
+        d.add(float(v))
+    assert len(d._n) + len(d._other) == size  # no growth

@@ -100,3 +100,19 @@ def test_envelope_check_before_take_over(tmp_path):
     assert any("m/s" in s for s in check_envelope(make_mission(str(fast), (0, 0, 0), 0.0), env))
     tight = Envelope(max_tilt_rad=0.01, max_speed_m_s=8)  # the circle needs 0.02 rad
     assert any("tilt" in s for s in check_envelope(make_mission("circle", (0, 0, -5), 0.0), tight))
+
+
+def test_a_mission_moved_to_the_take_over_position_has_its_extent_moved():
+    """The take-over re-anchors the checked mission without sampling it again (a 30 min mission takes
+    over a second to sample): the moved extent is the moved mission's, sampled."""
+    from heliflight.bridge.missions import extent
+
+    m = make_mission("figure8", (1.0, -2.0, -5.0), 0.3)
+    d = np.array([0.4, -0.3, 0.2])
+    moved = m.moved_to(np.array([1.4, -2.3, -4.8]))
+    assert moved.trajectory(0.0).pos_ned_m[0] == pytest.approx([1.4, -2.3, -4.8])
+    assert moved.trajectory(12.0).yaw_rad[0] == pytest.approx(m.trajectory(12.0).yaw_rad[0])
+    a, b = extent(m).moved(d), extent(moved)
+    for key in ("north_m", "east_m", "up_m"):
+        assert getattr(a, key) == pytest.approx(getattr(b, key), abs=1e-9)
+    assert (a.speed_m_s, a.tilt_rad) == pytest.approx((b.speed_m_s, b.tilt_rad), abs=1e-12)

@@ -22,7 +22,7 @@ from heliflight.bridge.actuator_check import ActuatorOps, verify_actuator_path
 from heliflight.bridge.estimate import Estimator
 from heliflight.bridge.link import Link, LinkError, canonical_mode, enable_signing, mavlink
 from heliflight.bridge.loop import LockstepScheduler, TelemetryDrivenScheduler
-from heliflight.bridge.missions import MissionError, check_envelope, make_mission
+from heliflight.bridge.missions import MissionError, envelope_problems, extent, make_mission
 from heliflight.bridge.output import Output
 from heliflight.bridge.core import FlightCore, Tick
 from heliflight.bridge.safety import Action, Cause, Decision, Envelope, FailsafeMonitor, State
@@ -31,8 +31,34 @@ from heliflight.bridge.signals import Interrupted, signals_held
 from heliflight.realtime import collect_if_due, collector_in_slack, freeze_startup_objects
 from heliflight.record_fields import CYCLE_FIELDS
 
-_U0 = CYCLE_FIELDS.index("cmd.u_rad.col")  # the applied inputs' columns
-_D0 = CYCLE_FIELDS.index("obs.d_hat.d1")
+
+class RowBlocks:
+    """The FlightResult's per-cycle arrays: each record row and the 12-state x (estimate or truth), in
+    float64 blocks of ``BLOCK`` rows, so a long flight's arrays are never copied while it flies."""
+
+    BLOCK = 4096
+
+    def __init__(self) -> None:
+        self._blocks: list[np.ndarray] = []
+        self._n = 0
+        self._w = len(CYCLE_FIELDS)
+
+    def append(self, row: list[float], x_parts: tuple) -> None:
+        k = self._n % self.BLOCK
+        if k == 0:
+            self._blocks.append(np.empty((self.BLOCK, self._w + 12)))
+        b = self._blocks[-1][k]
+        b[:self._w] = row
+        b[self._w:] = np.concatenate(x_parts)
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def array(self) -> np.ndarray:
+        if not self._blocks:
+            return np.zeros((0, self._w + 12))
+        return np.concatenate(self._blocks)[:self._n]
 
 
 @dataclass
@@ -71,6 +97,7 @@ class BridgeConfig:
     loop_poll_s: float = 0.0  # real time: poll, not sleep, from this long before the sample due next
     signing_key: bytes | None = None  # MAVLink 2 signing (32-byte secret): sign all, accept only signed
     tlog_path: str | None = None  # the autopilot's messages as received (replayable: heliflight.bridge.replay)
+    result_arrays: bool = True  # FlightResult per-cycle arrays (0.6 KB a cycle in memory; fly: off, the record has them)
 
 
 @dataclass
@@ -132,11 +159,12 @@ class Bridge:
         self.handback_wall_s = math.nan
         self._rec = None
         self._t0_tel = math.nan
-        self._rows: list = []
+        self._rows = RowBlocks()
         self._t_commanding = False
         self._output: Output | None = None
         self._fallback: tuple[str | None, bool | None] = (None, None)
         self._mission = None
+        self._extent = None  # the checked mission's reach (missions.Extent)
         self._ctrl = None
         self._core: FlightCore | None = None
 
@@ -281,11 +309,23 @@ class Bridge:
                                    self.envelope)
         except MissionError as exc:
             raise BridgeError(f"mission: {exc}") from None
-        problems = check_envelope(mission, self.envelope, float(self.profile.physics.get("gravity_m_s2", 9.81)))
-        if problems:
-            raise BridgeError(f"mission '{mission.name}' does not fit the envelope of {self.profile.source_path}: "
-                              + "; ".join(problems))
+        self._extent = extent(mission, float(self.profile.physics.get("gravity_m_s2", 9.81)))
+        self._check_extent(mission.name, self._extent)
         return mission
+
+    def _check_extent(self, name: str, ext) -> None:
+        problems = envelope_problems(ext, self.envelope)
+        if problems:
+            raise BridgeError(f"mission '{name}' does not fit the envelope of {self.profile.source_path}: "
+                              + "; ".join(problems))
+
+    def _mission_from_here(self):
+        """The checked mission moved to the current position; its extent is moved, not sampled again
+        (sampling takes 0.7 ms per second of mission here, seconds for a long one: the loop must not wait)."""
+        pos = self.estimator.estimate().pos_ned_m
+        d = pos - self._mission.trajectory(0.0).pos_ned_m[0]
+        self._check_extent(self._mission.name, self._extent.moved(d))
+        return self._mission.moved_to(pos)
 
     def _fly(self):
         """Stream setpoints, take over, fly the mission; returns (Decision, LoopStats) after hand-back."""
@@ -392,7 +432,7 @@ class Bridge:
         if step.held:
             return None
         latency = self.last_setpoint_wall_s - self.estimator.rx_time_s()
-        sched.stats.latencies_s.append(latency)
+        sched.stats.latencies.add(latency)
         row = core.finish(step, latency, self.estimator.age_s(now), truth)  # what the setpoint does not need: after it
         if row is not None:
             self._keep_row(step, row, truth)
@@ -407,7 +447,7 @@ class Bridge:
                 self.s.request_mode(f.target_mode)
                 f.mode_requested_at = now
         elif self.s.mode_is(f.target_mode):
-            mission = self._mission = self._make_mission()  # from the take-over position
+            mission = self._mission = self._mission_from_here()  # from the take-over position
             self._t0_tel = t_tel
             self._core.take_over(mission, t_tel)
             self._open_record(mission.name, mission.duration_s)
@@ -436,15 +476,11 @@ class Bridge:
         self.s.wait("the free-run position stream to stop", quiet, self.cfg.step_timeout_s)
 
     def _keep_row(self, step, row: list[float], truth) -> None:
-        """The row into the record, and the arrays of the FlightResult (the truth's full state when given)."""
+        """The row into the record, and into the FlightResult's arrays (the truth's full state when given)."""
         est = step.est
-        x = np.concatenate((est.pos_ned_m, est.vel_ned_m_s, est.euler_rad, est.rates_frd_rad_s))
-        d_true = np.full(6, np.nan)
-        if truth is not None:
-            x, d_true = np.asarray(truth[0], dtype=float), np.asarray(truth[1], dtype=float)
-        u = np.array(row[_U0:_U0 + 4])
-        self._rows.append((step.t_m, x, step.ref.pos_ned_m[0].copy(), float(step.ref.yaw_rad[0]), u,
-                           step.setpoint.saturated, np.array(row[_D0:_D0 + 6]), d_true))
+        x = (est.pos_ned_m, est.vel_ned_m_s, est.euler_rad, est.rates_frd_rad_s) if truth is None else (truth[0],)
+        if self.cfg.result_arrays:
+            self._rows.append(row, x)
         if self._rec is not None:
             self._rec.write_cycle(row)
 
@@ -522,19 +558,20 @@ class Bridge:
             s.event("failsafe", f"virtual RC released while armed: {exc}")
 
     def _result(self, outcome: Decision, stats) -> FlightResult:
-        rows = self._rows
-        n = len(rows)
+        rows = self._rows.array()
 
-        def col(i, width):
-            return np.array([r[i] for r in rows], dtype=float).reshape(n, width) if n else np.zeros((0, width))
+        def col(first: str, width: int) -> np.ndarray:
+            i = CYCLE_FIELDS.index(first)
+            return rows[:, i:i + width]
 
         completed = outcome is not None and outcome.action is Action.COMPLETE
         action = outcome.action.value if outcome else "aborted"
         return FlightResult(
             flavour=self.flavour, completed=completed, failsafe=None if completed else (outcome.reason if outcome else None),
             action=action, cause=outcome.cause if outcome else None, fallback_mode=self._fallback[0], fallback_confirmed=self._fallback[1],
-            loop=stats.summary() if stats else {}, t_s=col(0, 1).ravel(), x=col(1, 12), ref_pos_ned_m=col(2, 3),
-            ref_yaw_rad=col(3, 1).ravel(), u_rad=col(4, 4), u_sat=col(5, 4).astype(bool), d_hat=col(6, 6),
-            d_true=col(7, 6), handback_wall_s=self.handback_wall_s, last_setpoint_wall_s=self.last_setpoint_wall_s,
+            loop=stats.summary() if stats else {}, t_s=col("t_s", 1).ravel(), x=rows[:, len(CYCLE_FIELDS):],
+            ref_pos_ned_m=col("ref.pos_ned_m.x", 3), ref_yaw_rad=col("ref.yaw_rad", 1).ravel(),
+            u_rad=col("cmd.u_rad.col", 4), u_sat=col("cmd.sat.col", 4).astype(bool), d_hat=col("obs.d_hat.d1", 6),
+            d_true=col("truth.d.d1", 6), handback_wall_s=self.handback_wall_s, last_setpoint_wall_s=self.last_setpoint_wall_s,
             t0_tel_s=self._t0_tel, mission=self._mission, events=list(self.events),
         )

@@ -8,7 +8,8 @@ overrun: the missed deadlines are counted and skipped (the grid is kept, no burs
 cycles: one late tick now, then back on the grid). ``TelemetryDrivenScheduler`` ticks as soon as a
 new sample has arrived, so the law acts on it at once, with a clock deadline that keeps the rate
 when telemetry is late. ``LockstepScheduler`` ticks when the SITL's step-complete marker arrives.
-All record the achieved periods and a telemetry-to-setpoint latency per cycle.
+All record the achieved periods and a telemetry-to-setpoint latency per cycle, in ``Durations``:
+bounded memory, however long the flight.
 """
 from __future__ import annotations
 
@@ -20,11 +21,62 @@ from typing import Callable
 import numpy as np
 
 
+class Durations:
+    """A stream of durations (s) in bounded memory: 1 us bins up to 50 ms, each with the mean of its
+    values; longer (or negative) ones kept exactly (stalls: rare). Percentiles as numpy's default
+    (linear between order statistics), of the bins' means: exact for repeated values, else within 1 us."""
+
+    BIN_S = 1e-6
+    BINS = 50_000
+
+    def __init__(self) -> None:
+        self._n = [0] * self.BINS
+        self._sum = [0.0] * self.BINS
+        self._other: list[float] = []
+        self.count = 0
+        self.total_s = 0.0
+
+    def add(self, v: float) -> None:
+        """One value; NaN is skipped."""
+        if v != v:
+            return
+        self.count += 1
+        self.total_s += v
+        i = int(v / self.BIN_S) if v >= 0.0 else -1
+        if i < self.BINS and i >= 0:
+            self._n[i] += 1
+            self._sum[i] += v
+        else:
+            self._other.append(v)
+
+    def mean(self) -> float:
+        return self.total_s / self.count if self.count else math.nan
+
+    def percentile(self, q: float) -> float:
+        if not self.count:
+            return math.nan
+        n = np.asarray(self._n)
+        nz = np.flatnonzero(n)
+        values = np.concatenate((np.asarray(self._sum)[nz] / n[nz], self._other))
+        counts = np.concatenate((n[nz], np.ones(len(self._other), dtype=int)))
+        order = np.argsort(values, kind="stable")
+        values, cum = values[order], np.cumsum(counts[order])
+        h = (self.count - 1) * q / 100.0
+        lo = int(math.floor(h))
+
+        def stat(k: int) -> float:  # the k-th smallest value (0-based)
+            return float(values[np.searchsorted(cum, k, side="right")])
+
+        v_lo = stat(lo)
+        return v_lo if lo + 1 >= self.count else v_lo + (h - lo) * (stat(lo + 1) - v_lo)
+
+
 @dataclass
 class LoopStats:
     rate_hz: float
-    periods_s: list[float] = field(default_factory=list)
-    latencies_s: list[float] = field(default_factory=list)
+    periods: Durations = field(default_factory=Durations)
+    jitters: Durations = field(default_factory=Durations)  # |period - 1/rate_hz|
+    latencies: Durations = field(default_factory=Durations)
     overruns: int = 0
     cycles: int = 0
     cpu_s: float = math.nan  # the process's CPU time from the first tick to the hand-back (start-up excluded)
@@ -33,26 +85,24 @@ class LoopStats:
     first_sample_s: float = math.nan
     last_sample_s: float = math.nan
 
+    def add_period(self, period_s: float) -> None:
+        self.periods.add(period_s)
+        self.jitters.add(abs(period_s - 1.0 / self.rate_hz))
+
     def summary(self) -> dict:
         """Achieved rate, period p50/p99 and jitter, overruns, latency p50/p99 (ms), CPU per cycle (us)."""
-        per = np.asarray(self.periods_s) * 1e3
-        lat = np.asarray([v for v in self.latencies_s if math.isfinite(v)]) * 1e3
-
-        def pct(a, q):
-            return float(np.percentile(a, q)) if a.size else math.nan
-
-        nominal_ms = 1e3 / self.rate_hz
+        per, jit, lat = self.periods, self.jitters, self.latencies
         return {
             "rate_hz": float(self.rate_hz),
-            "achieved_rate_hz": float(1e3 / np.mean(per)) if per.size else math.nan,
-            "period_p50_ms": pct(per, 50),
-            "period_p99_ms": pct(per, 99),
-            "jitter_p50_ms": pct(np.abs(per - nominal_ms), 50),
-            "jitter_p99_ms": pct(np.abs(per - nominal_ms), 99),
+            "achieved_rate_hz": 1.0 / per.mean() if per.count else math.nan,
+            "period_p50_ms": per.percentile(50) * 1e3,
+            "period_p99_ms": per.percentile(99) * 1e3,
+            "jitter_p50_ms": jit.percentile(50) * 1e3,
+            "jitter_p99_ms": jit.percentile(99) * 1e3,
             "overruns": int(self.overruns),
             "cycles": int(self.cycles),
-            "latency_p50_ms": pct(lat, 50),
-            "latency_p99_ms": pct(lat, 99),
+            "latency_p50_ms": lat.percentile(50) * 1e3,
+            "latency_p99_ms": lat.percentile(99) * 1e3,
             "cpu_per_cycle_us": self.cpu_s / self.cycles * 1e6 if self.cycles else math.nan,
             "rate_autopilot_clock_hz": self.rate_autopilot_clock_hz(),
         }
@@ -106,7 +156,7 @@ class FixedRateScheduler:
             now = self.clock()
         self._k += 1
         if self._last_tick is not None:
-            self.stats.periods_s.append(now - self._last_tick)
+            self.stats.add_period(now - self._last_tick)
         self._last_tick = now
         self.stats.cycles += 1
         return now
@@ -136,7 +186,7 @@ class TelemetryDrivenScheduler:
     instead of sleeping: a core (a virtual CPU above all) woken from idle starts the cycle late
     and cold. It costs that much CPU per period; the in-process SITL needs 0 (it shares the GIL). A cycle whose wait starts more than a
     period after the previous tick is an overrun. The telemetry-to-setpoint latency is the
-    caller's (it appends to ``stats.latencies_s``).
+    caller's (``stats.latencies.add``).
     """
 
     def __init__(self, rate_hz: float, sample_time: Callable[[], float],
@@ -234,7 +284,7 @@ class TelemetryDrivenScheduler:
             polled = True
             now = self.clock()
         if last is not None:
-            self.stats.periods_s.append(now - last)
+            self.stats.add_period(now - last)
         self.stats.sample_used(self._used)
         self.gap_s = now - last if last is not None else 0.0
         self._last_tick = now
@@ -296,7 +346,7 @@ class LockstepScheduler:
             service(min(deadline - now, 0.05))
             now = self.clock()
         if self._last_tick is not None:
-            self.stats.periods_s.append(now - self._last_tick)
+            self.stats.add_period(now - self._last_tick)
         self._last_tick = now
         self.stats.cycles += 1
         return now

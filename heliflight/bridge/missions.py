@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,7 @@ import numpy as np
 from heliflight.frames import wrap_pi
 from heliflight.yamlfile import YamlFileError, load_yaml
 from heliflight.bridge.safety import Envelope
-from heliflight.trajectory import Circle, ClimbingFigureEight, Hover, Trajectory, starting_at
+from heliflight.trajectory import Circle, ClimbingFigureEight, Hover, Shifted, Trajectory, starting_at
 
 BUILTIN = ("hover", "figure8", "circle")
 _S_PEAK = 315.0 / 128.0
@@ -161,6 +161,16 @@ class Mission:
     scale: float = 1.0  # figure eight: its size relative to seed 000's (fitted to the envelope)
     note: str = ""  # what was changed to fit the envelope, for the log and the record
 
+    def moved_to(self, pos_ned_m) -> "Mission":
+        """The same mission translated to start at ``pos_ned_m`` (heading and shape kept)."""
+        traj = self.trajectory
+        off = np.asarray(pos_ned_m, dtype=float) - traj(0.0).pos_ned_m[0]
+        if isinstance(traj, Shifted):
+            moved = replace(traj, offset_ned_m=tuple((np.asarray(traj.offset_ned_m) + off).tolist()))
+        else:
+            moved = Shifted(base=traj, offset_ned_m=tuple(off.tolist()))
+        return replace(self, trajectory=moved)
+
 
 FENCE_USE = 0.8  # a fitted figure eight keeps to this fraction of the room between its start and the fence
 MIN_SCALE = 0.1
@@ -230,31 +240,59 @@ def make_mission(name: str, start_ned_m, start_yaw_rad: float, duration_s: float
     return Mission(traj.name, traj, dur, scale=scale, note=note)
 
 
-def check_envelope(mission: Mission, env: Envelope, g_m_s2: float = 9.81, dt_s: float = 0.05) -> list[str]:
-    """Problems of the reference against the envelope (geofence, altitude, speed, tilt); [] if it fits.
+@dataclass(frozen=True)
+class Extent:
+    """What a mission's reference reaches (sampled): north, east and up (above home) ranges in m,
+    the largest speed and the tilt its thrust vector needs."""
+
+    north_m: tuple[float, float]
+    east_m: tuple[float, float]
+    up_m: tuple[float, float]
+    speed_m_s: float
+    tilt_rad: float
+
+    def moved(self, d_ned_m) -> "Extent":
+        """The extent of the mission translated by ``d_ned_m`` (speed and tilt do not change)."""
+        n, e, d = (float(v) for v in d_ned_m)
+        return replace(self, north_m=(self.north_m[0] + n, self.north_m[1] + n),
+                       east_m=(self.east_m[0] + e, self.east_m[1] + e), up_m=(self.up_m[0] - d, self.up_m[1] - d))
+
+
+def extent(mission: Mission, g_m_s2: float = 9.81, dt_s: float = 0.05) -> Extent:
+    """Sample the reference every ``dt_s`` (its cost grows with the duration: run it before flight).
 
     The tilt a trajectory needs is that of its thrust vector, acos(g - a_z) / |g e3 - a|.
     """
-    ts = np.arange(0.0, mission.duration_s + 1e-9, dt_s)
-    out = {"north": None, "east": None, "alt": None}
-    speed = tilt = 0.0
-    for t in ts:
+    pos, speed, tilt = [], 0.0, 0.0
+    for t in np.arange(0.0, mission.duration_s + 1e-9, dt_s):
         ref = mission.trajectory(float(t))
-        n, e, d = (float(v) for v in ref.pos_ned_m[0])
+        pos.append(ref.pos_ned_m[0])
         a = ref.pos_ned_m[2]
         f = np.array([-a[0], -a[1], g_m_s2 - a[2]])
         speed = max(speed, float(np.linalg.norm(ref.pos_ned_m[1])))
         tilt = max(tilt, math.acos(min(1.0, max(-1.0, f[2] / max(float(np.linalg.norm(f)), 1e-9)))))
-        for key, val, (lo, hi) in (("north", n, env.north_m), ("east", e, env.east_m), ("alt", -d, env.altitude_m)):
-            if not lo <= val <= hi and (out[key] is None or abs(val) > abs(out[key])):
-                out[key] = val
+    p = np.asarray(pos)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    return Extent((float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), (float(-hi[2]), float(-lo[2])),
+                  speed, tilt)
+
+
+def envelope_problems(ext: Extent, env: Envelope) -> list[str]:
+    """Problems of a mission's extent against the envelope (geofence, altitude, speed, tilt); [] if it fits."""
     problems = []
-    for key, label, rng in (("north", "geofence north range", env.north_m), ("east", "geofence east range", env.east_m),
-                            ("alt", "altitude range (up, above home)", env.altitude_m)):
-        if out[key] is not None:
-            problems.append(f"leaves the {label} [{float(rng[0]):g}, {float(rng[1]):g}] m (reaches {out[key]:.1f} m)")
-    if speed > env.max_speed_m_s:
-        problems.append(f"needs {speed:.1f} m/s > max_speed_m_s {float(env.max_speed_m_s):g}")
-    if tilt > env.max_tilt_rad:
-        problems.append(f"needs tilt {tilt:.2f} rad > max_tilt_rad {float(env.max_tilt_rad):g}")
+    for (lo, hi), label, (a, b) in ((ext.north_m, "geofence north range", env.north_m),
+                                    (ext.east_m, "geofence east range", env.east_m),
+                                    (ext.up_m, "altitude range (up, above home)", env.altitude_m)):
+        out = [v for v in (lo, hi) if not float(a) <= v <= float(b)]
+        if out:
+            problems.append(f"leaves the {label} [{float(a):g}, {float(b):g}] m (reaches {max(out, key=abs):.1f} m)")
+    if ext.speed_m_s > env.max_speed_m_s:
+        problems.append(f"needs {ext.speed_m_s:.1f} m/s > max_speed_m_s {float(env.max_speed_m_s):g}")
+    if ext.tilt_rad > env.max_tilt_rad:
+        problems.append(f"needs tilt {ext.tilt_rad:.2f} rad > max_tilt_rad {float(env.max_tilt_rad):g}")
     return problems
+
+
+def check_envelope(mission: Mission, env: Envelope, g_m_s2: float = 9.81, dt_s: float = 0.05) -> list[str]:
+    """Problems of the reference against the envelope; [] if it fits (``extent`` + ``envelope_problems``)."""
+    return envelope_problems(extent(mission, g_m_s2, dt_s), env)

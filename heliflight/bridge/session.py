@@ -47,7 +47,7 @@ class Session:
         self._hb_tx_tel_s = -math.inf
         self.acks: dict[int, int] = {}
         self.params: dict[str, float] = {}
-        self.counts: dict[str, list] = {}
+        self.counts: dict[str, list] = {}  # telemetry stamps by message type, only of the types a rate check put here
         self.events: list[tuple] = []  # (tel time or nan, kind, message, data)
         self.on_event: Callable[[float, str, str, dict], None] | None = None  # the open record, if any
         self.virtual_rc: VirtualRC | None = None
@@ -160,7 +160,9 @@ class Session:
         est = self.estimator
         why = {Attitude: est.on_attitude, AttitudeQuaternion: est.on_attitude_quaternion,
                LocalPosition: est.on_local_position}[type(msg)](msg, now)
-        self.counts.setdefault(type(msg).__name__, []).append(msg.time_boot_ms * 1e-3)
+        stamps = self.counts.get(type(msg).__name__)
+        if stamps is not None:
+            stamps.append(msg.time_boot_ms * 1e-3)
         if why and (self._rejections_logged < 5 or est.rejected % 100 == 0):
             self._rejections_logged += 1
             self.log(f"telemetry rejected: {why}")

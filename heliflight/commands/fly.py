@@ -156,7 +156,7 @@ def run(args) -> int:
         telemetry_timeout_s=args.telemetry_timeout_ms * 1e-3, slew_full_travel_s=args.slew_full_travel_s,
         input_delay_s=args.input_delay_ms * 1e-3, loop_poll_s=args.loop_poll_us * 1e-6, virtual_rc=args.virtual_rc, confirm_virtual_rc=args.confirm_virtual_rc,
         estimate_timeout_s=args.estimate_timeout, pilot_timeout_s=args.pilot_timeout, signing_key=key,
-        tlog_path=args.tlog,
+        tlog_path=args.tlog, result_arrays=False,  # nothing here reads them; a long flight's memory stays flat
     )
     if args.realtime_priority is not None:  # before the link opens: refused here, nothing has been touched
         from heliflight.realtime import set_fifo_priority
