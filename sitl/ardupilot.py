@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from heliflight.bridge.link import OUR_SYSID
+
 # measured on the firmware SITL with no radio (RC_CHANNELS, chancount 16, rssi 255)
 SITL_RC_DEFAULTS_US = (1500, 1500, 1000, 1500, 1800, 1000, 1000, 1800) + (0,) * 8
 RC_CHANCOUNT = 16
@@ -30,7 +32,8 @@ HFA_PWM_MIN_US, HFA_PWM_MAX_US = 800.0, 2200.0
 HFA_CHANNELS = 8
 
 # parameters: the one table in sitl/params.py; GUID_OPTIONS / SCR_ENABLE are set up by `heliflight setup`
-HELIFLIGHT_SETUP = {"GUID_OPTIONS": 8.0, "SCR_ENABLE": 1.0, "GUID_TIMEOUT": 0.5, "FS_GCS_ENABLE": 5.0}  # as setup writes
+HELIFLIGHT_SETUP = {"GUID_OPTIONS": 8.0, "SCR_ENABLE": 1.0, "GUID_TIMEOUT": 0.5, "FS_GCS_ENABLE": 5.0,
+                    "SYSID_MYGCS": float(OUR_SYSID)}  # as setup writes
 HFA_PARAMS = ("HFA_TIMEOUT_MS",)  # created by the script: they exist only while it runs
 
 

@@ -10,12 +10,15 @@ import pytest
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
+from heliflight.bridge.link import OUR_SYSID  # noqa: E402
+
 M = mavutil.mavlink
 
 
-def connect(url: str, timeout_s: float = 5.0, **kw):
-    """Connect as the bridge does (sysid 255, compid 191) and wait for the first HEARTBEAT."""
-    m = mavutil.mavlink_connection(url, source_system=255, source_component=191, dialect="ardupilotmega",
+def connect(url: str, timeout_s: float = 5.0, sysid: int = OUR_SYSID, **kw):
+    """Connect as the bridge does (``sysid``: the bridge's, = SYSID_MYGCS once set up; compid 191) and
+    wait for the first HEARTBEAT. Against factory parameters a GCS is 255."""
+    m = mavutil.mavlink_connection(url, source_system=sysid, source_component=191, dialect="ardupilotmega",
                                    autoreconnect=False, **kw)
     hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout_s)
     assert hb is not None, f"no HEARTBEAT on {url}"

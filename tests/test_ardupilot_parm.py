@@ -23,8 +23,9 @@ ROOT = Path(__file__).resolve().parent.parent
 PROFILES = sorted(p for p in (ROOT / "hardware_profiles").glob("*.yaml") if load_profile(p).actuators is not None)
 XCELL = ROOT / "hardware_profiles" / "xcell60_wang2019.yaml"
 LINE = re.compile(r"^([A-Z][A-Z0-9_]*) (-?[0-9.]+(?:e-?[0-9]+)?)  # (.+)$")
-# the firmware's own helicopter as far as these checks go (copter-heli.parm, firmware defaults)
+# the firmware's own helicopter as far as these checks go (copter-heli.parm, firmware defaults), set up
 READY = {"FRAME_CLASS": 6, "GUID_TIMEOUT": 0.5, "FS_GCS_ENABLE": 5, "GUID_OPTIONS": 8, "RC8_OPTION": 32,
+         "SYSID_MYGCS": 254,
          **{f"SERVO{ch}_{key}": v for ch in (1, 2, 3, 4) for key, v in (("REVERSED", 0), ("TRIM", 1500))}}
 
 

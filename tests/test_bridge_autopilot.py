@@ -50,12 +50,14 @@ def test_fallback_loiter_only_with_a_live_pilot_on_centred_sticks():
 
 def test_param_problems_name_the_parameter_and_the_fix():
     ok = {"FRAME_CLASS": 6.0, "GUID_OPTIONS": 8.0, "GUID_TIMEOUT": 0.5, "FS_GCS_ENABLE": 5.0, "RC8_OPTION": 32.0,
-          "SYSID_MYGCS": 255.0}
-    assert setup.setup_problems("ardupilot", "rates", ok) == [] and ardupilot.param_problems(ok, "rates") == []
+          "SYSID_MYGCS": 254.0}
+    assert setup.setup_problems("ardupilot", "rates", ok) == []
     assert "FRAME_CLASS = 1" in setup.setup_problems("ardupilot", "rates", {**ok, "FRAME_CLASS": 1.0})[0]
     assert "GUID_OPTIONS = 0: needed bit 3 (8)" in setup.setup_problems("ardupilot", "rates", {**ok, "GUID_OPTIONS": 0.0})[0]
     assert setup.setup_problems("ardupilot", "position", {**ok, "GUID_OPTIONS": 0.0}) == []
-    assert "SYSID_MYGCS = 250" in ardupilot.param_problems({**ok, "SYSID_MYGCS": 250.0}, "position")[0]
+    # a ground station at its default system id would keep the GCS failsafe from firing when the bridge dies
+    assert "SYSID_MYGCS = 255: needed 254 (the bridge)" in setup.setup_problems("ardupilot", "position",
+                                                                               {**ok, "SYSID_MYGCS": 255.0})[0]
     params = {f"RC{i}_OPTION": 0.0 for i in range(1, 17)}
     assert ardupilot.interlock_channel(params) is None
     assert ardupilot.interlock_channel({**params, "RC8_OPTION": 32.0}) == 8

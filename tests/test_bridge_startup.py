@@ -2,8 +2,8 @@
 refusals and timeouts with clear messages, the ``heliflight fly`` command."""
 from __future__ import annotations
 
+import json
 import math
-
 import socket
 import sys
 
@@ -111,6 +111,21 @@ def test_fly_command_end_to_end(tmp_path, capsys):
     cap = capsys.readouterr()
     assert rc == 0 and "outcome: complete" in cap.out and "fallback LAND confirmed" in cap.out, cap.out + cap.err
     assert read_record(rec).complete
+
+
+def test_fly_refused_by_an_autopilot_not_set_up_says_why_in_its_json(tmp_path, capsys):
+    """Factory parameters (SYSID_MYGCS 255, GUID_OPTIONS 0): refused before arming, exit 2, and --json
+    holds the refusal with the autopilot's parameters named."""
+    js = tmp_path / "fly.json"
+    with Simulator(PROFILE, scenario="hover", start="ground", noise="none", latency_s=0.0, factory_params=True) as sim:
+        rc = main(["fly", "--profile", "xcell60_wang2019", "--connect", f"tcp:127.0.0.1:{sim.tcp_port}",
+                   "--mission", "hover", "--output", "rates", "--arm", "--json", str(js)])
+        assert not sim.autopilot.armed
+    cap = capsys.readouterr()
+    out = json.loads(js.read_text())
+    assert rc == 2 and (out["outcome"], out["exit_code"]) == ("refused", 2), cap.out + cap.err
+    assert "SYSID_MYGCS = 255: needed 254" in out["failsafe"] and "GUID_OPTIONS = 0" in out["failsafe"]
+    assert "heliflight setup" in out["failsafe"]
 
 
 @pytest.mark.parametrize("argv, msg", [

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import signal
+import socket
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -18,6 +19,7 @@ import pytest
 
 from heliflight.recorder import read_record
 from firmware import heliflight, requires_firmware, spawn_heliflight, start_firmware, wait_for_text
+from mavproxy_client import MavProxy, requires_mavproxy
 
 pytestmark = requires_firmware
 FLY = ["fly", "--profile", "xcell60_wang2019", "--mission", "hover", "--output", "position"]
@@ -156,22 +158,44 @@ def test_disarm_by_another_gcs_in_flight_is_its_own_failsafe(fleet, tmp_path):
     assert rc == 1 and "Traceback" not in out, out[-3000:]
 
 
-def test_bridge_killed_the_autopilot_takes_over(fleet, tmp_path):
-    """kill -9 of the bridge: the firmware's GCS failsafe (set by heliflight setup) leaves GUIDED by itself."""
+@requires_mavproxy
+def test_gcs_failsafe_fires_with_mavproxy_attached_when_the_bridge_is_killed(fleet, tmp_path):
+    """kill -9 of the bridge with MAVProxy on SERIAL1 at its defaults (system id 255, heartbeat 1 Hz;
+    --streamrate -1 as docs/field.md asks): the firmware's GCS failsafe (heliflight setup: FS_GCS_ENABLE 5,
+    SYSID_MYGCS = the bridge's 254) still leaves GUIDED by itself. With the bridge at 255, MAVProxy's
+    heartbeats would reset it (GCS_Common.cpp handle_heartbeat) and GUIDED would hold."""
+    from pymavlink import mavutil
+
     fw = fleet["bridge_killed"]
     proc, log = _fly_until_takeover(fw, tmp_path)
-    gcs = fw.client()
-    time.sleep(1.0)
-    os.killpg(proc.pid, signal.SIGKILL)
-    t_kill = time.monotonic()
-    mode = None
-    while time.monotonic() - t_kill < 15:
-        hb = _heartbeat(gcs)
-        if hb is not None and hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1 and hb.custom_mode != 4:
-            mode = hb.custom_mode
-            break
-    assert mode is not None, "still GUIDED 15 s after the bridge died"
-    assert time.monotonic() - t_kill < 5.0 + 3.0  # FS_GCS_TIMEOUT 5 s + heartbeat period + margin
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        watch_port = s.getsockname()[1]
+    watcher = mavutil.mavlink_connection(f"udpin:127.0.0.1:{watch_port}", source_system=251)
+    mp = MavProxy(fw.port + 2, tmp_path, streamrate=-1, out=f"udpout:127.0.0.1:{watch_port}")
+    try:
+        deadline = time.monotonic() + 30
+        while True:  # MAVProxy is connected and passes the vehicle's heartbeats on
+            hb = _heartbeat(watcher, 1.0)
+            if hb is not None and (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1):
+                break
+            assert time.monotonic() < deadline, f"MAVProxy passed on no heartbeat in 30 s:\n{mp.out[-2000:]}"
+        time.sleep(3.0)  # several of MAVProxy's own heartbeats have reached the firmware
+        assert proc.poll() is None, log.read_text()[-3000:]
+        os.killpg(proc.pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        mode = None
+        while time.monotonic() - t_kill < 15:
+            hb = _heartbeat(watcher)
+            if hb is not None and (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1) and hb.custom_mode != 4:
+                mode = hb.custom_mode
+                break
+        assert mode is not None, "still GUIDED 15 s after the bridge died, MAVProxy attached"
+        assert time.monotonic() - t_kill < 5.0 + 3.0  # FS_GCS_TIMEOUT 5 s + heartbeat period + margin
+        assert mode == 9  # LAND (FS_GCS_ENABLE 5)
+    finally:
+        mp.close()
+        watcher.close()
 
 
 def test_checks_before_arming_and_refusals(fleet, tmp_path):

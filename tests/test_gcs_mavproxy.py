@@ -10,11 +10,7 @@ waits for FTP before fetching parameters the classic way).
 from __future__ import annotations
 
 import hashlib
-import re
 import socket
-import shutil
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -28,60 +24,12 @@ from heliflight.recorder import read_record
 from heliflight.analysis.readers import load_log
 from sitl.mission import ned_from_global
 from sitl.simulator import Simulator
+from mavproxy_client import MAVPROXY, MavProxy
 
-MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 if not Path(MAVPROXY).exists():
     pytest.skip("mavproxy.py not found: install the test extra (pip install 'heliflight[test]')",
                 allow_module_level=True)
-MODULES = "link,signing,wp,fence,param,arm,mode,cmdlong,misc,rc"
 HOME = (47.397742, 8.545594, 488.0)
-
-
-class MavProxy:
-    """mavproxy.py as a child process: commands on stdin, output collected by a thread."""
-
-    def __init__(self, port: int, cwd: Path, streamrate: int = 10, out: str | None = None):
-        self.p = subprocess.Popen([sys.executable, MAVPROXY, f"--master=tcp:127.0.0.1:{port}",
-                                   f"--default-modules={MODULES}", f"--streamrate={streamrate}"]
-                                  + ([f"--out={out}"] if out else []),
-                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  text=True, cwd=cwd)
-        self.out = ""
-        self._lock = threading.Lock()
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.p.stdout:
-            with self._lock:
-                self.out += line
-
-    def send(self, cmd: str) -> None:
-        self.p.stdin.write(cmd + "\n")
-        self.p.stdin.flush()
-
-    def expect(self, pattern: str, timeout_s: float = 10.0, since: int = 0) -> re.Match:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            with self._lock:
-                m = re.search(pattern, self.out[since:])
-            if m:
-                return m
-            time.sleep(0.05)
-        raise AssertionError(f"MAVProxy: no '{pattern}' within {timeout_s} s; output:\n{self.out[-3000:]}")
-
-    def mark(self) -> int:
-        with self._lock:
-            return len(self.out)
-
-    def close(self) -> None:
-        if self.p.poll() is None:
-            try:
-                self.send("exit")
-                self.p.wait(timeout=5)
-            except (OSError, subprocess.TimeoutExpired):
-                self.p.kill()
-                self.p.wait(timeout=5)
 
 
 def wait(cond, timeout_s: float, what: str) -> None:
@@ -110,7 +58,9 @@ def test_mavproxy_session(tmp_path: Path):
             m = mp.expect(r"link 1 OK \((\d+) packets.*?(\d+) lost, ([\d.]+)% loss")
             assert int(m.group(1)) > 50 and int(m.group(2)) == 0 and float(m.group(3)) == 0.0
             mp.send("param show SYSID_MYGCS")
-            mp.expect(r"SYSID_MYGCS\s+255")
+            mp.expect(r"SYSID_MYGCS\s+254")  # set up for the bridge: MAVProxy's RC overrides are ignored
+            mp.send("param set SYSID_MYGCS 255")  # to fly from MAVProxy (docs/field.md)
+            wait(lambda: sim.get_param("SYSID_MYGCS") == 255, 5, "SYSID_MYGCS set")
             mp.send("param set GUID_OPTIONS 8")
             wait(lambda: sim.get_param("GUID_OPTIONS") == 8, 5, "GUID_OPTIONS set")
             assert sim.get_param("GUID_TIMEOUT") == 0.5  # as set up by heliflight setup

@@ -16,13 +16,13 @@ ROOT = Path(__file__).resolve().parent.parent
 PROFILE = str(ROOT / "hardware_profiles" / "xcell60_wang2019.yaml")
 CHANNELS = {"swash1": 1, "swash2": 2, "swash3": 3, "tail": 4}
 ARDUPILOT_FACTORY = {"FRAME_CLASS": 6, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0, "GUID_OPTIONS": 0, "SCR_ENABLE": 0,
-                     "RC8_OPTION": 32,
+                     "RC8_OPTION": 32, "SYSID_MYGCS": 255,
                      "SERVO1_FUNCTION": 33, "SERVO2_FUNCTION": 34, "SERVO3_FUNCTION": 35, "SERVO4_FUNCTION": 36}
 
 
 def test_required_params_per_autopilot_and_output():
-    assert required_params("ardupilot", "rates") == ["FRAME_CLASS", "GUID_TIMEOUT", "FS_GCS_ENABLE", "RC8_OPTION",
-                                                     "GUID_OPTIONS"]
+    assert required_params("ardupilot", "rates") == ["FRAME_CLASS", "GUID_TIMEOUT", "FS_GCS_ENABLE", "SYSID_MYGCS",
+                                                     "RC8_OPTION", "GUID_OPTIONS"]
     act = required_params("ardupilot", "actuators", CHANNELS)
     assert {"SCR_ENABLE", "HFA_TIMEOUT_MS", "SERVO1_FUNCTION", "SERVO4_FUNCTION"} <= set(act)
     assert "GUID_OPTIONS" not in act
@@ -34,17 +34,18 @@ def test_required_params_per_autopilot_and_output():
 
 def test_setup_problems_name_each_unmet_requirement():
     probs = setup_problems("ardupilot", "rates", ARDUPILOT_FACTORY)
-    assert [p.split(" ")[0] for p in probs] == ["GUID_TIMEOUT", "FS_GCS_ENABLE", "GUID_OPTIONS"]
-    assert "bit 3 (8)" in probs[2]
-    ready = dict(ARDUPILOT_FACTORY, GUID_TIMEOUT=0.5, FS_GCS_ENABLE=5, GUID_OPTIONS=8 | 4)
+    assert [p.split(" ")[0] for p in probs] == ["GUID_TIMEOUT", "FS_GCS_ENABLE", "SYSID_MYGCS", "GUID_OPTIONS"]
+    assert "needed 254 (the bridge)" in probs[2] and "bit 3 (8)" in probs[3]
+    ready = dict(ARDUPILOT_FACTORY, GUID_TIMEOUT=0.5, FS_GCS_ENABLE=5, SYSID_MYGCS=254, GUID_OPTIONS=8 | 4)
     assert setup_problems("ardupilot", "rates", ready) == []
     assert setup_problems("ardupilot", "rates", dict(ready, FS_GCS_ENABLE=1)) == []  # RTL: the pilot's choice stays
     assert setup_problems("ardupilot", "rates", dict(ready, FRAME_CLASS=1))[0].startswith("FRAME_CLASS = 1")
     # the motor interlock: RC8 (factory) or another channel; RC8 unused is written, RC8 in use is refused
     assert setup_problems("ardupilot", "rates", dict(ready, RC8_OPTION=0, RC6_OPTION=32)) == []
     assert setup_problems("ardupilot", "rates", dict(ready, RC8_OPTION=0))[0].startswith("RC8_OPTION = 0")
-    assert requirements("ardupilot", "rates")[3].verdict(0, dict(ready, RC8_OPTION=0)) == 32
-    assert math.isnan(requirements("ardupilot", "rates")[3].verdict(41, dict(ready, RC8_OPTION=41)))
+    rc8 = next(r for r in requirements("ardupilot", "rates") if r.name == "RC8_OPTION")
+    assert rc8.verdict(0, dict(ready, RC8_OPTION=0)) == 32
+    assert math.isnan(rc8.verdict(41, dict(ready, RC8_OPTION=41)))
     act = setup_problems("ardupilot", "actuators", dict(ready, SCR_ENABLE=1), CHANNELS)
     assert act == [p for p in act if p.startswith("HFA_TIMEOUT_MS not readable (is heliflight_act.lua running?)")]
     assert len(act) == 1

@@ -27,7 +27,7 @@ def test_ardupilot_guided_arm_takeoff_and_offboard_loss(sitl_factory):
     # the firmware's defaults: GUID_TIMEOUT 3 s and no GCS failsafe (set up for heliflight the vehicle
     # would land after FS_GCS_TIMEOUT without GCS heartbeats, and time setpoints out after 0.5 s)
     sim = sitl_factory(flavour="ardupilot", lockstep=True, speedup=10.0, noise="none", factory_params=True)
-    m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
+    m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}", sysid=255)  # a GCS at its default
     gcs_heartbeat(m)
     # take-off needs GUIDED and armed (the firmware answers FAILED)
     assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == M.MAV_RESULT_FAILED

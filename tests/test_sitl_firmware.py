@@ -9,6 +9,7 @@ import pytest
 from sitl_client import (M, Ftp, Lockstep, command, connect, drain, gcs_heartbeat, position_setpoint,
                          rates_setpoint, rc_override, set_mode, set_param, sitl_factory, wait_position)  # noqa: F401
 
+from heliflight.bridge.link import OUR_SYSID
 from heliflight.mixing import ActuatorMap
 from sitl.ftp import ardupilot_crc32
 
@@ -104,7 +105,7 @@ def test_interlock_refuses_arming_with_the_firmware_words(sitl_factory):
 def test_rotor_run_up_gates_takeoff_and_interlock_off_spools_down(sitl_factory):
     # the firmware's defaults (as measured): no GCS failsafe during the 10 s run-up with one GCS heartbeat
     sim = sitl_factory(flavour="ardupilot", noise="none", speedup=5.0, factory_params=True)
-    m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
+    m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}", sysid=255)  # a GCS at its default
     gcs_heartbeat(m)
     wait_position(m)
     for mid in (M.MAVLINK_MSG_ID_RPM, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
@@ -272,7 +273,7 @@ def test_ftp_round_trip_and_errors(sitl_factory, tmp_path):
         assert r["op"] == 128 and struct.unpack("<I", r["data"])[0] == 0x1F294FE3
     r = ftp.request(3, b"scripts")
     assert r["op"] == 128 and b"Ft1.lua\t516\0\0" in r["data"] and r["data"].startswith(b"D.\0\0D..\0\0")
-    assert r["target"] == (255, 191)
+    assert r["target"] == (OUR_SYSID, 191)
     assert ftp.request(3, b"scripts", offset=9)["data"] == b"\x06"  # past the entries: EndOfFile
     r = ftp.request(4, b"/scripts/t1.lua")  # OpenFileRO: size
     assert r["op"] == 128 and struct.unpack("<I", r["data"])[0] == len(body)
@@ -300,7 +301,7 @@ def test_ftp_round_trip_and_errors(sitl_factory, tmp_path):
 
 def test_factory_params_setup_and_reboot(sitl_factory):
     sim = sitl_factory(flavour="ardupilot", noise="none", speedup=1.0, factory_params=True)
-    m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
+    m, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}", sysid=255)  # a GCS at its default
     gcs_heartbeat(m)
     from sitl_client import param
 
@@ -323,7 +324,7 @@ def test_factory_params_setup_and_reboot(sitl_factory):
             except (ConnectionResetError, BlockingIOError):
                 closed = True
     assert closed
-    m2, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}")
+    m2, _ = connect(f"tcp:127.0.0.1:{sim.tcp_port}", sysid=255)
     assert (M.MAV_SEVERITY_INFO, "heliflight_act: ready, timeout 100 ms") in texts(m2, 3.0)
     assert param(m2, "GUID_OPTIONS") == 8 and param(m2, "SCR_ENABLE") == 1  # parameters kept
     assert param(m2, "HFA_TIMEOUT_MS") == 100  # the script runs and made its parameter

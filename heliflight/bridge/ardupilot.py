@@ -34,7 +34,7 @@ SIMULATOR_PARAM = "SIM_SPEEDUP"  # exists only in a SITL build (libraries/SITL/S
 
 
 def startup_params(output: str, virtual_rc: bool = False) -> list[str]:
-    return (["H_RSC_RUNUP_TIME", "SYSID_MYGCS", *STICKS] + [f"RC{i}_OPTION" for i in range(1, 17)]
+    return (["H_RSC_RUNUP_TIME", *STICKS] + [f"RC{i}_OPTION" for i in range(1, 17)]
             + ([SIMULATOR_PARAM] if virtual_rc else []))
 
 
@@ -42,15 +42,6 @@ def simulator_evidence(params: dict[str, float | None]) -> str | None:
     """What says the autopilot is a simulator (None: a real aircraft, as far as it tells)."""
     v = params.get(SIMULATOR_PARAM)
     return None if v is None else f"it has {SIMULATOR_PARAM} ({v:g}), a SITL-only parameter"
-
-
-def param_problems(params: dict[str, float | None], output: str) -> list[str]:
-    """What stops offboard flight besides ``heliflight setup``'s requirements (empty = fine)."""
-    gcs = params.get("SYSID_MYGCS")
-    if gcs is not None and int(gcs) != 255:
-        return [f"SYSID_MYGCS = {int(gcs)}: the autopilot takes RC overrides and GCS failsafe heartbeats only "
-                f"from that system id, the bridge is 255"]
-    return []
 
 
 def interlock_channel(params: dict[str, float | None]) -> int | None:

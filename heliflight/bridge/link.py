@@ -5,7 +5,7 @@ Connection strings are pymavlink's (``udpin:0.0.0.0:14550``, ``udpout:HOST:PORT`
 Serial devices (and the SITL's pseudo-terminal) are opened with termios, so no pyserial is needed.
 Received messages are converted to the frozen dataclasses below; no MAVLink object leaks out.
 Values are passed on as received (NaN included): validation is the estimator's job.
-We are sysid 255, compid 191 (MAV_COMP_ID_ONBOARD_COMPUTER) and send HEARTBEAT as MAV_TYPE_GCS.
+We are sysid 254 (``OUR_SYSID``), compid 191 (MAV_COMP_ID_ONBOARD_COMPUTER) and send HEARTBEAT as MAV_TYPE_GCS.
 """
 from __future__ import annotations
 
@@ -23,7 +23,11 @@ from pymavlink import mavutil  # noqa: E402
 
 mavlink = mavutil.mavlink
 
-OUR_SYSID = 255
+# Not 255 (MAVProxy, QGroundControl, Mission Planner) nor 245 (MAVSDK): ArduPilot resets its GCS
+# failsafe only on heartbeats from SYSID_MYGCS (GCS_Common.cpp, handle_heartbeat) and takes RC
+# overrides only from it; ``heliflight setup`` makes SYSID_MYGCS the bridge's, so a ground station
+# left attached at its default does not keep the failsafe from firing when the bridge dies.
+OUR_SYSID = 254
 OUR_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 DEFAULT_BAUD = 921600
 

@@ -24,10 +24,6 @@ def simulator_evidence(params: dict[str, float | None]) -> str | None:
     raise BridgeError("--virtual-rc is for ArduPilot's motor interlock and sticks; PX4 needs none")
 
 
-def param_problems(params: dict[str, float | None], output: str) -> list[str]:
-    return []
-
-
 def estimate_problems(s: Session, since_request_s: float) -> list[str]:
     v = s.vehicle
     out = []

@@ -17,8 +17,8 @@ from typing import Callable, Sequence
 
 from heliflight.bridge import mavftp
 from heliflight.bridge.ardupilot_parm import SERVO_FUNCTIONS, SWASH_TYPES, ParmValue
-from heliflight.bridge.link import (AutopilotVersion, FileTransfer, Heartbeat, LinkError, ParamValue, StatusText,
-                                    float_of_param, param_of_float)
+from heliflight.bridge.link import (OUR_SYSID, AutopilotVersion, FileTransfer, Heartbeat, LinkError, ParamValue,
+                                    StatusText, float_of_param, param_of_float)
 
 SCRIPT_NAME = "heliflight_act.lua"
 READY_TEXT = "heliflight_act: ready"
@@ -103,6 +103,10 @@ def _ardupilot(output: str, channels: dict[str, int] | None, swashplate: str | N
         Req("FS_GCS_ENABLE", _one_of((1, 3, 4, 5, 7), 5), "on (5 Land)",
             "GCS failsafe: our 1 Hz heartbeat stops for FS_GCS_TIMEOUT (bridge hung or link lost) -> "
             "the autopilot lands where it is (pilot-controlled modes continue, FS_OPTIONS bit 4)"),
+        Req("SYSID_MYGCS", _equal(OUR_SYSID), f"{OUR_SYSID} (the bridge)",
+            "the autopilot's GCS failsafe counts heartbeats and takes RC overrides from this system id "
+            "only: the bridge's, so a ground station at its default 255 (MAVProxy, QGroundControl) "
+            "cannot keep the failsafe from firing when the bridge dies"),
         Req("RC8_OPTION", lambda now: None, "32 (motor interlock), or RCn_OPTION 32 on another channel",
             "a TradHeli arms only with an interlock switch (rotor off when low); factory: RC8. Written "
             "only when RC8 is unused (0) and no channel is the interlock", also=_OTHER_RC_OPTIONS,

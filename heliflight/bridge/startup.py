@@ -43,7 +43,6 @@ class Autopilot(Protocol):
 
     def startup_params(self, output: str, virtual_rc: bool = False) -> list[str]: ...
     def simulator_evidence(self, params: dict[str, float | None]) -> str | None: ...
-    def param_problems(self, params: dict[str, float | None], output: str) -> list[str]: ...
     def estimate_problems(self, s: Session, since_request_s: float) -> list[str]: ...
     def pilot_for(self, s: Session, cfg, params: dict[str, float | None]): ...
     def choose_fallback(self, s: Session, cfg, params: dict[str, float | None], pilot) -> tuple[str, str]: ...
@@ -144,7 +143,7 @@ def _measure_rates(s: Session, window_s: float) -> dict[str, float]:
     s.wait("telemetry for the rate check", lambda: s.clock() >= t_end, window_s + 1.0)
     out = {}
     for n in ("Attitude", "LocalPosition"):
-        ts = s.counts[n]
+        ts = s.counts.pop(n)
         out[n] = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 and ts[-1] > ts[0] else 0.0
     return out
 
@@ -214,7 +213,7 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
     if cfg.virtual_rc:
         check_virtual_rc(s, cfg, ap, params)
     known = {k: v for k, v in params.items() if v is not None}
-    problems = ap.param_problems(params, cfg.output) + setup.setup_problems(s.flavour, cfg.output, known, channels)
+    problems = setup.setup_problems(s.flavour, cfg.output, known, channels)
     if problems:
         raise BridgeError("the autopilot is not set up for this flight: " + "; ".join(problems)
                           + f". Run: heliflight setup --connect {cfg.connect} --profile {profile_name} --output {cfg.output} --apply")

@@ -243,12 +243,11 @@ def _add_traces(res, wins, best: int, channels, suffix: str = "") -> None:
 
 
 def _angular(data: list[IdentData], axes: tuple[str, ...], order: int) -> AngularResult:
-    """Per axis: servo U[SERVO_OF_AXIS] -> body rate, fitted on every manoeuvre at once (one manoeuvre
-    of closed-loop hover data trades the delay for dynamics: 0-84 ms fitted on the firmware's 50 ms
-    servo buffer, 50-60 ms by the joint fit), validated by leaving each of the
-    ``SERVO_HELD_OUT`` largest out in turn. Manoeuvres: an identify mission's schedule, else where the rate command (a rates
-    flight's excitation: the firmware's own servos then move) or, without one, the servo leaves
-    its hold."""
+    """Per axis: servo U[SERVO_OF_AXIS] -> body rate, fitted on every manoeuvre at once (shared gain,
+    dynamics and delay, a bias each: one manoeuvre of closed-loop data trades the delay for dynamics,
+    docs/identify.md), validated by leaving each of the ``SERVO_HELD_OUT`` largest out in turn.
+    Manoeuvres: an identify mission's schedule, else where the rate command (a rates flight's
+    excitation: the firmware's own servos then move) or, without one, the servo leaves its hold."""
     ar = AngularResult()
     logs = [d for d in data if d.servo_u_rad is not None and d.servo_rates_rad_s is not None]
     if not logs:
