@@ -26,7 +26,7 @@ def test_our_heartbeat_identifies_a_gcs_component_over_mavlink2(tcp_pair):
     link.send_heartbeat()
     hb = recv_type(peer, "HEARTBEAT")
     assert hb.type == mav.MAV_TYPE_GCS
-    assert (hb.get_srcSystem(), hb.get_srcComponent()) == (255, 191)
+    assert (hb.get_srcSystem(), hb.get_srcComponent()) == (L.OUR_SYSID, 191) == (254, 191)
     assert hb.get_msgbuf()[0] == 0xFD  # MAVLink 2 magic
 
 
@@ -91,7 +91,7 @@ def test_setpoint_frames_are_byte_identical_to_pymavlink(tcp_pair):
     sequence numbers, the trailing-zero truncation and the CRC are what pymavlink itself packs."""
     peer, link = tcp_pair
     link.set_target(1, 1)
-    mavgen = mav.MAVLink(None, srcSystem=255, srcComponent=mav.MAV_COMP_ID_ONBOARD_COMPUTER)
+    mavgen = mav.MAVLink(None, srcSystem=L.OUR_SYSID, srcComponent=mav.MAV_COMP_ID_ONBOARD_COMPUTER)
     nan = float("nan")
     cases = [
         (lambda: link.send_rates(5000, (0.1, -0.2, 0.3), 0.55),

@@ -314,9 +314,9 @@ def test_aadrc_hovers_the_firmware_like_loop_inside_the_wrapper(tmp_path, monkey
     assert rms < 0.005
     monkeypatch.setattr(rateloop, "ESO_SEPARATION", 10.0)
     res, _ = hover(_aadrc_profile(tmp_path, 50.0, 25.0))
-    # it diverges: the tilt failsafe, or (a step earlier, on a slower host) the law's non-finite output
-    # caught before it reaches an actuator
-    assert not res.completed and ("tilt" in str(res.failsafe) or "non-finite" in str(res.failsafe)), res.failsafe
+    # it diverges: an envelope failsafe (tilt, or speed first on another host), or (a step earlier) the
+    # law's non-finite output caught before it reaches an actuator
+    assert not res.completed and ("envelope:" in str(res.failsafe) or "non-finite" in str(res.failsafe)), res.failsafe
 
 
 @pytest.mark.parametrize("law", ["bbs-do", "bbs-gpio"])

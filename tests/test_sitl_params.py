@@ -77,12 +77,12 @@ def test_ardupilot_ccast_and_firmware_types():
             m.mav.param_request_read_send(1, 1, name.encode(), -1)
             pv = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=2, condition=f"PARAM_VALUE.param_id=='{name}'")
             assert pv.param_type == ptype
-        assert param(m, "SYSID_MYGCS") == 255.0
+        assert param(m, "SYSID_MYGCS") == 254.0  # set up for heliflight: the bridge's system id
         m.close()
 
 
 @pytest.mark.parametrize("flavour, name, bad, kept", [
-    ("ardupilot", "GUID_TIMEOUT", -1.0, 0.5), ("ardupilot", "SYSID_MYGCS", 1e9, 255.0),  # 0.5: set up for heliflight
+    ("ardupilot", "GUID_TIMEOUT", -1.0, 0.5), ("ardupilot", "SYSID_MYGCS", 1e9, 254.0),  # 0.5, 254: set up
     ("ardupilot", "GUID_OPTIONS", 8.7, 8.0), ("ardupilot", "FS_GCS_TIMEOUT", float("nan"), 5.0),  # 8: set up for heliflight
     ("px4", "COM_OF_LOSS_T", -2.0, 1.0), ("px4", "MPC_XY_CRUISE", float("inf"), 5.0),
 ])

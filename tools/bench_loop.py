@@ -20,17 +20,18 @@ delay a cycle by that. ``--scheduler fixed`` swaps the bridge's ``TelemetryDrive
 the clock-grid ``FixedRateScheduler`` (the loop before the telemetry-driven one), for side-by-side
 numbers. ``--realtime-priority N``: the bridge as ``heliflight fly --realtime-priority N`` runs it
 (SCHED_FIFO), and the SITL process at the same priority, standing in for an autopilot whose
-telemetry no other process on this computer delays.
+telemetry no other process on this computer delays. ``--burners N``: N processes spinning on the bridge's
+CPUs for the whole run (a loaded companion computer; the SITL keeps its own CPU, as an autopilot).
 
     PYTHONPATH=. python tools/bench_loop.py [--rates 100 200 400] [--duration 10] [--output rates]
         [--scheduler telemetry|fixed] [--sitl-thread] [--realtime-priority N] [--poll-us US]
-        [--sitl-pacing spin|sleep] [--sitl-cpu N] [--json [FILE]]
+        [--sitl-pacing spin|sleep] [--sitl-cpu N] [--burners N] [--json [FILE]]
 
 ``--json`` (no FILE or ``-``: stdout, the table then goes to stderr) writes one object per rate
 with rate_hz, achieved_rate_hz, period_p50_ms, period_p99_ms, jitter_p50_ms, jitter_p99_ms,
 overruns, cycles, latency_p50_ms, latency_p99_ms, cpu_per_cycle_us (the bridge process's CPU time from
 its first tick to the hand-back over the cycles: start-up excluded), failsafe, scheduler, sitl,
-realtime_priority, poll_us, sitl_pacing, sitl_cpu.
+realtime_priority, poll_us, sitl_pacing, sitl_cpu, burners.
 """
 from __future__ import annotations
 
@@ -59,6 +60,22 @@ with Simulator(load_profile("xcell60_wang2019"), flavour="ardupilot", listen=("t
     print(sim.tcp_port, flush=True)
     sys.stdin.read()  # until the benchmark closes our stdin
 """
+
+
+@contextlib.contextmanager
+def burners(n: int):
+    """``n`` child processes that spin on the CPU until the block ends (at normal priority, also when
+    the bridge runs under SCHED_FIFO: a burner inheriting it would starve the bridge on its CPU)."""
+    def normal() -> None:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=normal) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait(timeout=5)
 
 
 @contextlib.contextmanager
@@ -146,8 +163,12 @@ def main(argv=None) -> int:
                    help="the SITL process only on CPU N and the bridge on the others (default with spin pacing on "
                         "2+ CPUs: the last CPU; -1: no pinning). Unpinned, the scheduler can wake the bridge on "
                         "the spinning SITL's CPU (a socket's reader on its writer's), behind it")
+    p.add_argument("--burners", type=int, default=0, metavar="N",
+                   help="N processes spinning on the bridge's CPUs for the whole run (default 0)")
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE")
     a = p.parse_args(argv)
+    if a.burners < 0:
+        p.error(f"--burners {a.burners}: need 0 or more")
     if a.realtime_priority:
         from heliflight.realtime import set_fifo_priority
 
@@ -160,8 +181,11 @@ def main(argv=None) -> int:
         if sitl_cpu not in cpus or len(cpus) < 2:
             p.error(f"--sitl-cpu {sitl_cpu}: need one of the CPUs {cpus} and at least one more for the bridge")
         os.sched_setaffinity(0, set(cpus) - {sitl_cpu})
-    rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, a.realtime_priority, a.poll_us * 1e-6,
-                  a.sitl_pacing, None if sitl_cpu < 0 else sitl_cpu) for r in a.rates]
+    with burners(a.burners):
+        rows = [bench(r, a.duration, a.output, a.scheduler, not a.sitl_thread, a.realtime_priority, a.poll_us * 1e-6,
+                      a.sitl_pacing, None if sitl_cpu < 0 else sitl_cpu) for r in a.rates]
+    for r in rows:
+        r["burners"] = a.burners
     head = f"{'rate [Hz]':>9} {'achieved':>9} {'T p50 ms':>9} {'T p99 ms':>9} {'jit p50':>8} {'jit p99':>8} " \
            f"{'overruns':>8} {'lat p50':>8} {'lat p99':>8} {'CPU us':>7}  failsafe"
     out = sys.stderr if a.json == "-" else sys.stdout

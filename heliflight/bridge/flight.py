@@ -233,7 +233,8 @@ class Bridge:
         try:
             g = float(self.profile.physics.get("gravity_m_s2", 9.81))
             channels = dict(self.profile.actuators.channels) if cfg.output == "actuators" else None
-            startup.run(self.s, cfg, self.envelope, g, self._telemetry_rate_hz(), self.state, self.profile.name, channels)
+            startup.run(self.s, cfg, self.envelope, g, self._telemetry_rate_hz(), self.state, self.profile.name, channels,
+                        law=self._ctrl)
             outcome, stats = self._fly()
         except (KeyboardInterrupt, Interrupted) as exc:
             name = exc.name if isinstance(exc, Interrupted) else "SIGINT"

@@ -7,8 +7,9 @@ timeout and fails with a reason (the autopilot's own words when it gave some):
      autopilot module's own checks; refused with "run heliflight setup ..." if one is off;
   3. telemetry and status streams (SET_MESSAGE_INTERVAL), then a usable estimate: EKF flags, GPS fix,
      home (its own timeout, progress every 5 s), then the achieved telemetry rates;
-  4. before arming: the mission fits the envelope from the take-off point, the fallback mode fits the
-     RC situation (no live pilot: LAND, said now), the virtual RC is read back by the autopilot;
+  4. before arming: the mission fits the envelope from the take-off point, this computer runs the law's
+     update in half a loop period (``check_compute``), the fallback mode fits the RC situation (no
+     live pilot: LAND, said now), the virtual RC is read back by the autopilot;
   5. arming (motor interlock off first), rotor run-up (interlock on), take-off: done when within
      0.3 m of the height and |climb| < 0.3 m/s for 1 s.
 Autopilot-specific steps are in ``ardupilot`` and ``px4``, one module each with the same functions
@@ -27,6 +28,7 @@ from heliflight.bridge import ardupilot, px4, setup
 from heliflight.bridge.link import mavlink
 from heliflight.bridge.missions import MissionError, check_envelope, make_mission
 from heliflight.bridge.session import BridgeError, Session
+from heliflight.trajectory import Hover, starting_at
 
 TAKEOFF_TOL_M, TAKEOFF_CLIMB_TOL_M_S, TAKEOFF_SETTLE_S = 0.3, 0.3, 1.0
 # horizontal speed of a settled hover: ArduCopter-heli's own take-off leaves a 0.2-0.27 m/s sway for
@@ -148,6 +150,34 @@ def _measure_rates(s: Session, window_s: float) -> dict[str, float]:
     return out
 
 
+COMPUTE_SHARE_MAX = 0.5  # of the loop period: the rest of a cycle (read, safety, send) needs the remainder
+COMPUTE_DRY_RUNS = 100
+
+
+def check_compute(s: Session, cfg, law) -> float:
+    """The law's update timed ``COMPUTE_DRY_RUNS`` times on the current estimate and a hover reference
+    (the law is reset afterwards and again at the take-over); BridgeError when the median takes more
+    than ``COMPUTE_SHARE_MAX`` of the period: this computer cannot hold ``--rate``. Returns the median (s)."""
+    est = s.estimator.estimate()
+    ref = starting_at(Hover(), est.pos_ned_m, float(est.euler_rad[2]))(0.0)
+    period_s = 1.0 / cfg.rate_hz
+    times = []
+    for _ in range(COMPUTE_DRY_RUNS):
+        t0 = s.clock()
+        law.update(est, ref, period_s)
+        times.append(s.clock() - t0)
+    law.reset()
+    med = float(np.median(times))
+    s.log(f"the law's update: {med * 1e3:.2f} ms median on this computer ({med / period_s:.0%} of the "
+          f"{period_s * 1e3:g} ms period)")
+    if med > COMPUTE_SHARE_MAX * period_s:
+        raise BridgeError(
+            f"this computer cannot hold {cfg.rate_hz:g} Hz: the law's update ({cfg.controller}) takes {med * 1e3:.2f} ms "
+            f"(median of {COMPUTE_DRY_RUNS} on the current estimate), more than {COMPUTE_SHARE_MAX:.0%} of the "
+            f"{period_s * 1e3:g} ms period; lower --rate, choose a lighter --controller or free the CPU")
+    return med
+
+
 def verify_rates(s: Session, cfg, rate_hz: float) -> None:
     for attempt in range(RATE_CHECK_WINDOWS):
         achieved = _measure_rates(s, cfg.rate_check_s)
@@ -203,9 +233,10 @@ def check_mission_from_takeoff(s: Session, cfg, envelope, g_m_s2: float) -> None
 
 
 def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, state: StartupState,
-        profile_name: str = "PROFILE", channels: dict[str, int] | None = None) -> None:
+        profile_name: str = "PROFILE", channels: dict[str, int] | None = None, law=None) -> None:
     """Steps 1-5, recording in ``state`` what was found and done; BridgeError on any failure.
-    ``channels``: the profile's actuator channels (servo-level output: their SERVOn_FUNCTION is checked)."""
+    ``channels``: the profile's actuator channels (servo-level output: their SERVOn_FUNCTION is checked);
+    ``law``: the controller the loop will run (None: the autopilot's own position controller)."""
     ap = state.autopilot = connect(s, cfg)
     names = list(dict.fromkeys(ap.startup_params(cfg.output, cfg.virtual_rc)
                                + setup.required_params(s.flavour, cfg.output, channels)))
@@ -220,6 +251,8 @@ def run(s: Session, cfg, envelope, g_m_s2: float, telemetry_rate_hz: float, stat
     wait_estimate(s, cfg, ap, telemetry_rate_hz)
     verify_rates(s, cfg, telemetry_rate_hz)
     check_mission_from_takeoff(s, cfg, envelope, g_m_s2)
+    if law is not None and not cfg.lockstep:
+        check_compute(s, cfg, law)
 
     pilot = ap.pilot_for(s, cfg, params)
     mode, why = ap.choose_fallback(s, cfg, params, pilot)
