@@ -21,6 +21,7 @@ servo buffer. The 60 / 80 s flights are in docs/identify.md. Bounded: <= 9 min f
 from __future__ import annotations
 
 import json
+import re
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -87,6 +88,16 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
         assert rec.exists(), out[-3000:]
         assert "GUIDED confirmed" in out, out[-3000:]
         assert "mission complete" in out, out[-3000:]  # no failsafe through the excitation
+        logs, new = [str(rec)], tmp_path / "id.yaml"
+        ident = _identify(logs, new, tmp_path)
+        advice = re.search(r"fly `--mission (identify:[a-z,]+)` again", ident.stderr)
+        if ident.returncode != 0 and advice:  # as the refusal tells an owner: that axis again, both logs
+            logs.append(str(tmp_path / "id2.hfr"))
+            res = heliflight("fly", "--profile", str(PROFILE), "--connect", fw.conn(), "--mission", advice.group(1),
+                             "--output", "rates", "--controller", "rateloop", "--arm", "--takeoff-alt", "5",
+                             "--virtual-rc", "--record", logs[-1], timeout_s=200)
+            assert "mission complete" in res.stdout + res.stderr, (res.stdout + res.stderr)[-3000:]
+            ident = _identify(logs, new, tmp_path)
         for mission, duration, limit_m in (("hover", "30", 0.025), ("figure8", "30", 0.12)):
             rec_m = tmp_path / f"{mission}.hfr"
             res = heliflight("fly", "--profile", str(PROFILE), "--connect", fw.conn(), "--mission", mission,
@@ -98,9 +109,6 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
             assert _rms_3d_m(rec_m) <= limit_m, (mission, _rms_3d_m(rec_m))
     finally:
         fw.stop()
-    new = tmp_path / "id.yaml"
-    ident = heliflight("identify", str(rec), "--base", str(PROFILE), "--out", str(new), "--axes", "roll,pitch",
-                       "--report", str(tmp_path / "rep"), timeout_s=120)
     assert ident.returncode == 0, ident.stderr
     side = json.loads(new.with_suffix(".provenance.json").read_text())
     fitted = [v for v in side["values"] if v["key"].startswith("controllers.rateloop.delay_s")
@@ -133,6 +141,11 @@ def test_servo_level_hover_and_figure_eight_then_identify_the_firmware_log(servo
     assert s2r["gain_rad_s_per_rad"] == pytest.approx(25.7, rel=0.2), text  # measured 27.9
     assert 0.03 <= s2r["delay_s"] <= 0.08, text  # measured 51 ms: the 50 ms buffer
     assert time.monotonic() - t0 < 540
+
+
+def _identify(logs: list[str], out: Path, tmp_path: Path):
+    return heliflight("identify", *logs, "--base", str(PROFILE), "--out", str(out), "--axes", "roll,pitch",
+                      "--report", str(tmp_path / "rep"), timeout_s=120)
 
 
 def _rms_3d_m(path: Path) -> float:
