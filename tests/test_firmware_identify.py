@@ -91,9 +91,12 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
         logs, new = [str(rec)], tmp_path / "id.yaml"
         ident = _identify(logs, new, tmp_path)
         advice = re.search(r"fly `--mission (identify:[a-z,]+)` again", ident.stderr)
-        if ident.returncode != 0 and advice:  # as the refusal tells an owner: that axis again, both logs
+        again = advice.group(1) if ident.returncode != 0 and advice else None
+        if ident.returncode == 0 and max(_validation_vaf(new), default=0.0) < VALIDATION_VAF_PCT:
+            again = "identify:roll,pitch"  # a model that predicts its held-out manoeuvre poorly: more data
+        if again:  # as an owner would: fly again and identify from both logs
             logs.append(str(tmp_path / "id2.hfr"))
-            res = heliflight("fly", "--profile", str(PROFILE), "--connect", fw.conn(), "--mission", advice.group(1),
+            res = heliflight("fly", "--profile", str(PROFILE), "--connect", fw.conn(), "--mission", again,
                              "--output", "rates", "--controller", "rateloop", "--arm", "--takeoff-alt", "5",
                              "--virtual-rc", "--record", logs[-1], timeout_s=200)
             assert "mission complete" in res.stdout + res.stderr, (res.stdout + res.stderr)[-3000:]
@@ -116,9 +119,8 @@ def test_identify_mission_on_the_firmware_then_identify_its_record(tmp_path):
     assert fitted, ident.stdout
     assert len(fitted) == 2 and all(0.0 <= v["value"] <= 0.3 for v in fitted)
     # the fitted model predicts the manoeuvre it was not fitted on (measured: pitch 97.5 %, roll 74-77 %)
-    val = [v.get("validation_vaf_pct") for v in side["values"] if v["key"].startswith("controllers.rateloop.")
-           and v.get("validation_vaf_pct") is not None]
-    assert val and max(val) >= 80.0, ident.stdout
+    val = _validation_vaf(new)
+    assert val and max(val) >= VALIDATION_VAF_PCT, ident.stdout
     assert time.monotonic() - t0 < 540
 
 
@@ -141,6 +143,16 @@ def test_servo_level_hover_and_figure_eight_then_identify_the_firmware_log(servo
     assert s2r["gain_rad_s_per_rad"] == pytest.approx(25.7, rel=0.2), text  # measured 27.9
     assert 0.03 <= s2r["delay_s"] <= 0.08, text  # measured 51 ms: the 50 ms buffer
     assert time.monotonic() - t0 < 540
+
+
+VALIDATION_VAF_PCT = 80.0
+
+
+def _validation_vaf(profile: Path) -> list[float]:
+    """The rate-loop fits' validation VAF (%) from identify's provenance beside ``profile``."""
+    side = json.loads(profile.with_suffix(".provenance.json").read_text())
+    return [v["validation_vaf_pct"] for v in side["values"] if v["key"].startswith("controllers.rateloop.")
+            and v.get("validation_vaf_pct") is not None]
 
 
 def _identify(logs: list[str], out: Path, tmp_path: Path):
