@@ -27,13 +27,19 @@ class GentleBBS(BBSController):
 '''
 
 
-def test_a_law_from_another_package_flies(tmp_path):
+def _user_package(tmp_path: Path, module: str, source: str, entry: str) -> dict:
+    """An installed distribution ``module`` (its dist-info on the path) with one ``heliflight.laws``
+    entry point; returns the environment that has it on the path."""
     site = tmp_path / "site"
-    (site / "userlaws-0.1.dist-info").mkdir(parents=True)
-    (site / "userlaws.py").write_text(textwrap.dedent(LAW))
-    (site / "userlaws-0.1.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: userlaws\nVersion: 0.1\n")
-    (site / "userlaws-0.1.dist-info" / "entry_points.txt").write_text("[heliflight.laws]\ngentle-bbs = userlaws:GentleBBS\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(site)])}
+    (site / f"{module}-0.1.dist-info").mkdir(parents=True)
+    (site / f"{module}.py").write_text(textwrap.dedent(source))
+    (site / f"{module}-0.1.dist-info" / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module}\nVersion: 0.1\n")
+    (site / f"{module}-0.1.dist-info" / "entry_points.txt").write_text(f"[heliflight.laws]\n{entry}\n")
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(site)])}
+
+
+def test_a_law_from_another_package_flies(tmp_path):
+    env = _user_package(tmp_path, "userlaws", LAW, "gentle-bbs = userlaws:GentleBBS")
     js = tmp_path / "m.json"
     r = subprocess.run([sys.executable, "-m", "heliflight", "sim", "--controller", "gentle-bbs", "--duration", "10",
                         "--json", str(js)], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
@@ -73,12 +79,7 @@ def test_a_law_this_computer_cannot_run_at_the_rate_is_refused_before_arming(tmp
     """3 ms per update at 400 Hz (2.5 ms period): refused before arming, with the measured time and the fix."""
     from sitl.simulator import Simulator
 
-    site = tmp_path / "site"
-    (site / "slowlaws-0.1.dist-info").mkdir(parents=True)
-    (site / "slowlaws.py").write_text(textwrap.dedent(SLOW_LAW))
-    (site / "slowlaws-0.1.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: slowlaws\nVersion: 0.1\n")
-    (site / "slowlaws-0.1.dist-info" / "entry_points.txt").write_text("[heliflight.laws]\nslow-bbs = slowlaws:SlowBBS\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(site)])}
+    env = _user_package(tmp_path, "slowlaws", SLOW_LAW, "slow-bbs = slowlaws:SlowBBS")
     with Simulator("xcell60_wang2019", flavour="ardupilot", noise="none", latency_s=0.0) as sim:
         r = subprocess.run([sys.executable, "-m", "heliflight", "fly", "--profile", "xcell60_wang2019", "--connect",
                             f"tcp:127.0.0.1:{sim.tcp_port}", "--mission", "hover", "--controller", "slow-bbs",
